@@ -18,7 +18,7 @@ Sections:
   scaling    consensus_integrators (its native 100 Hz) on a chain digraph (node k hears
              k-1, the leader pins node 1) with 5, 20, 50 agents: CPU per agent, overruns.
   latency    the zenoh_latency example (raw Zenoh vs the coop state path), verbatim.
-  recording  `cargo bench -p runtime --bench record` (writer throughput), then ch5 at 1 kHz
+  recording  `cargo bench -p coop-bench --bench record` (writer throughput), then ch5 at 1 kHz
              run directly (leader --listen, agents --connect) without and with --out:
              the CPU per agent that recording adds.
 
@@ -193,7 +193,7 @@ def loop_table(reports, cpu, naive=False):
     head = (
         f"{'process':<9} {'ticks':>6} {'overr':>5} {'skip':>4} {late + ' p50':>10} "
         f"{late + ' p99':>10} {late + ' max':>10} {'step p50':>9} {'step p99':>9} "
-        f"{'jit p99':>9} {'jit max':>9} {'cpu %':>6}"
+        f"{'jit p99':>9} {'jit max':>9} {'cpu %':>6} {'steal ms':>8} {'st max/s':>8}"
     )
     lines = [head]
     rows = []
@@ -212,19 +212,21 @@ def loop_table(reports, cpu, naive=False):
             ls["period_jitter"]["p99_ns"],
             ls["period_jitter"]["max_ns"],
             cpu.get(label, float("nan")),
+            reports[label]["steal"]["total_ns"],
+            reports[label]["steal"]["max_per_s_ns"],
         )
         rows.append(row)
     agents = [r for r in rows if r[0] != "leader"]
     if agents:
         worst = ("worst agt",) + tuple(
-            (min if i == 0 else max)(r[i + 1] for r in agents) for i in range(11)
+            (min if i == 0 else max)(r[i + 1] for r in agents) for i in range(13)
         )
         rows.append(worst)
     for r in rows:
         lines.append(
             f"{r[0]:<9} {r[1]:>6} {r[2]:>5} {r[3]:>4} {us(r[4]):>10} {us(r[5]):>10} "
             f"{us(r[6]):>10} {us(r[7]):>9} {us(r[8]):>9} {us(r[9]):>9} {us(r[10]):>9} "
-            f"{r[11]:>6.1f}"
+            f"{r[11]:>6.1f} {r[12] / 1e6:>8.0f} {r[13] / 1e6:>8.0f}"
         )
     return "\n".join(lines)
 
@@ -256,13 +258,43 @@ def loadavg():
         return " ".join(f.read().split()[:3])
 
 
+class Load:
+    """`n` busy processes at normal priority (a stand-in for other work on the machine,
+    such as a compiler), running while the context is open."""
+
+    def __init__(self, n):
+        self.n = n
+        self.procs = []
+
+    def __enter__(self):
+        for _ in range(self.n):
+            self.procs.append(subprocess.Popen(
+                [sys.executable, "-c", "while True: pass"]))
+        return self
+
+    def __exit__(self, *exc):
+        for p in self.procs:
+            p.kill()
+            p.wait()
+
+
 def section_loop(args, work):
     print("\n## Loop timing: ch5_manipulators, leader + 5 agents, 1 kHz\n")
+    if args.load:
+        print(f"(with {args.load} busy processes at normal priority as load)\n")
+    with Load(args.load):
+        loop_runs(args, work)
+
+
+def loop_runs(args, work):
     configs = [
-        ("default: SCHED_FIFO 80, sleep_then_spin:50000", [], False),
+        ("default: SCHED_FIFO 80, sleep_then_spin:50000, cpu latency 0 us", [], False),
+        ("--cpu-latency-us=off (idle CPUs may halt)", ["--cpu-latency-us=off"], False),
         ("--rt-priority=0 (no SCHED_FIFO; memory still locked)", ["--rt-priority=0"], False),
         ("--sleep=naive (thread::sleep(period), SCHED_FIFO 80)", ["--sleep=naive"], True),
     ]
+    wanted = [w for w in args.loop_configs.split(",") if w]
+    configs = [c for c in configs if not wanted or any(w in c[0] for w in wanted)]
     for title, pargs, naive in configs:
         out = os.path.join(work, "loop-" + (pargs[0].strip("-").replace("=", "-")
                                            if pargs else "default"))
@@ -278,7 +310,7 @@ def section_loop(args, work):
             print("\n(naive: 'drift' = wake time minus the ideal grid, which grows without "
                   "bound; 'jit' = |measured period - 1 ms| is the comparable figure)")
         sys.stdout.flush()
-    cmd = ["cargo", "run", "--release", "-q", "-p", "runtime", "--example", "loop_timing",
+    cmd = ["cargo", "run", "--release", "-q", "-p", "coop-bench", "--example", "loop_timing",
            "--", "--seconds", str(args.loop_timing_seconds), "--hz", "1000"]
     print("\n### loop_timing example (one process, synthetic 20 µs step)\n")
     print("$ " + " ".join(cmd), flush=True)
@@ -363,7 +395,7 @@ def section_scaling(args, work):
 
 def section_latency(args, work):
     print("\n## Agent-to-agent latency: zenoh_latency example\n")
-    cmd = ["cargo", "run", "--release", "-q", "-p", "runtime", "--example", "zenoh_latency"]
+    cmd = ["cargo", "run", "--release", "-q", "-p", "coop-bench", "--example", "zenoh_latency"]
     print("$ " + " ".join(cmd), flush=True)
     subprocess.run(cmd, cwd=ROOT, check=True)
 
@@ -416,7 +448,7 @@ def direct_run(args, out_dir, log_dir, record):
 
 def section_recording(args, work):
     print("\n## Recording: writer throughput\n")
-    cmd = ["cargo", "bench", "-q", "-p", "runtime", "--bench", "record"]
+    cmd = ["cargo", "bench", "-q", "-p", "coop-bench", "--bench", "record"]
     print("$ " + " ".join(cmd), flush=True)
     bench = subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
     name = None
@@ -472,6 +504,11 @@ def main():
     p.add_argument("--only", default="loop,scaling,latency,recording",
                    help="comma-separated sections: loop, scaling, latency, recording")
     p.add_argument("--loop-seconds", type=float, default=60.0)
+    p.add_argument("--load", type=int, default=0,
+                   help="loop section: run this many busy processes beside the run")
+    p.add_argument("--loop-configs", default="",
+                   help="loop section: only the configurations whose title contains one of "
+                        "these comma-separated words (default: all)")
     p.add_argument("--loop-timing-seconds", type=float, default=5.0,
                    help="per configuration of the loop_timing example")
     p.add_argument("--scaling-seconds", type=float, default=20.0)

@@ -9,5 +9,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release --workspace --bins
-cargo build --release -p runtime --examples
+cargo build --release -p coop-bench --examples
 exec python3 bench/runtime.py "$@"

@@ -12,9 +12,10 @@ use runtime::process::{EdgeReport, ProcessArgs, ProcessReport};
 use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
 use runtime::rt::handoff::Handoff;
 use runtime::rt::sample_age::AgeStats;
+use runtime::rt::steal::StealMonitor;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
-use runtime::transport::publisher::{PublishOptions, StatePublisher};
+use runtime::transport::publisher::StatePublisher;
 use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
@@ -169,7 +170,7 @@ pub fn run(
         &key_scn,
         id,
         Arc::clone(&queue),
-        PublishOptions::default(),
+        args.publish_options(),
         tx_record,
     )?;
     let mut first = node.sample();
@@ -196,6 +197,8 @@ pub fn run(
     let out_queue = Arc::clone(&queue);
     let mut last_index = 0u64;
     let loop_stop = stop.clone();
+    let cpu_latency = args.hold_cpu_latency();
+    let steal = StealMonitor::start();
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -271,6 +274,7 @@ pub fn run(
     let stats = handle
         .join()
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
+    let steal = steal.stop();
     queue.close();
     let pub_stats = publisher.shutdown();
     let outcome = outcome
@@ -318,6 +322,8 @@ pub fn run(
         published: pub_stats.published(),
         publish_dropped: queue.dropped(),
         edges,
+        steal,
+        cpu_latency: cpu_latency.map(|h| (h.max_us, h.grant)),
     };
     if let Some(rec) = &record {
         let t_ns = wall_clock_ns().max(0) as u64;
@@ -329,6 +335,7 @@ pub fn run(
                 true,
                 &stats,
                 &report_rx(&report),
+                &report.steal,
             ),
         );
     }

@@ -421,6 +421,8 @@ fn write_two_process_run(dir: &Path) {
         lateness_ns: h0,
         compute_ns: h0,
         neighbour_age_ns: h0,
+        steal_ns: 30_000_000,
+        steal_max_per_s_ns: 20_000_000,
     };
     sink.push_loop_stats(BASE_NS + STEPS * DT_NS, &stats);
     agent.close().unwrap();
@@ -472,6 +474,10 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(p["node"], 1);
     assert_eq!(p["is_final"], true);
     assert_eq!(p["overruns"], 1);
+    assert_eq!(
+        (p["steal_ms"].as_f64(), p["steal_max_per_s_ms"].as_f64()),
+        (Some(30.0), Some(20.0))
+    );
     assert_eq!(p["compute"]["p99_ms"], 0.05);
     assert!(stdout.contains("0->1"), "{stdout}");
     assert_eq!(png_size(&out.join("network.png")), figure_size(2));

@@ -123,3 +123,51 @@ fn summary_json_follows_the_contract_and_repeats_bit_for_bit() {
         }
     }
 }
+
+/// Tail max tracking error of node 1 from `coop sim SCENARIO --set ... --summary-json`.
+fn tail_max_error(file: &str, name: &str, sets: &[&str]) -> f64 {
+    let json = tmp(name);
+    let mut cmd = coop();
+    cmd.arg("sim").arg(scenarios().join(file));
+    for set in sets {
+        cmd.args(["--set", set]);
+    }
+    let out = cmd.arg("--summary-json").arg(&json).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(json).unwrap()).expect("summary JSON");
+    v["agents"][0]["tracking_error_max_tail"]
+        .as_f64()
+        .expect("tracking_error_max_tail")
+}
+
+/// The README's "Scenarios" row for the pendulum, as a user gets it: `coop sim` with and
+/// without `--set controller.ip_filter=false` (the "without IP" variant as the README
+/// spells it), read back from `--summary-json`. Thesis-level bounds (IP removes the
+/// steady error, no IP keeps it) and regression bounds near the published figures: with
+/// IP at most 2x 1.7e-4 rad, and the no-IP / IP ratio at least half the published one.
+#[test]
+fn the_pendulum_row_of_the_readme_comes_out_of_coop_sim() {
+    let figure = "README: ch4_pendulum tail max error 1.7e-4 rad with IP, 1.556 rad without";
+    let ip = tail_max_error("ch4_pendulum.toml", "pendulum-ip.json", &[]);
+    let no_ip = tail_max_error(
+        "ch4_pendulum.toml",
+        "pendulum-no-ip.json",
+        &["controller.ip_filter=false"],
+    );
+    assert!(ip < 0.05 && no_ip > 0.3, "{figure}: IP {ip}, no IP {no_ip}");
+    assert!(
+        ip <= 2.0 * 1.7e-4,
+        "{figure}: with IP {ip:.4e} is above the regression bound 3.4e-4 (2x published)"
+    );
+    let (ratio, floor) = (no_ip / ip, 0.5 * 1.556 / 1.7e-4);
+    assert!(
+        ratio >= floor,
+        "{figure}: no IP / IP = {no_ip:.4} / {ip:.4e} = {ratio:.0}, below the regression \
+         bound {floor:.0} (half the published ratio)"
+    );
+}

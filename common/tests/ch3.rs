@@ -5,7 +5,11 @@
 //! The shipped horizons (10 s) are inside what the feature-seed survey found safe; the
 //! long-horizon fragility of example 3.4.1 (every seed tried diverges after 47-76 s) is
 //! documented at `controller.nn.feature_seed` in `scenarios/ch3_ex1.toml`.
+//!
+//! The example tests keep their thesis-level bounds and add regression bounds near the
+//! figures README.md publishes for them (`crate::published`).
 
+use crate::published::{at_least_fraction, at_most_worse};
 use common::scenario::Scenario;
 use common::sim::{self, SimObserver};
 use common::telemetry::StepTelemetry;
@@ -19,15 +23,42 @@ fn scenario(file: &str, overrides: &[&str]) -> Scenario {
     Scenario::load(&path, &overrides).unwrap_or_else(|e| panic!("{e}"))
 }
 
+/// What README.md's "Scenarios" table publishes for a chapter-3 scenario: the ranges over
+/// the five followers as printed, and per follower (node 1..=5) the values behind them.
+struct Published {
+    /// The README row, quoted in failures.
+    figure: &'static str,
+    /// Tail max |x_i1 - x_01| per follower.
+    tail_max_error: [f64; 5],
+    /// Peak |u_i| per follower.
+    peak_u: [f64; 5],
+}
+
+/// `ch3_ex1.toml`.
+const EX1: Published = Published {
+    figure: "README: ch3_ex1 tail max error 0.008-0.013, peak |u| 56-189",
+    tail_max_error: [8.31e-3, 1.031e-2, 1.287e-2, 8.01e-3, 1.137e-2],
+    peak_u: [131.6, 188.7, 142.8, 61.8, 56.4],
+};
+
+/// `ch3_ex2.toml`.
+const EX2: Published = Published {
+    figure: "README: ch3_ex2 tail max error 0.004-0.008 rad, peak |u| 96-222",
+    tail_max_error: [4.36e-3, 6.06e-3, 7.54e-3, 3.90e-3, 6.74e-3],
+    peak_u: [178.3, 222.4, 159.9, 96.2, 192.0],
+};
+
 /// The figures for a shipped chapter-3 scenario: every follower tracks the leader
 /// (tail max |x_i1 - x_01| < 0.05) and the peak control is of the order of Fig. 3.7
-/// (hundreds, not thousands, and not trivially small).
-fn assert_reproduces_thesis_figures(file: &str) {
+/// (hundreds, not thousands, and not trivially small); and neither has moved far from
+/// what the README publishes (the error at most 2x, the peak control within a factor 2
+/// either way, like the thesis bound on it).
+fn assert_reproduces_thesis_figures(file: &str, published: &Published) {
     let s = scenario(file, &[]);
     let summary = sim::run(&s, &mut sim::NoObserver).unwrap_or_else(|e| panic!("{file}: {e}"));
     println!("{}", summary.table());
     assert_eq!(summary.agents.len(), 5);
-    for a in &summary.agents {
+    for (k, a) in summary.agents.iter().enumerate() {
         assert!(
             a.tracking_error_max_tail < 0.05,
             "{file}: node {} tail max tracking error {}",
@@ -40,17 +71,25 @@ fn assert_reproduces_thesis_figures(file: &str) {
             a.node,
             a.u_max
         );
+        let figure = format!("{}, node {}", published.figure, a.node);
+        at_most_worse(
+            a.tracking_error_max_tail,
+            published.tail_max_error[k],
+            &figure,
+        );
+        at_most_worse(a.u_max, published.peak_u[k], &figure);
+        at_least_fraction(a.u_max, published.peak_u[k], &figure);
     }
 }
 
 #[test]
 fn example_1_followers_track_the_leader_with_fig_3_7_controls() {
-    assert_reproduces_thesis_figures("ch3_ex1.toml");
+    assert_reproduces_thesis_figures("ch3_ex1.toml", &EX1);
 }
 
 #[test]
 fn example_2_cart_poles_track_the_leader_with_fig_3_7_controls() {
-    assert_reproduces_thesis_figures("ch3_ex2.toml");
+    assert_reproduces_thesis_figures("ch3_ex2.toml", &EX2);
 }
 
 /// Per node: the indicator's history and the control around its switches.

@@ -10,8 +10,9 @@ use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::handoff::Handoff;
+use runtime::rt::steal::StealMonitor;
 use runtime::rt::{spawn_loop, Flow};
-use runtime::transport::publisher::{PublishOptions, StatePublisher};
+use runtime::transport::publisher::StatePublisher;
 use runtime::transport::start::StartBeacon;
 use runtime::transport::{keys, liveliness, wall_clock_ns};
 use std::process::ExitCode;
@@ -92,7 +93,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         &key_scn,
         0,
         Arc::clone(&queue),
-        PublishOptions::default(),
+        common.publish_options(),
         tx_record,
     )?;
     let mut leader = scenario.build_leader();
@@ -107,6 +108,8 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let t_end_w = Arc::clone(&t_end);
     let loop_stop = stop.clone();
     let mut last_index = 0u64;
+    let cpu_latency = common.hold_cpu_latency();
+    let steal = StealMonitor::start();
     let handle = spawn_loop(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
@@ -127,6 +130,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let stats = handle
         .join()
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
+    let steal = steal.stop();
     beacon.stop();
     queue.close();
     let pub_stats = publisher.shutdown();
@@ -134,7 +138,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     if let Some(rec) = &record {
         rec.loop_stats(
             wall_clock_ns().max(0) as u64,
-            &runtime::record::LoopStats::from_loop(0, t_end_s, true, &stats, &(0, 0)),
+            &runtime::record::LoopStats::from_loop(0, t_end_s, true, &stats, &(0, 0), &steal),
         );
     }
     if let Some(r) = recorder {
@@ -155,6 +159,8 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         published: pub_stats.published(),
         publish_dropped: queue.dropped(),
         edges: Vec::new(),
+        steal,
+        cpu_latency: cpu_latency.map(|h| (h.max_us, h.grant)),
     };
     report.write(common.out.as_deref())?;
     Ok(Some(report))

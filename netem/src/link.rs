@@ -4,6 +4,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::config::{ConfigError, EdgeConfig};
+use crate::corrupt::Corruptor;
 use crate::delay::DelaySampler;
 use crate::loss::bernoulli::Bernoulli;
 use crate::loss::LossModel;
@@ -11,13 +12,14 @@ use crate::outage::OutageSchedule;
 use crate::queue::ReleaseQueue;
 use crate::rate::{Admission, RateLimiter};
 use crate::stats::LinkStats;
-use crate::verdict::{DropReason, Verdict};
+use crate::verdict::{BitFlip, DropReason, Verdict};
 
 /// ChaCha stream of each random stage, so one stage's draws do not depend on whether another
 /// stage is enabled (e.g. adding jitter keeps the loss pattern).
 const LOSS_STREAM: u64 = 1;
 const DUPLICATE_STREAM: u64 = 2;
 const JITTER_STREAM: u64 = 3;
+const CORRUPT_STREAM: u64 = 4;
 
 /// A message released by [`Link::poll`].
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -31,6 +33,9 @@ pub struct Delivered<T> {
     pub release_s: f64,
     /// Whether this is the extra copy made by the duplicate stage.
     pub duplicate: bool,
+    /// The bit to flip before handing the payload on, if the corruption stage fired (the
+    /// same one its offer's `Verdict::Corrupted` named; a duplicate has its own draw).
+    pub corrupt: Option<BitFlip>,
 }
 
 impl<T> Delivered<T> {
@@ -40,8 +45,8 @@ impl<T> Delivered<T> {
     }
 }
 
-/// One directed edge's impairments: topology/outage -> loss -> duplicate -> delay+jitter ->
-/// rate/queue -> release (see the crate doc).
+/// One directed edge's impairments: topology/outage -> loss -> duplicate -> corrupt ->
+/// delay+jitter -> rate/queue -> release (see the crate doc).
 ///
 /// All storage is allocated in [`Link::new`]; `offer`, `poll`, `next_release` and `set_up`
 /// never allocate (as long as `T::clone` does not, e.g. any `Copy` type), never block, and
@@ -55,6 +60,7 @@ pub struct Link<T> {
     loss_rng: ChaCha8Rng,
     duplicate: Bernoulli,
     duplicate_rng: ChaCha8Rng,
+    corrupt: Corruptor,
     delay: DelaySampler,
     reorder: bool,
     last_release_s: f64,
@@ -78,14 +84,16 @@ impl<T> Link<T> {
         if capacity == 0 {
             return Err(ConfigError::new("capacity", "must be >= 1", capacity));
         }
+        let mut loss_rng = stream(seed, LOSS_STREAM);
         Ok(Self {
             up: true,
             clock_s: f64::NEG_INFINITY,
             outages: OutageSchedule::new(cfg),
-            loss: LossModel::new(&cfg.loss),
-            loss_rng: stream(seed, LOSS_STREAM),
+            loss: LossModel::new(&cfg.loss, &mut loss_rng),
+            loss_rng,
             duplicate: Bernoulli::new(cfg.duplicate),
             duplicate_rng: stream(seed, DUPLICATE_STREAM),
+            corrupt: Corruptor::new(cfg.corrupt, stream(seed, CORRUPT_STREAM)),
             delay: DelaySampler::new(cfg, stream(seed, JITTER_STREAM)),
             reorder: cfg.reorder,
             last_release_s: f64::NEG_INFINITY,
@@ -107,6 +115,7 @@ impl<T> Link<T> {
             sent_s: e.sent_s,
             release_s: e.release_s,
             duplicate: e.duplicate,
+            corrupt: e.corrupt,
         })
     }
 
@@ -143,8 +152,11 @@ impl<T> Link<T> {
         Verdict::Dropped(reason)
     }
 
-    /// Delay, rate and queue stages for one message (original or duplicate).
+    /// Corruption, delay, rate and queue stages for one message (original or duplicate).
+    /// Every stage draws for every copy in the same order, whatever the later verdict, so
+    /// a stage's draws depend only on the seed and the messages reaching it.
     fn schedule(&mut self, now_s: f64, size_bytes: usize, duplicate: bool, item: T) -> Verdict {
+        let corrupt = self.corrupt.draw(size_bytes);
         let arrival_s = now_s + self.delay.sample();
         let release_s = match &mut self.rate {
             Some(rate) => match rate.admit(now_s, arrival_s, size_bytes) {
@@ -154,7 +166,11 @@ impl<T> Link<T> {
             None if self.reorder => arrival_s,
             None => arrival_s.max(self.last_release_s),
         };
-        if self.queue.push(release_s, now_s, duplicate, item).is_err() {
+        if self
+            .queue
+            .push(release_s, now_s, duplicate, corrupt, item)
+            .is_err()
+        {
             return self.reject(DropReason::QueueFull);
         }
         if let Some(rate) = &mut self.rate {
@@ -162,7 +178,13 @@ impl<T> Link<T> {
         }
         self.last_release_s = self.last_release_s.max(release_s);
         self.stats.queued += 1;
-        Verdict::Queued { release_s }
+        match corrupt {
+            Some(flip) => {
+                self.stats.corrupted += 1;
+                Verdict::Corrupted { release_s, flip }
+            }
+            None => Verdict::Queued { release_s },
+        }
     }
 }
 

@@ -4,6 +4,8 @@
 use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 
+use crate::verdict::BitFlip;
+
 /// A held message and its timing.
 pub(crate) struct Entry<T> {
     /// Release instant, s.
@@ -14,6 +16,8 @@ pub(crate) struct Entry<T> {
     pub(crate) sent_s: f64,
     /// Whether this is the copy made by the duplicate stage.
     pub(crate) duplicate: bool,
+    /// The bit the corruption stage chose, if it fired.
+    pub(crate) corrupt: Option<BitFlip>,
     pub(crate) item: T,
 }
 
@@ -68,6 +72,7 @@ impl<T> ReleaseQueue<T> {
         release_s: f64,
         sent_s: f64,
         duplicate: bool,
+        corrupt: Option<BitFlip>,
         item: T,
     ) -> Result<(), T> {
         if self.is_full() {
@@ -80,6 +85,7 @@ impl<T> ReleaseQueue<T> {
             seq,
             sent_s,
             duplicate,
+            corrupt,
             item,
         });
         Ok(())
@@ -109,10 +115,10 @@ mod tests {
         let mut q = ReleaseQueue::with_capacity(4);
         let cap = q.heap.capacity();
         for (t, item) in [(3.0, 'a'), (1.0, 'b'), (3.0, 'c'), (2.0, 'd')] {
-            assert!(q.push(t, 0.0, false, item).is_ok());
+            assert!(q.push(t, 0.0, false, None, item).is_ok());
         }
         assert!(q.is_full());
-        assert_eq!(q.push(0.5, 0.0, false, 'e'), Err('e'));
+        assert_eq!(q.push(0.5, 0.0, false, None, 'e'), Err('e'));
         assert_eq!(q.heap.capacity(), cap);
         assert!(q.pop_due(0.9).is_none());
         let order: String = std::iter::from_fn(|| q.pop_due(10.0).map(|e| e.item)).collect();

@@ -55,6 +55,9 @@ pub struct LinkStats {
     pub offered: u64,
     /// Extra copies made by the duplicate stage.
     pub duplicated: u64,
+    /// Messages (copies included) queued with a bit to flip (`Verdict::Corrupted`). They are
+    /// delivered like the others, so they are not part of the balance below.
+    pub corrupted: u64,
     /// Messages returned by `poll`.
     pub delivered: u64,
     /// Messages dropped, per reason.

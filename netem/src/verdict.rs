@@ -12,8 +12,62 @@ pub enum Verdict {
         /// Release instant, s.
         release_s: f64,
     },
+    /// The message is held and will be released by `poll` at `release_s`, with one bit of
+    /// its payload to be flipped by the caller (the corruption stage fired; netem cannot see
+    /// the bytes of a generic payload). The same flip comes back in
+    /// [`crate::Delivered::corrupt`], so the caller may flip it at either point.
+    Corrupted {
+        /// Release instant, s.
+        release_s: f64,
+        /// The bit to flip.
+        flip: BitFlip,
+    },
     /// The message was dropped and counted under this reason.
     Dropped(DropReason),
+}
+
+impl Verdict {
+    /// Release instant, s, of a message that will be delivered (intact or corrupted);
+    /// `None` if it was dropped.
+    pub fn release_s(&self) -> Option<f64> {
+        match *self {
+            Verdict::Queued { release_s } | Verdict::Corrupted { release_s, .. } => Some(release_s),
+            Verdict::Dropped(_) => None,
+        }
+    }
+}
+
+/// One bit of a message's payload to flip: bit `bit % 8` (least significant first) of
+/// byte `bit / 8`, with `bit < 8 · size_bytes` of the size passed to `offer`.
+/// Drawn uniformly over the message's bits from the link's own corruption stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct BitFlip {
+    /// Index of the bit in the payload, in `[0, 8 · size_bytes)`.
+    pub bit: u64,
+}
+
+impl BitFlip {
+    /// Index of the byte holding the bit.
+    pub fn byte(self) -> usize {
+        (self.bit / 8) as usize
+    }
+
+    /// Mask of the bit within its byte (`1 << (bit % 8)`).
+    pub fn mask(self) -> u8 {
+        1u8 << (self.bit % 8)
+    }
+
+    /// Flips the bit in `payload` (the bytes whose length was offered as `size_bytes`).
+    /// Returns `false`, and changes nothing, if the payload is too short to hold the bit.
+    pub fn apply(self, payload: &mut [u8]) -> bool {
+        match payload.get_mut(self.byte()) {
+            Some(b) => {
+                *b ^= self.mask();
+                true
+            }
+            None => false,
+        }
+    }
 }
 
 /// Why a message was dropped; each reason has its own counter in `DropCounts`.

@@ -46,7 +46,7 @@ fn toml_example_parses_with_every_field() {
     .expect("parses");
     cfg.validate().expect("valid");
     assert_eq!(cfg.default.delay_ms, 20.0);
-    assert_eq!(cfg.default.loss, LossConfig::Bernoulli { p: 0.01 });
+    assert_eq!(cfg.default.loss, LossConfig::bernoulli(0.01));
     let rule = cfg.edge_config(EdgeId::new(0, 1));
     assert_eq!(rule.queue_limit, Some(10));
     assert_eq!(rule.outages[1].end_s, f64::INFINITY);
@@ -130,7 +130,7 @@ fn validation_errors_name_field_and_value() {
         ),
         (
             EdgeConfig {
-                loss: LossConfig::Bernoulli { p: 1.5 },
+                loss: LossConfig::bernoulli(1.5),
                 ..base()
             },
             "loss.p",
@@ -298,7 +298,7 @@ fn check_edges_rejects_rules_and_switches_outside_the_topology() {
 #[test]
 fn mean_loss_of_each_model() {
     assert_eq!(LossConfig::None.mean_loss(), 0.0);
-    assert_eq!(LossConfig::Bernoulli { p: 0.2 }.mean_loss(), 0.2);
+    assert_eq!(LossConfig::bernoulli(0.2).mean_loss(), 0.2);
     let never_bad = LossConfig::GilbertElliott {
         p_good_to_bad: 0.0,
         p_bad_to_good: 0.0,

@@ -100,7 +100,7 @@ fn large_jitter_reorders_when_allowed() {
 #[test]
 fn bernoulli_loss_rate_within_tolerance() {
     let mut l = link(EdgeConfig {
-        loss: LossConfig::Bernoulli { p: 0.1 },
+        loss: LossConfig::bernoulli(0.1),
         ..EdgeConfig::default()
     });
     for k in 0..100_000u32 {
@@ -343,7 +343,7 @@ fn time_going_backwards_is_clamped() {
 fn loss_pattern(seed: u64) -> Vec<bool> {
     let mut l: Link<u32> = Link::new(
         &EdgeConfig {
-            loss: LossConfig::Bernoulli { p: 0.3 },
+            loss: LossConfig::bernoulli(0.3),
             ..EdgeConfig::default()
         },
         seed,
@@ -371,7 +371,7 @@ fn enabling_jitter_keeps_the_loss_pattern() {
         let mut l: Link<u32> = Link::new(
             &EdgeConfig {
                 jitter_ms,
-                loss: LossConfig::Bernoulli { p: 0.3 },
+                loss: LossConfig::bernoulli(0.3),
                 ..EdgeConfig::default()
             },
             5,

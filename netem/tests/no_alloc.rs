@@ -5,8 +5,8 @@ use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 use netem::{
-    EdgeConfig, EdgeId, Intermittent, JitterDist, Link, LossConfig, Netem, NetemConfig,
-    OutageWindow, TopologySwitch,
+    DelayCorrelation, EdgeConfig, EdgeId, Intermittent, JitterDist, Link, LossConfig,
+    LossCorrelation, Netem, NetemConfig, OutageWindow, TopologySwitch,
 };
 
 struct Counting;
@@ -41,6 +41,8 @@ fn every_stage() -> EdgeConfig {
         delay_ms: 20.0,
         jitter_ms: 10.0,
         jitter: JitterDist::Normal,
+        delay_correlation: 0.0,
+        delay_correlation_model: DelayCorrelation::Copula,
         loss: LossConfig::GilbertElliott {
             p_good_to_bad: 0.05,
             p_bad_to_good: 0.3,
@@ -49,6 +51,7 @@ fn every_stage() -> EdgeConfig {
         },
         reorder: false,
         duplicate: 0.05,
+        corrupt: 0.1,
         rate_msgs_per_s: Some(500.0),
         rate_bytes_per_s: Some(200_000.0),
         queue_limit: Some(8),
@@ -82,6 +85,83 @@ fn link_hot_path_does_not_allocate() {
     let s = l.stats();
     assert!(delivered > 0 && s.duplicated > 0);
     assert!(s.dropped.loss > 0 && s.dropped.outage > 0 && s.dropped.rate_limit > 0);
+}
+
+/// Every jitter distribution under each correlation form, every new loss model, and
+/// corruption: none allocates per message.
+#[test]
+fn new_models_do_not_allocate() {
+    let losses = [
+        LossConfig::Bernoulli {
+            p: 0.2,
+            correlation: 0.5,
+            correlation_model: LossCorrelation::Markov,
+        },
+        LossConfig::Bernoulli {
+            p: 0.2,
+            correlation: 0.5,
+            correlation_model: LossCorrelation::Netem,
+        },
+        LossConfig::FourState {
+            p13: 0.05,
+            p31: Some(0.4),
+            p32: Some(0.2),
+            p23: Some(0.5),
+            p14: Some(0.02),
+        },
+    ];
+    let dists = [
+        JitterDist::Uniform,
+        JitterDist::Normal,
+        JitterDist::Pareto,
+        JitterDist::ParetoNormal,
+    ];
+    let corrs = [
+        (0.0, DelayCorrelation::Copula),
+        (0.7, DelayCorrelation::Copula),
+        (0.7, DelayCorrelation::Netem),
+    ];
+    for (i, loss) in losses.iter().enumerate() {
+        for dist in dists {
+            for (rho, model) in corrs {
+                let cfg = EdgeConfig {
+                    // Small base delay, so the truncation at -delay_ms is exercised too.
+                    delay_ms: 3.0,
+                    jitter_ms: 5.0,
+                    jitter: dist,
+                    delay_correlation: rho,
+                    delay_correlation_model: model,
+                    loss: *loss,
+                    corrupt: 0.1,
+                    duplicate: 0.05,
+                    reorder: true,
+                    ..EdgeConfig::default()
+                };
+                let mut l: Link<[u8; 32]> = Link::new(&cfg, 11, 64).expect("valid");
+                let before = allocs();
+                let mut flipped = 0u32;
+                for k in 0..5_000u32 {
+                    let now = f64::from(k) * 0.001;
+                    let _ = l.offer(now, 32, [k as u8; 32]);
+                    while let Some(mut d) = l.poll(now) {
+                        if let Some(flip) = d.corrupt {
+                            flipped += u32::from(flip.apply(&mut d.item));
+                        }
+                    }
+                }
+                assert_eq!(
+                    allocs() - before,
+                    0,
+                    "loss {i} {dist:?} rho {rho} {model:?}"
+                );
+                let s = l.stats();
+                assert!(
+                    s.dropped.loss > 0 && s.corrupted > 0 && flipped > 0,
+                    "{s:?}"
+                );
+            }
+        }
+    }
 }
 
 #[test]

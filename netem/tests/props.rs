@@ -1,12 +1,40 @@
 //! Property tests: counters balance, timing invariants, FIFO, determinism.
 
-use netem::{EdgeConfig, Intermittent, JitterDist, Link, LossConfig, OutageWindow, Verdict};
+use netem::{
+    DelayCorrelation, EdgeConfig, Intermittent, JitterDist, Link, LossConfig, LossCorrelation,
+    OutageWindow, Verdict,
+};
 use proptest::prelude::*;
 
 fn loss() -> impl Strategy<Value = LossConfig> {
     prop_oneof![
         Just(LossConfig::None),
-        (0.0..=1.0f64).prop_map(|p| LossConfig::Bernoulli { p }),
+        (0.0..=1.0f64).prop_map(LossConfig::bernoulli),
+        (0.0..=1.0f64, 0.0..=1.0f64, any::<bool>()).prop_map(|(p, correlation, netem)| {
+            LossConfig::Bernoulli {
+                p,
+                correlation,
+                correlation_model: if netem {
+                    LossCorrelation::Netem
+                } else {
+                    LossCorrelation::Markov
+                },
+            }
+        }),
+        (
+            0.0..=0.5f64,
+            0.0..=0.5f64,
+            0.0..=0.5f64,
+            0.0..=1.0f64,
+            0.0..=0.5f64
+        )
+            .prop_map(|(p13, p31, p32, p23, p14)| LossConfig::FourState {
+                p13,
+                p31: Some(p31),
+                p32: Some(p32),
+                p23: Some(p23),
+                p14: Some(p14),
+            }),
         (0.0..=1.0f64, 0.0..=1.0f64, 0.0..=1.0f64, 0.0..=1.0f64).prop_map(|(a, b, c, d)| {
             LossConfig::GilbertElliott {
                 p_good_to_bad: a,
@@ -20,9 +48,9 @@ fn loss() -> impl Strategy<Value = LossConfig> {
 
 fn edge_config() -> impl Strategy<Value = EdgeConfig> {
     (
-        (0.0..100.0f64, 0.0..50.0f64, any::<bool>(), any::<bool>()),
+        (0.0..100.0f64, 0.0..50.0f64, 0usize..4, any::<bool>()),
         loss(),
-        0.0..=0.5f64,
+        (0.0..=0.5f64, 0.0..=0.5f64, 0.0..=1.0f64, any::<bool>()),
         (
             proptest::option::of(1.0..2000.0f64),
             proptest::option::of(100.0..100_000.0f64),
@@ -32,20 +60,29 @@ fn edge_config() -> impl Strategy<Value = EdgeConfig> {
         proptest::option::of((0.1..2.0f64, 0.0..=1.0f64, -1.0..1.0f64)),
     )
         .prop_map(
-            |((delay_ms, jitter_ms, normal, reorder), loss, duplicate, rates, outages, im)| {
+            |((delay_ms, jitter_ms, dist, reorder), loss, probs, rates, outages, im)| {
+                let (duplicate, corrupt, delay_correlation, netem_corr) = probs;
                 let (rate_msgs_per_s, rate_bytes_per_s, queue_limit) = rates;
                 let has_rate = rate_msgs_per_s.is_some() || rate_bytes_per_s.is_some();
                 EdgeConfig {
                     delay_ms,
                     jitter_ms,
-                    jitter: if normal {
-                        JitterDist::Normal
+                    jitter: [
+                        JitterDist::Uniform,
+                        JitterDist::Normal,
+                        JitterDist::Pareto,
+                        JitterDist::ParetoNormal,
+                    ][dist],
+                    delay_correlation,
+                    delay_correlation_model: if netem_corr {
+                        DelayCorrelation::Netem
                     } else {
-                        JitterDist::Uniform
+                        DelayCorrelation::Copula
                     },
                     loss,
                     reorder,
                     duplicate,
+                    corrupt,
                     rate_msgs_per_s,
                     rate_bytes_per_s,
                     queue_limit: queue_limit.filter(|_| has_rate),
@@ -135,6 +172,7 @@ fn run(
 fn fingerprint(trace: &(Vec<Verdict>, Vec<(u32, f64, f64)>)) -> Vec<u64> {
     let verdicts = trace.0.iter().map(|v| match v {
         Verdict::Queued { release_s } => release_s.to_bits(),
+        Verdict::Corrupted { release_s, flip } => release_s.to_bits() ^ flip.bit.rotate_left(17),
         Verdict::Dropped(r) => u64::MAX - *r as u64,
     });
     let delivered = trace

@@ -117,7 +117,7 @@ fn topology_switches_apply_as_time_passes() {
 fn edge_links_are_seeded_from_master_seed_and_edge() {
     let lossy = NetemConfig {
         default: EdgeConfig {
-            loss: LossConfig::Bernoulli { p: 0.5 },
+            loss: LossConfig::bernoulli(0.5),
             ..EdgeConfig::default()
         },
         ..NetemConfig::default()

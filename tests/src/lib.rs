@@ -51,7 +51,7 @@ pub fn bin(name: &str) -> PathBuf {
     let path = profile_dir.join(name);
     assert!(
         path.is_file(),
-        "binary {} not found: run `cargo build --workspace --bins` first",
+        "binary {} not found: run the tests with `tests/run`, which builds it",
         path.display()
     );
     path

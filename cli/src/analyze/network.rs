@@ -200,6 +200,10 @@ pub struct ProcessFigures {
     pub compute: Timing,
     /// Age of neighbour samples read.
     pub neighbour_age: Timing,
+    /// The host's steal time (all CPUs) during the run, ms.
+    pub steal_ms: f64,
+    /// The largest steal time within one second of the run, ms.
+    pub steal_max_per_s_ms: f64,
 }
 
 /// Figures of every node that reported loop statistics.
@@ -220,6 +224,8 @@ pub fn processes(run: &RunData) -> Vec<ProcessFigures> {
             lateness: (&l.lateness_ns).into(),
             compute: (&l.compute_ns).into(),
             neighbour_age: (&l.neighbour_age_ns).into(),
+            steal_ms: l.steal_ns as f64 * 1e-6,
+            steal_max_per_s_ms: l.steal_max_per_s_ns as f64 * 1e-6,
         })
         .collect()
 }

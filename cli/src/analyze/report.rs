@@ -317,7 +317,7 @@ pub fn tables(a: &Analysis) -> String {
     }
     if !s.processes.is_empty() {
         out += &format!(
-            "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10}\n",
+            "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10} {:>9} {:>11}\n",
             "node",
             "final",
             "ticks",
@@ -326,11 +326,13 @@ pub fn tables(a: &Analysis) -> String {
             "late_p99",
             "late_max",
             "comp_p99",
-            "comp_max"
+            "comp_max",
+            "steal",
+            "steal_max/s"
         );
         for p in &s.processes {
             out += &format!(
-                "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10.3} {:>10.3} {:>10.3} {:>10.3}\n",
+                "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>9.1} {:>11.1}\n",
                 p.node,
                 p.is_final,
                 p.ticks,
@@ -339,10 +341,13 @@ pub fn tables(a: &Analysis) -> String {
                 p.lateness.p99_ms,
                 p.lateness.max_ms,
                 p.compute.p99_ms,
-                p.compute.max_ms
+                p.compute.max_ms,
+                p.steal_ms,
+                p.steal_max_per_s_ms
             );
         }
-        out += "(lateness and compute in ms)\n";
+        out += "(lateness, compute and the host's steal time in ms; steal is machine-wide: \
+                overruns with steal are a stalled host, without it a slow step)\n";
     }
     out
 }

@@ -9,7 +9,8 @@ mod edge;
 mod network;
 
 pub use edge::{
-    EdgeConfig, Intermittent, JitterDist, LossConfig, OutageWindow, NORMAL_JITTER_SIGMAS,
+    DelayCorrelation, EdgeConfig, FourStateParams, Intermittent, JitterDist, LossConfig,
+    LossCorrelation, OutageWindow, NORMAL_JITTER_SIGMAS,
 };
 pub use network::{EdgeId, EdgeRule, NetemConfig, TopologySwitch};
 

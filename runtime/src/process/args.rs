@@ -1,8 +1,10 @@
 //! The command line common to `agent` and `leader`.
 
 use crate::record::{Clock, ProcessRole, Recorder, RecorderConfig, RecorderMeta};
+use crate::rt::sched::{CpuLatencyHold, Grant};
 use crate::rt::sleep_policy::SleepPolicy;
 use crate::rt::LoopConfig;
+use crate::transport::publisher::PublishOptions;
 use crate::transport::session::TransportConfig;
 use anyhow::Context;
 use common::scenario::Scenario;
@@ -41,12 +43,51 @@ pub struct ProcessArgs {
     /// Do not lock the process's memory (mlockall).
     #[arg(long)]
     pub no_mlock: bool,
+    /// Keep every CPU out of idle states slower to leave than this many microseconds while
+    /// the process runs (a PM QoS request on `/dev/cpu_dma_latency`, needs root), or `off`.
+    /// 0 (the default) makes idle CPUs poll instead of halting: on a VM the host then need
+    /// not wake a halted vCPU for each tick (BENCHMARKS.md "On-time loops").
+    #[arg(long, default_value = "0", value_parser = parse_cpu_latency)]
+    pub cpu_latency_us: CpuLatency,
     /// How long to wait for neighbours and for the start, s.
     #[arg(long, default_value_t = 15.0)]
     pub wait_timeout_s: f64,
 }
 
+/// The `--cpu-latency-us` setting: a bound in us, or no request.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct CpuLatency(pub Option<u32>);
+
+fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
+    match s.trim() {
+        "off" => Ok(CpuLatency(None)),
+        v => v
+            .parse()
+            .map(|us| CpuLatency(Some(us)))
+            .map_err(|_| format!("expected a whole number of microseconds or `off`, got {s:?}")),
+    }
+}
+
 impl ProcessArgs {
+    /// How the state publisher puts samples: the defaults, with its thread one
+    /// `SCHED_FIFO` level below the loop's (none when the loop asks for none, or for 1).
+    pub fn publish_options(&self) -> PublishOptions {
+        PublishOptions {
+            thread_priority: (self.rt_priority > 1).then_some(self.rt_priority - 1),
+            ..PublishOptions::default()
+        }
+    }
+
+    /// Makes the `--cpu-latency-us` request (logged when refused); hold the value for as
+    /// long as the loop runs.
+    pub fn hold_cpu_latency(&self) -> Option<CpuLatencyHold> {
+        let hold = CpuLatencyHold::request(self.cpu_latency_us.0?);
+        if let Grant::Refused { error, hint, .. } = &hold.grant {
+            tracing::warn!("CPU latency request refused ({error}); {hint}");
+        }
+        Some(hold)
+    }
+
     /// Loads the scenario with the overrides.
     pub fn load_scenario(&self) -> Result<Scenario, common::scenario::ScenarioError> {
         Scenario::load(&self.scenario, &self.set)

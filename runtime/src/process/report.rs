@@ -1,6 +1,8 @@
 //! The end-of-run report each process writes as `<out>/<role>-<node>.report.json`, which
 //! `coop launch` turns into the run summary.
 
+use crate::rt::sched::Grant;
+use crate::rt::steal::StealStats;
 use crate::rt::LoopStatsSnapshot;
 use common::metrics::AgentSummary;
 use serde::{Deserialize, Serialize};
@@ -43,6 +45,11 @@ pub struct ProcessReport {
     pub publish_dropped: u64,
     /// Incoming edges (agents only).
     pub edges: Vec<EdgeReport>,
+    /// The host's steal time during the run (machine-wide), to tell a stalled VM from a
+    /// slow step when reading `loop_stats.overruns`.
+    pub steal: StealStats,
+    /// The `--cpu-latency-us` request: its bound (us) and whether it was granted.
+    pub cpu_latency: Option<(u32, Grant)>,
 }
 
 impl ProcessReport {

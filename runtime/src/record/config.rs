@@ -92,10 +92,9 @@ pub enum Overflow {
 pub enum Compression {
     /// No compression (fastest writer, biggest file).
     None,
-    /// Zstandard at its default level: the MCAP default, read everywhere.
+    /// Zstandard at its default level: the MCAP default, read everywhere. (LZ4, MCAP's
+    /// other codec, is left out: it would add a C library to every build for no user.)
     Zstd,
-    /// LZ4: faster, larger.
-    Lz4,
 }
 
 impl Compression {
@@ -103,7 +102,6 @@ impl Compression {
         match self {
             Compression::None => None,
             Compression::Zstd => Some(mcap::Compression::Zstd),
-            Compression::Lz4 => Some(mcap::Compression::Lz4),
         }
     }
 }

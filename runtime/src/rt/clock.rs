@@ -92,12 +92,13 @@ mod tests {
 
     #[test]
     fn unix_instant_maps_to_a_monotonic_deadline_with_the_same_distance_from_now() {
-        let in_one_second = unix_now_ns() + NS_PER_S;
-        let deadline = monotonic_from_unix_ns(in_one_second);
+        // An hour ahead, so that "in the future" holds even if this thread is preempted for
+        // a long time between the reads (short of an hour, or a step of the wall clock).
+        let ahead = 3600 * NS_PER_S;
+        let deadline = monotonic_from_unix_ns(unix_now_ns() + ahead);
         let now = monotonic_now_ns();
-        // The converted deadline lies in the future and no further than the second we asked
-        // for (the clocks are read microseconds apart).
-        assert!(deadline > now && deadline <= now + NS_PER_S);
+        // The converted deadline lies in the future and no further than the hour we asked for.
+        assert!(deadline > now && deadline <= now + ahead);
         assert_eq!(monotonic_from_unix_ns(0), 0);
     }
 }

@@ -9,7 +9,9 @@
 //! - [`histogram::Histogram`] and [`sample_age::AgeStats`]: fixed-size statistics updated every
 //!   tick;
 //! - [`sleep_policy::SleepPolicy`], [`sched`] and [`clock`]: how the thread waits, what it asks
-//!   the OS for, and the time base.
+//!   the OS for, and the time base;
+//! - [`steal::StealMonitor`]: the host's steal time beside the loop, to tell a stalled VM
+//!   from a slow step.
 
 pub mod clock;
 pub mod handoff;
@@ -18,6 +20,7 @@ pub mod sample_age;
 pub mod sched;
 pub mod sleep_policy;
 pub mod slot;
+pub mod steal;
 pub mod ticker;
 
 pub use ticker::{spawn_loop, Flow, LoopConfig, LoopHandle, LoopStats, LoopStatsSnapshot, Tick};

@@ -1,13 +1,14 @@
 //! Asking the OS for real-time treatment of the loop thread: `SCHED_FIFO`, locked memory, a
-//! pinned CPU. Each request may be refused (no privilege, a container, a bad value); that is
+//! pinned CPU, a 1 ns timer slack, and CPUs kept out of deep idle states while the process
+//! runs ([`CpuLatencyHold`]). Each request may be refused (no privilege, a container, a bad value); that is
 //! never fatal, and the report says what was refused, why (the OS error) and what to do about it.
 
 use std::fmt;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Outcome of one privilege request.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Grant {
     /// The configuration did not ask for it.
@@ -31,7 +32,7 @@ impl Grant {
         matches!(self, Grant::Refused { .. })
     }
 
-    fn refused(errno: i32, hint: String) -> Grant {
+    pub(crate) fn refused(errno: i32, hint: String) -> Grant {
         Grant::Refused {
             errno,
             error: std::io::Error::from_raw_os_error(errno).to_string(),
@@ -53,6 +54,8 @@ pub struct RealtimeReport {
     pub cpu: Option<usize>,
     /// Pinning the calling thread to `cpu`.
     pub cpu_pinning: Grant,
+    /// A 1 ns timer slack ([`minimal_timer_slack`]).
+    pub timer_slack: Grant,
 }
 
 impl RealtimeReport {
@@ -64,12 +67,16 @@ impl RealtimeReport {
             memory_lock: Grant::NotRequested,
             cpu: None,
             cpu_pinning: Grant::NotRequested,
+            timer_slack: Grant::NotRequested,
         }
     }
 
     /// Whether any request was refused.
     pub fn any_refused(&self) -> bool {
-        self.fifo.is_refused() || self.memory_lock.is_refused() || self.cpu_pinning.is_refused()
+        self.fifo.is_refused()
+            || self.memory_lock.is_refused()
+            || self.cpu_pinning.is_refused()
+            || self.timer_slack.is_refused()
     }
 }
 
@@ -88,9 +95,11 @@ impl fmt::Display for RealtimeReport {
         item(f, "memory lock", &self.memory_lock)?;
         f.write_str("; ")?;
         match self.cpu {
-            Some(c) => item(f, &format!("pin to CPU {c}"), &self.cpu_pinning),
-            None => item(f, "CPU pinning", &self.cpu_pinning),
+            Some(c) => item(f, &format!("pin to CPU {c}"), &self.cpu_pinning)?,
+            None => item(f, "CPU pinning", &self.cpu_pinning)?,
         }
+        f.write_str("; ")?;
+        item(f, "1 ns timer slack", &self.timer_slack)
     }
 }
 
@@ -108,6 +117,7 @@ pub fn request_realtime(priority: i32, lock_memory: bool) -> RealtimeReport {
         },
         cpu: None,
         cpu_pinning: Grant::NotRequested,
+        timer_slack: minimal_timer_slack(),
     }
 }
 
@@ -160,6 +170,74 @@ pub fn lock_all_memory() -> Grant {
          /etc/security/limits.conf; in docker use --cap-add=IPC_LOCK --ulimit memlock=-1"
             .into(),
     )
+}
+
+/// Timer slack of the calling thread set to 1 ns (`prctl(PR_SET_TIMERSLACK)`). Linux lets
+/// a `SCHED_OTHER` thread's timers fire up to its slack late (50 us by default) to batch
+/// wake-ups; a loop that sleeps to absolute deadlines wants none. (`SCHED_FIFO` threads get
+/// no slack anyway; this matters when real-time priority is refused or not asked for.)
+pub fn minimal_timer_slack() -> Grant {
+    // SAFETY: PR_SET_TIMERSLACK takes one integer argument; the rest are ignored.
+    if unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) } == 0 {
+        return Grant::Granted;
+    }
+    let errno = std::io::Error::last_os_error().raw_os_error().unwrap_or(0);
+    Grant::refused(errno, "the kernel refused PR_SET_TIMERSLACK".into())
+}
+
+/// A PM QoS request that keeps every CPU out of idle states slower to leave than
+/// `max_us` microseconds, held while this value lives (the kernel drops the request when
+/// the file is closed, also when the process dies).
+///
+/// Why: an idle CPU that halts must be woken when the loop's timer fires, and on a VM a
+/// halted vCPU is woken by the host, which takes tens to hundreds of microseconds (the
+/// dominant wake-up lateness of an idle 2-vCPU VM; BENCHMARKS.md "On-time loops"). With
+/// `max_us = 0` the kernel's cpuidle governor picks only the polling state, so a timer or
+/// an incoming packet runs at once. The cost: idle CPUs poll instead of halting, i.e. the
+/// machine's cores stay busy (for the host) while a loop runs. Several processes may hold
+/// requests; the kernel applies the smallest.
+#[derive(Debug)]
+pub struct CpuLatencyHold {
+    /// The open `/dev/cpu_dma_latency` carrying the request; `None` when refused.
+    _file: Option<std::fs::File>,
+    /// The requested bound, us.
+    pub max_us: u32,
+    /// Whether the request was granted.
+    pub grant: Grant,
+}
+
+/// The PM QoS device (`Documentation/power/pm_qos_interface.rst`).
+const CPU_DMA_LATENCY: &str = "/dev/cpu_dma_latency";
+
+impl CpuLatencyHold {
+    /// Opens `/dev/cpu_dma_latency` and writes `max_us` (a 32-bit integer). Never fails:
+    /// a refusal (not root, no such device) is in [`CpuLatencyHold::grant`].
+    pub fn request(max_us: u32) -> CpuLatencyHold {
+        use std::io::Write;
+        let attempt = std::fs::OpenOptions::new()
+            .write(true)
+            .open(CPU_DMA_LATENCY)
+            .and_then(|mut f| f.write_all(&(max_us as i32).to_ne_bytes()).map(|()| f));
+        match attempt {
+            Ok(f) => CpuLatencyHold {
+                _file: Some(f),
+                max_us,
+                grant: Grant::Granted,
+            },
+            Err(e) => CpuLatencyHold {
+                _file: None,
+                max_us,
+                grant: Grant::refused(
+                    e.raw_os_error().unwrap_or(0),
+                    format!(
+                        "writing {CPU_DMA_LATENCY} needs root (the device is mode 0600) and a \
+                         kernel with PM QoS; without it idle CPUs may halt and wake the loop \
+                         late, most of all on a VM (--cpu-latency-us off silences this)"
+                    ),
+                ),
+            },
+        }
+    }
 }
 
 /// Restrict the calling thread to CPU `cpu` (0-based), so that the loop does not migrate.

@@ -26,6 +26,10 @@
 //! to back to catch up) and continues on the grid; the skipped count is passed to the next tick
 //! in [`Tick::skipped_before`]. A monitor thread (not the loop thread) reads the snapshot once a
 //! second and emits a throttled `tracing` warning when overruns were counted.
+//!
+//! The loop reads and waits on its clock through [`TimeSource`]: `CLOCK_MONOTONIC` in
+//! production ([`Monotonic`]), a fake clock in the tests, so that the wait, overrun and skip
+//! logic is tested tick by tick without depending on how the test machine schedules threads.
 
 use std::io;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -37,7 +41,10 @@ use serde::{Deserialize, Serialize};
 
 use super::clock::{monotonic_now_ns, sleep_until};
 use super::histogram::{Histogram, HistogramSummary};
-use super::sched::{lock_all_memory, pin_current_thread, request_realtime, Grant, RealtimeReport};
+use super::sched::{
+    lock_all_memory, minimal_timer_slack, pin_current_thread, request_realtime, Grant,
+    RealtimeReport,
+};
 use super::sleep_policy::SleepPolicy;
 use super::slot::Slot;
 
@@ -434,10 +441,44 @@ fn monitor(name: &str, shared: &Shared) {
     }
 }
 
-/// The loop thread: setup (real-time requests), then the ticks.
+/// The loop's time source: what the loop reads and waits on, in ns. The loop is generic over
+/// it (static dispatch: no indirection, allocation or lock on the production path).
+pub(crate) trait TimeSource {
+    /// The current time.
+    fn now_ns(&self) -> u64;
+    /// Block until `deadline_ns` (or return at once if it has passed). Used while waiting for a
+    /// distant start, in slices, and for the naive policy's first deadline.
+    fn sleep_until(&self, deadline_ns: u64);
+    /// The wait phase: block until the tick due at `deadline_ns` should run, as `policy` says
+    /// ([`SleepPolicy::Naive`]: `period_ns` from now, ignoring the deadline).
+    fn wait(&self, policy: SleepPolicy, deadline_ns: u64, period_ns: u64);
+}
+
+/// The production time source: `CLOCK_MONOTONIC` through the vDSO and absolute
+/// `clock_nanosleep` ([`super::clock`]), waits by [`SleepPolicy::wait`].
+pub(crate) struct Monotonic;
+
+impl TimeSource for Monotonic {
+    #[inline]
+    fn now_ns(&self) -> u64 {
+        monotonic_now_ns()
+    }
+
+    #[inline]
+    fn sleep_until(&self, deadline_ns: u64) {
+        sleep_until(deadline_ns);
+    }
+
+    #[inline]
+    fn wait(&self, policy: SleepPolicy, deadline_ns: u64, period_ns: u64) {
+        policy.wait(deadline_ns, period_ns);
+    }
+}
+
+/// The loop thread: setup (real-time requests), then the ticks on `CLOCK_MONOTONIC`.
 fn run<F>(
     cfg: LoopConfig,
-    mut body: F,
+    body: F,
     shared: &Shared,
     ready: mpsc::SyncSender<RealtimeReport>,
 ) -> LoopStats
@@ -453,6 +494,8 @@ where
             } else {
                 Grant::NotRequested
             },
+            // Without SCHED_FIFO the kernel's 50 us default timer slack would apply.
+            timer_slack: minimal_timer_slack(),
             ..RealtimeReport::not_requested()
         },
     };
@@ -460,15 +503,30 @@ where
         realtime.cpu = Some(cpu);
         realtime.cpu_pinning = pin_current_thread(cpu);
     }
-    let mut stats = LoopStats::new(realtime.clone());
+    let stats = LoopStats::new(realtime.clone());
     // The receiver lives until `spawn_loop` has received this, which it waits for.
     let _ = ready.send(realtime);
+    tick_loop(&cfg, body, shared, &Monotonic, stats)
+}
 
+/// The ticks of a loop on `clock`, from the wait for the start to the final snapshot (the
+/// phases of the module doc), accumulating into `stats`.
+fn tick_loop<C, F>(
+    cfg: &LoopConfig,
+    mut body: F,
+    shared: &Shared,
+    clock: &C,
+    mut stats: LoopStats,
+) -> LoopStats
+where
+    C: TimeSource,
+    F: FnMut(&Tick) -> Flow,
+{
     let period = cfg.period_ns;
     let naive = cfg.sleep == SleepPolicy::Naive;
-    let start = cfg.start_ns.unwrap_or_else(|| monotonic_now_ns() + period);
+    let start = cfg.start_ns.unwrap_or_else(|| clock.now_ns() + period);
     // A start in the past joins the grid at its next deadline.
-    let mut index = monotonic_now_ns().saturating_sub(start).div_ceil(period);
+    let mut index = clock.now_ns().saturating_sub(start).div_ceil(period);
     let mut skipped_before = index;
     stats.skipped = index;
     let mut deadline = start + index * period;
@@ -477,11 +535,11 @@ where
 
     // Wait for the start in slices, honouring `stop`; the tick's wait phase does the last one.
     loop {
-        let now = monotonic_now_ns();
+        let now = clock.now_ns();
         if shared.stop.load(Ordering::Acquire) || deadline.saturating_sub(now) <= START_SLICE_NS {
             break;
         }
-        sleep_until(now + START_SLICE_NS);
+        clock.sleep_until(now + START_SLICE_NS);
     }
 
     let reason = loop {
@@ -491,10 +549,10 @@ where
         // Phase 1, wait. The naive baseline aligns its first tick on the grid like the others,
         // then sleeps one period after each body.
         match previous_woke {
-            None if naive => sleep_until(deadline),
-            _ => cfg.sleep.wait(deadline, period),
+            None if naive => clock.sleep_until(deadline),
+            _ => clock.wait(cfg.sleep, deadline, period),
         }
-        let woke = monotonic_now_ns();
+        let woke = clock.now_ns();
         if shared.stop.load(Ordering::Acquire) {
             break StopReason::Requested;
         }
@@ -510,7 +568,7 @@ where
 
         // Phase 2, body.
         let flow = body(&tick);
-        let end = monotonic_now_ns();
+        let end = clock.now_ns();
 
         // Phase 3, account.
         stats.ticks_run += 1;
@@ -532,8 +590,10 @@ where
             deadline += period;
             skipped_before = 0;
         } else if end > deadline + period {
-            // Overrun: resume at the first deadline strictly after `end`, skipping the rest.
-            let ahead = (end - deadline) / period + 1;
+            // Overrun: resume at the first deadline not before `end` (like a start in the past;
+            // a body ending exactly on a deadline runs that tick on time), skipping the rest.
+            // `end - deadline > period`, so `ahead >= 2`.
+            let ahead = (end - deadline).div_ceil(period);
             stats.overruns += 1;
             skipped_before = ahead - 1;
             stats.skipped += skipped_before;
@@ -556,16 +616,356 @@ where
         }
     };
     stats.stop = Some(reason);
-    shared.snapshot.write(stats.snapshot(monotonic_now_ns()));
+    shared.snapshot.write(stats.snapshot(clock.now_ns()));
     stats
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::cell::{Cell, RefCell};
+    use std::collections::VecDeque;
 
-    /// A period long enough that a loaded test machine does not overrun by accident.
-    const PERIOD_NS: u64 = 20_000_000;
+    // Tests of the loop on a fake clock: exact, whatever the machine's load.
+
+    /// Period of the fake-clock tests, ns (1 kHz).
+    const P: u64 = 1_000_000;
+    /// First deadline of the fake-clock tests (an arbitrary instant on the fake clock).
+    const START: u64 = 7_000 * P;
+
+    /// A fake [`TimeSource`]: its time moves only when the loop waits (to the deadline, plus
+    /// a scripted wake lateness) and when a test body says how long its step took.
+    struct FakeClock {
+        now: Cell<u64>,
+        /// Wake lateness of each wait phase in order, ns (0 once used up).
+        late: RefCell<VecDeque<u64>>,
+    }
+
+    impl FakeClock {
+        fn new(now: u64, late: &[u64]) -> FakeClock {
+            FakeClock {
+                now: Cell::new(now),
+                late: RefCell::new(late.iter().copied().collect()),
+            }
+        }
+
+        /// A step taking `ns`.
+        fn advance(&self, ns: u64) {
+            self.now.set(self.now.get() + ns);
+        }
+    }
+
+    impl TimeSource for FakeClock {
+        fn now_ns(&self) -> u64 {
+            self.now.get()
+        }
+
+        fn sleep_until(&self, deadline_ns: u64) {
+            self.now.set(self.now.get().max(deadline_ns));
+        }
+
+        fn wait(&self, policy: SleepPolicy, deadline_ns: u64, period_ns: u64) {
+            let late = self.late.borrow_mut().pop_front().unwrap_or(0);
+            let woke = match policy {
+                SleepPolicy::Naive => self.now.get() + period_ns,
+                _ => self.now.get().max(deadline_ns),
+            };
+            self.now.set(woke + late);
+        }
+    }
+
+    fn shared() -> Shared {
+        Shared {
+            stop: AtomicBool::new(false),
+            finished: AtomicBool::new(false),
+            snapshot: Slot::new(LoopStatsSnapshot::default()),
+        }
+    }
+
+    /// `ticks` ticks of period [`P`] from [`START`].
+    fn fake_config(ticks: u64) -> LoopConfig {
+        LoopConfig {
+            start_ns: Some(START),
+            max_ticks: Some(ticks),
+            ..LoopConfig::new("fake", P)
+        }
+    }
+
+    /// Runs `cfg` on `clock` with a body whose step takes `compute(tick)` ns; returns the
+    /// ticks the body saw, the statistics and the last published snapshot.
+    fn run_fake(
+        cfg: &LoopConfig,
+        clock: &FakeClock,
+        compute: impl Fn(&Tick) -> u64,
+    ) -> (Vec<Tick>, LoopStats, LoopStatsSnapshot) {
+        let shared = shared();
+        let mut ticks = Vec::new();
+        let body = |tick: &Tick| {
+            ticks.push(*tick);
+            clock.advance(compute(tick));
+            Flow::Continue
+        };
+        let stats = tick_loop(
+            cfg,
+            body,
+            &shared,
+            clock,
+            LoopStats::new(RealtimeReport::not_requested()),
+        );
+        (ticks, stats, shared.snapshot.read().value)
+    }
+
+    /// A histogram holding exactly `values`.
+    fn histogram(values: &[u64]) -> Histogram {
+        let mut h = Histogram::new();
+        for &v in values {
+            h.record(v);
+        }
+        h
+    }
+
+    #[test]
+    fn on_time_ticks_run_on_the_grid_with_the_nominal_period() {
+        // 250 ms before the start: the loop waits for it in 100 ms slices, then the wait phase.
+        let clock = FakeClock::new(START - 250 * P, &[]);
+        let (ticks, stats, snapshot) = run_fake(&fake_config(6), &clock, |_| 200_000);
+        for (k, t) in (0..).zip(&ticks) {
+            let deadline = START + k * P;
+            assert_eq!(
+                *t,
+                Tick {
+                    index: k,
+                    deadline_ns: deadline,
+                    woke_ns: deadline,
+                    lateness_ns: 0,
+                    measured_period_ns: P,
+                    skipped_before: 0,
+                    period_ns: P,
+                },
+                "tick {k}"
+            );
+        }
+        assert_eq!(
+            (
+                stats.ticks_run,
+                stats.overruns,
+                stats.skipped,
+                stats.last_index
+            ),
+            (6, 0, 0, 5)
+        );
+        assert_eq!(stats.stop, Some(StopReason::MaxTicks));
+        assert_eq!(stats.lateness, histogram(&[0; 6]));
+        assert_eq!(stats.compute, histogram(&[200_000; 6]));
+        assert_eq!(stats.period_jitter, histogram(&[0; 5]));
+        // The final snapshot: the returned statistics, stamped when the loop ended.
+        assert_eq!(snapshot, stats.snapshot(START + 5 * P + 200_000));
+    }
+
+    #[test]
+    fn a_late_wake_within_the_period_is_lateness_and_the_grid_stays() {
+        let clock = FakeClock::new(START, &[0, 300_000, 0, 0]);
+        let (ticks, stats, _) = run_fake(&fake_config(4), &clock, |_| 100_000);
+        let (t1, t2) = (ticks[1], ticks[2]);
+        assert_eq!(
+            (t1.deadline_ns, t1.woke_ns, t1.lateness_ns),
+            (START + P, START + P + 300_000, 300_000)
+        );
+        assert_eq!(t1.measured_period_ns, P + 300_000);
+        // The next tick is back on its deadline: lateness does not shift the grid.
+        assert_eq!(
+            (t2.index, t2.deadline_ns, t2.woke_ns, t2.skipped_before),
+            (2, START + 2 * P, START + 2 * P, 0)
+        );
+        assert_eq!(t2.measured_period_ns, P - 300_000);
+        assert_eq!((stats.overruns, stats.skipped, stats.ticks_run), (0, 0, 4));
+        assert_eq!(stats.lateness, histogram(&[0, 300_000, 0, 0]));
+        assert_eq!(stats.period_jitter, histogram(&[300_000, 300_000, 0]));
+    }
+
+    #[test]
+    fn a_step_overrunning_by_k_periods_skips_k_ticks_and_keeps_the_grid() {
+        for k in 1..=4u64 {
+            // Tick 2's step ends half a period after deadline 2 + k: deadlines 3 ..= 2 + k
+            // have passed.
+            let step = k * P + P / 2;
+            let clock = FakeClock::new(START, &[]);
+            let (ticks, stats, _) = run_fake(&fake_config(5), &clock, |t| {
+                if t.index == 2 {
+                    step
+                } else {
+                    10_000
+                }
+            });
+            let indices: Vec<u64> = ticks.iter().map(|t| t.index).collect();
+            assert_eq!(indices, [0, 1, 2, 3 + k, 4 + k], "k = {k}");
+            let after = ticks[3];
+            assert_eq!(
+                (after.skipped_before, after.deadline_ns, after.woke_ns),
+                (k, START + (3 + k) * P, START + (3 + k) * P),
+                "k = {k}: resumes on the original grid"
+            );
+            assert_eq!(after.lateness_ns, 0, "k = {k}");
+            assert_eq!(after.measured_period_ns, (k + 1) * P, "k = {k}");
+            assert_eq!(ticks[4].skipped_before, 0, "k = {k}");
+            assert_eq!(
+                (
+                    stats.overruns,
+                    stats.skipped,
+                    stats.ticks_run,
+                    stats.last_index
+                ),
+                (1, k, 5, 4 + k),
+                "k = {k}"
+            );
+            // The period jitter allows for the skipped ticks: none here.
+            assert_eq!(stats.period_jitter, histogram(&[0; 4]), "k = {k}");
+            assert_eq!(stats.compute.max(), Some(step), "k = {k}");
+        }
+    }
+
+    #[test]
+    fn the_next_deadline_is_the_overrun_boundary() {
+        // (lateness of tick 1, its step, expected index of the tick after it, overruns,
+        // skipped): a late wake plus a step ending exactly on the next deadline is on time,
+        // one ns later is an overrun skipping that deadline; a step ending exactly on a later
+        // deadline runs that one.
+        for (late, step, next, overruns, skipped) in [
+            (600_000, 400_000, 2, 0, 0),
+            (600_000, 400_001, 3, 1, 1),
+            (0, 2 * P, 3, 1, 1),
+            (0, 3 * P, 4, 1, 2),
+        ] {
+            let clock = FakeClock::new(START, &[0, late]);
+            let (ticks, stats, _) =
+                run_fake(
+                    &fake_config(3),
+                    &clock,
+                    |t| {
+                        if t.index == 1 {
+                            step
+                        } else {
+                            0
+                        }
+                    },
+                );
+            let case = format!("late {late}, step {step}");
+            let t = ticks[2];
+            assert_eq!(t.index, next, "{case}");
+            // Never a deadline before the step's end, and woken on it.
+            assert!(t.deadline_ns >= START + P + late + step, "{case}");
+            assert_eq!(
+                (t.deadline_ns, t.woke_ns),
+                (START + next * P, START + next * P),
+                "{case}"
+            );
+            assert_eq!(
+                (stats.overruns, stats.skipped),
+                (overruns, skipped),
+                "{case}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_lateness_histogram_holds_every_wake() {
+        let late = [0, 10, 63, 5_000, 20_000, 999_999];
+        let clock = FakeClock::new(START, &late);
+        let (ticks, stats, snapshot) = run_fake(&fake_config(6), &clock, |_| 0);
+        let seen: Vec<u64> = ticks.iter().map(|t| t.lateness_ns).collect();
+        assert_eq!(seen, late);
+        assert_eq!(
+            stats.overruns, 0,
+            "999.999 us late, no step: not an overrun"
+        );
+        assert_eq!(stats.lateness, histogram(&late));
+        let summary = stats.lateness.summary();
+        assert_eq!(
+            (summary.count, summary.min_ns, summary.max_ns),
+            (6, 0, 999_999)
+        );
+        assert_eq!(snapshot.lateness, summary);
+    }
+
+    #[test]
+    fn the_snapshot_is_published_once_per_second_of_loop_time() {
+        let clock = FakeClock::new(START, &[]);
+        let shared = shared();
+        let mut taken = Vec::new();
+        let body = |_: &Tick| {
+            let t = shared.snapshot.read().value.taken_ns;
+            if taken.last() != Some(&t) {
+                taken.push(t);
+            }
+            Flow::Continue
+        };
+        let stats = tick_loop(
+            &fake_config(2_500),
+            body,
+            &shared,
+            &clock,
+            LoopStats::new(RealtimeReport::not_requested()),
+        );
+        // None before the first tick, then after the first and every 1000th tick (1 s).
+        let second = SNAPSHOT_INTERVAL_NS;
+        assert_eq!(taken, [0, START, START + second, START + 2 * second]);
+        let last = shared.snapshot.read().value;
+        assert_eq!(last, stats.snapshot(START + 2_499 * P));
+        assert_eq!(last.ticks_run, 2_500);
+    }
+
+    #[test]
+    fn a_start_in_the_past_joins_the_grid_at_its_next_deadline() {
+        // (now, first index): 10.5 periods late joins at 11; exactly on deadline 10, at 10.
+        for (now, first) in [(START + 10 * P + P / 2, 11), (START + 10 * P, 10)] {
+            let clock = FakeClock::new(now, &[]);
+            let (ticks, stats, _) = run_fake(&fake_config(2), &clock, |_| 0);
+            let t = ticks[0];
+            assert_eq!(
+                (t.index, t.skipped_before, t.deadline_ns),
+                (first, first, START + first * P)
+            );
+            assert_eq!(ticks[1].index, first + 1);
+            assert_eq!((stats.skipped, stats.overruns), (first, 0));
+        }
+    }
+
+    #[test]
+    fn the_naive_policy_counts_a_long_step_and_never_skips() {
+        let cfg = LoopConfig {
+            sleep: SleepPolicy::Naive,
+            ..fake_config(5)
+        };
+        let clock = FakeClock::new(START - 3 * P, &[]);
+        let (ticks, stats, _) =
+            run_fake(
+                &cfg,
+                &clock,
+                |t| {
+                    if t.index == 2 {
+                        3 * P / 2
+                    } else {
+                        100_000
+                    }
+                },
+            );
+        let indices: Vec<u64> = ticks.iter().map(|t| t.index).collect();
+        assert_eq!(indices, [0, 1, 2, 3, 4]);
+        // The first tick is aligned on the grid; then a period after each step (drift).
+        assert_eq!(ticks[0].woke_ns, START);
+        assert_eq!(ticks[1].measured_period_ns, P + 100_000);
+        assert_eq!(ticks[3].measured_period_ns, P + 3 * P / 2);
+        assert!(ticks
+            .windows(2)
+            .all(|w| w[1].lateness_ns > w[0].lateness_ns));
+        assert_eq!((stats.overruns, stats.skipped), (1, 0));
+    }
+
+    // Tests of the loop thread on the real clock: what they assert holds however late the
+    // thread wakes (no timing, no count that depends on scheduling).
+
+    /// Period of the real-clock tests.
+    const PERIOD_NS: u64 = 2_000_000;
 
     fn config(max_ticks: Option<u64>) -> LoopConfig {
         LoopConfig {
@@ -602,36 +1002,12 @@ mod tests {
     }
 
     #[test]
-    fn an_overrun_is_counted_and_the_missed_ticks_are_skipped() {
-        let (tx, rx) = mpsc::channel();
-        let handle = spawn_loop(config(Some(8)), move |tick: &Tick| {
-            if tick.index == 5 {
-                std::thread::sleep(Duration::from_nanos(3 * PERIOD_NS));
-            }
-            tx.send(*tick).unwrap();
-            Flow::Continue
-        })
-        .unwrap();
-        let stats = handle.join().unwrap();
-        let ticks: Vec<Tick> = rx.iter().collect();
-        let after = ticks
-            .iter()
-            .position(|t| t.index == 5)
-            .map(|i| ticks[i + 1])
-            .expect("tick 5 ran and was followed by another");
-        assert!(after.index >= 8, "next tick {}", after.index);
-        assert_eq!(after.skipped_before, after.index - 6);
-        assert!(after.measured_period_ns >= 3 * PERIOD_NS);
-        assert_eq!(stats.overruns, 1);
-        assert_eq!(stats.skipped, after.skipped_before);
-        assert_eq!(stats.ticks_run, 8);
-        assert_eq!(stats.last_index, ticks[7].index);
-    }
-
-    #[test]
     fn the_body_and_the_handle_can_stop_the_loop() {
-        let handle = spawn_loop(config(None), |tick: &Tick| {
-            if tick.index == 2 {
+        // Counted in body calls, not tick indices: an overrun may skip an index.
+        let mut calls = 0;
+        let handle = spawn_loop(config(None), move |_: &Tick| {
+            calls += 1;
+            if calls == 3 {
                 Flow::Stop
             } else {
                 Flow::Continue
@@ -657,29 +1033,6 @@ mod tests {
         let stats = handle.join().unwrap();
         assert_eq!(snapshot.ticks_run, 3);
         assert_eq!(snapshot.lateness, stats.lateness.summary());
-    }
-
-    #[test]
-    fn a_start_in_the_past_joins_the_grid_and_counts_the_missed_ticks() {
-        let start = monotonic_now_ns().saturating_sub(10 * PERIOD_NS);
-        let cfg = LoopConfig {
-            start_ns: Some(start),
-            ..config(Some(2))
-        };
-        let (tx, rx) = mpsc::channel();
-        let stats = spawn_loop(cfg, move |tick: &Tick| {
-            tx.send(*tick).unwrap();
-            Flow::Continue
-        })
-        .unwrap()
-        .join()
-        .unwrap();
-        let first = rx.recv().unwrap();
-        assert!(first.index >= 10);
-        assert_eq!(first.skipped_before, first.index);
-        assert_eq!(first.deadline_ns, start + first.index * PERIOD_NS);
-        assert_eq!(stats.skipped, first.index);
-        assert_eq!(stats.overruns, 0);
     }
 
     #[test]

@@ -10,6 +10,11 @@
 //! in its own queues without telling anyone. Samples are put with `express` (no batching, the
 //! lower-latency choice for one small message per period) at [`Priority::RealTime`]: state is
 //! the only time-critical traffic; liveliness and the start announcement use the defaults.
+//!
+//! The publisher thread itself may run under `SCHED_FIFO` ([`PublishOptions::thread_priority`];
+//! the processes use one below the loop's): a sample is on the wire only when this thread has
+//! run, and on a loaded machine a normal-priority thread waits behind every compiler
+//! (BENCHMARKS.md "Agent-to-agent latency": a 10 ms p99 before, under load).
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -26,6 +31,7 @@ use super::attachment::Attachment;
 use super::keys::{self, Scenario};
 use super::{worth_logging, TransportError};
 use crate::rt::handoff::Handoff;
+use crate::rt::sched::{set_fifo, Grant};
 
 /// How long the publisher thread parks before re-checking an idle queue. Only bounds the
 /// reaction to a queue closed without a wake-up; a pushed sample wakes it at once.
@@ -40,15 +46,18 @@ pub struct PublishOptions {
     pub express: bool,
     /// Zenoh priority lane.
     pub priority: Priority,
+    /// `SCHED_FIFO` priority of the publisher thread, if any (a refusal is logged, not fatal).
+    pub thread_priority: Option<i32>,
 }
 
 impl Default for PublishOptions {
-    /// Block, express, real-time priority: see the module doc.
+    /// Block, express, real-time lane, normal thread priority: see the module doc.
     fn default() -> Self {
         PublishOptions {
             congestion: CongestionControl::Block,
             express: true,
             priority: Priority::RealTime,
+            thread_priority: None,
         }
     }
 }
@@ -112,6 +121,11 @@ impl StatePublisher {
             std::thread::Builder::new()
                 .name(format!("coop-pub-{node}"))
                 .spawn(move || {
+                    if let Some(p) = options.thread_priority {
+                        if let Grant::Refused { error, .. } = set_fifo(p) {
+                            tracing::warn!("state publisher: SCHED_FIFO {p} refused ({error})");
+                        }
+                    }
                     while !(queue.is_closed() && queue.is_empty()) {
                         let Some(s) = queue.pop_wait(IDLE_WAIT) else {
                             continue;

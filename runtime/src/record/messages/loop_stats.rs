@@ -36,6 +36,12 @@ pub struct LoopStats {
     pub compute_ns: HistogramSummary,
     /// Age of the neighbour samples a step read, ns.
     pub neighbour_age_ns: HistogramSummary,
+    /// The host's steal time (all CPUs) since the loop started, ns: time the hypervisor did
+    /// not run this VM's CPUs while they had work. Overruns with steal are a stalled host,
+    /// overruns without it a slow step.
+    pub steal_ns: u64,
+    /// The largest steal time within one second of the run, ns.
+    pub steal_max_per_s_ns: u64,
 }
 
 impl LoopStats {
@@ -47,6 +53,7 @@ impl LoopStats {
         is_final: bool,
         stats: &crate::rt::LoopStats,
         rx: &(u64, u64),
+        steal: &crate::rt::steal::StealStats,
     ) -> Self {
         LoopStats {
             version: super::RECORD_VERSION,
@@ -63,6 +70,8 @@ impl LoopStats {
             lateness_ns: stats.lateness.summary(),
             compute_ns: stats.compute.summary(),
             neighbour_age_ns: HistogramSummary::default(),
+            steal_ns: steal.total_ns,
+            steal_max_per_s_ns: steal.max_per_s_ns,
         }
     }
 
@@ -87,6 +96,8 @@ impl LoopStats {
              {h} lateness_ns\n\
              {h} compute_ns\n\
              {h} neighbour_age_ns\n\
+             uint64 steal_ns          # host steal time (all CPUs) during the run, ns\n\
+             uint64 steal_max_per_s_ns # largest steal within one second, ns\n\
              {SCHEMA_SEPARATOR}\n\
              MSG: {h}\n{}",
             HistogramSummary::SCHEMA,
@@ -135,6 +146,8 @@ mod tests {
             lateness_ns: h,
             compute_ns: h,
             neighbour_age_ns: h,
+            steal_ns: 30_000_000,
+            steal_max_per_s_ns: 20_000_000,
         }
     }
 

@@ -1,7 +1,7 @@
 //! Recorder throughput: records per second into one file, through the same queues and
 //! writer thread as a real run (encoding, zstd chunks, periodic flushes, final summary).
 //!
-//! `cargo bench -p runtime --bench record` prints `thrpt` in elements (= messages) per s.
+//! `cargo bench -p coop-bench --bench record` prints `thrpt` in elements (= messages) per s.
 //! Target: >= 200 000 messages/s.
 
 use common::sample::Sample;

@@ -2,9 +2,17 @@
 //! machine, in the embedded configuration (peer, loopback, multicast scouting off).
 //!
 //! ```text
-//! cargo run --release -p runtime --example zenoh_latency -- [--seconds 10] [--rate-hz 1000]
-//!     [--express true|false] [--congestion block|drop]
+//! cargo run --release -p coop-bench --example zenoh_latency -- [--seconds 10] [--rate-hz 1000]
+//!     [--express true|false] [--congestion block|drop] [--cpu-latency-us US|off]
+//!     [--publisher-priority P|off]
 //! ```
+//!
+//! `--publisher-priority` (default 79, what `agent` and `leader` use with their default
+//! `--rt-priority 80`) is the `SCHED_FIFO` priority of coop's publisher threads.
+//!
+//! `--cpu-latency-us` (default 0, as for `agent` and `leader`) holds the same PM QoS request
+//! as the coop processes while both phases run (machine-wide), so both paths are measured
+//! under the runtime's defaults; `off` measures the machine as it is.
 //!
 //! The process starts a copy of itself as the "pong" side and is the "ping" side. Both
 //! measurements are round trips timed on ping's monotonic clock, one-way = RTT / 2, at the
@@ -28,6 +36,7 @@ use std::time::{Duration, Instant};
 use common::sample::Sample;
 use common::wire::NodeState;
 use runtime::rt::handoff::Handoff;
+use runtime::rt::sched::CpuLatencyHold;
 use runtime::rt::slot::Slot;
 use runtime::transport::attachment::Attachment;
 use runtime::transport::keys::Scenario;
@@ -59,6 +68,7 @@ struct Opts {
     seconds: f64,
     rate_hz: f64,
     publish: PublishOptions,
+    cpu_latency_us: Option<u32>,
 }
 
 impl Opts {
@@ -69,7 +79,9 @@ impl Opts {
             seconds: 10.0,
             rate_hz: 1000.0,
             publish: PublishOptions::default(),
+            cpu_latency_us: Some(0),
         };
+        o.publish.thread_priority = Some(79);
         let mut args = std::env::args().skip(1);
         while let Some(flag) = args.next() {
             let mut value = || args.next().ok_or_else(|| format!("{flag} needs a value"));
@@ -94,6 +106,22 @@ impl Opts {
                         c => return Err(format!("--congestion {c}: expected block or drop").into()),
                     }
                 }
+                "--publisher-priority" => {
+                    o.publish.thread_priority = match value()?.as_str() {
+                        "off" => None,
+                        v => Some(v.parse().map_err(|e| {
+                            format!("--publisher-priority {v}: {e} (1..=99 or off)")
+                        })?),
+                    }
+                }
+                "--cpu-latency-us" => {
+                    o.cpu_latency_us = match value()?.as_str() {
+                        "off" => None,
+                        v => Some(v.parse().map_err(|e| {
+                            format!("--cpu-latency-us {v}: {e} (microseconds or off)")
+                        })?),
+                    }
+                }
                 f => return Err(format!("unknown flag {f}").into()),
             }
         }
@@ -114,6 +142,10 @@ impl Opts {
                 CongestionControl::Drop => "drop".into(),
                 _ => "block".into(),
             },
+            "--publisher-priority".into(),
+            self.publish
+                .thread_priority
+                .map_or("off".into(), |p| p.to_string()),
         ]
     }
 }
@@ -429,6 +461,11 @@ fn tick(o: &Opts, phase: &Phase, mut send: impl FnMut(u64)) -> AnyResult<u64> {
 }
 
 fn ping(o: &Opts) -> AnyResult<()> {
+    let _cpu_latency = o.cpu_latency_us.map(|us| {
+        let hold = CpuLatencyHold::request(us);
+        println!("cpu latency request {us} us: {:?}", hold.grant);
+        hold
+    });
     let endpoint = session::free_loopback_endpoint()?;
     let session = session::open(&TransportConfig::Embedded {
         listen: vec![endpoint.clone()],
@@ -457,8 +494,13 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
     let capacity = (o.seconds * o.rate_hz) as usize;
     println!(
         "zenoh_latency: {} s per phase at {} Hz, payload {payload_len} B + 16 B attachment, \
-         express {}, congestion {:?}, priority {:?}",
-        o.seconds, o.rate_hz, o.publish.express, o.publish.congestion, o.publish.priority
+         express {}, congestion {:?}, priority {:?}, coop publisher thread SCHED_FIFO {:?}",
+        o.seconds,
+        o.rate_hz,
+        o.publish.express,
+        o.publish.congestion,
+        o.publish.priority,
+        o.publish.thread_priority
     );
 
     // Raw: put -> pong callback -> put back -> ping callback.

@@ -3,7 +3,7 @@
 //! lateness, compute time and overruns per configuration.
 //!
 //! ```text
-//! cargo run --release -p runtime --example loop_timing -- --seconds 10 --hz 1000 [--load]
+//! cargo run --release -p coop-bench --example loop_timing -- --seconds 10 --hz 1000 [--load]
 //! ```
 //!
 //! | flag            | default | meaning                                                      |

@@ -1,0 +1,7 @@
+//! The integration tests of `common`, in one test binary (one link instead of one per
+//! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
+
+mod ch3;
+mod no_alloc;
+mod published;
+mod thesis_pch;

@@ -1,0 +1,57 @@
+//! Regression bounds near the figures that README.md publishes ("Scenarios"), used by the
+//! thesis tests next to their thesis-level bounds.
+//!
+//! The thesis bounds say that a result reproduces the thesis; these say that it has not
+//! got worse than what the README tells a user they will see. The rule everywhere:
+//!
+//! - an error or a control peak may grow to at most [`WORSE`] times its published value;
+//!   a published range over agents is bound agent by agent, each at [`WORSE`] times its
+//!   value inside the range (the reference tables next to the tests, measured with
+//!   `coop sim` when the bounds were written; debug and release builds agree bit for bit);
+//! - a "without IP is much worse" figure bounds the ratio no-IP / IP from below at
+//!   [`RATIO_FLOOR`] times the published ratio.
+//!
+//! A change that moves a result past a bound either is a regression or makes a README
+//! figure wrong: fix the change, or re-measure and update the README and the reference.
+
+/// How much worse than published a result may get.
+pub const WORSE: f64 = 2.0;
+
+/// How much of a published "without IP is much worse" ratio must remain.
+pub const RATIO_FLOOR: f64 = 0.5;
+
+/// `value <= WORSE * published`, naming the figure it guards (`figure`, for example
+/// "README: ch5 tail RMS with IP 0.033-0.057 rad, arm 3").
+#[track_caller]
+pub fn at_most_worse(value: f64, published: f64, figure: &str) {
+    let bound = WORSE * published;
+    assert!(
+        value <= bound,
+        "{figure}: {value:.4e} is above the regression bound {bound:.4e} \
+         ({WORSE} x the published {published:.4e})"
+    );
+}
+
+/// `value >= published / WORSE`, for figures bound on both sides (a peak control that
+/// drops far below its published value changes the figure as much as one that grows).
+#[track_caller]
+pub fn at_least_fraction(value: f64, published: f64, figure: &str) {
+    let bound = published / WORSE;
+    assert!(
+        value >= bound,
+        "{figure}: {value:.4e} is below the regression bound {bound:.4e} \
+         (the published {published:.4e} / {WORSE})"
+    );
+}
+
+/// `without / with >= RATIO_FLOOR * published_ratio`, naming the figure it guards.
+#[track_caller]
+pub fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &str) {
+    let ratio = without / with;
+    let bound = RATIO_FLOOR * published_ratio;
+    assert!(
+        ratio >= bound,
+        "{figure}: without / with IP = {without:.4e} / {with:.4e} = {ratio:.1}, below the \
+         regression bound {bound:.1} ({RATIO_FLOOR} x the published ratio {published_ratio:.1})"
+    );
+}

@@ -1,0 +1,5 @@
+//! The integration tests of `runtime`, in one test binary (one link instead of one per
+//! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
+
+mod record;
+mod transport;

@@ -1,0 +1,7 @@
+//! The integration tests of `tests`, in one test binary (one link instead of one per
+//! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
+
+mod faults;
+mod launch;
+mod locality;
+mod mcap_external;
