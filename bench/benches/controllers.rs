@@ -1,11 +1,12 @@
 //! Cost of one control step of each controller, of one chapter-5 node step (controller
 //! and RK4 plant) and of a whole `coop sim` of the chapter-5 scenario (40 s at 1 ms).
 //!
-//! `cargo bench -p common --bench controllers`. Criterion prints the wall time per
+//! `cargo bench -p coop-bench --bench controllers`. Criterion prints the wall time per
 //! iteration; the simulator benchmark also prints its real-time factor (40 s / wall time)
 //! and the thread's CPU time per run (from `/proc/thread-self/schedstat`), because on a
 //! shared machine wall time includes time spent waiting for a core. Target: ch5 at least
-//! 1000x faster than real time (BENCHMARKS.md, "Core (issue 2)").
+//! 1000x faster than real time (BENCHMARKS.md, "Core (issue 2)" and "Simulator speed
+//! (issue 8)").
 
 use common::controllers::bcf::{self, BcfAdaptive, BcfGains};
 use common::controllers::consensus::{self, ConsensusGains};
@@ -244,8 +245,52 @@ fn bench_sim(c: &mut Criterion) {
     }
 }
 
+/// The elementary functions of the hot loops (`common::math`) against libm, and one
+/// hidden layer of the chapter-5 net (8 inputs, 6 tanh neurons).
+fn bench_math(c: &mut Criterion) {
+    let angles: Vec<f64> = (0..64).map(|i| -3.0 + 0.1 * i as f64).collect();
+    c.bench_function("math::sin_cos (64 angles in [-3, 3.3])", |b| {
+        b.iter(|| {
+            angles
+                .iter()
+                .map(|&x| common::math::sin_cos(black_box(x)).0)
+                .sum::<f64>()
+        })
+    });
+    c.bench_function("libm sin_cos (64 angles in [-3, 3.3])", |b| {
+        b.iter(|| {
+            angles
+                .iter()
+                .map(|&x| black_box(x).sin_cos().0)
+                .sum::<f64>()
+        })
+    });
+    let args: [f64; 8] = std::array::from_fn(|i| -2.0 + 0.6 * i as f64);
+    c.bench_function("math::exp_lanes (8 lanes)", |b| {
+        b.iter(|| common::math::exp_lanes(black_box(args)))
+    });
+    c.bench_function("libm exp (8 values)", |b| {
+        b.iter(|| black_box(args).map(f64::exp))
+    });
+    let mut net = Flnn::new(
+        8,
+        &FlnnConfig {
+            neurons: 6,
+            basis: Basis::Tanh,
+            v_scale: 0.5,
+            bias: true,
+            seed: 9,
+        },
+    );
+    let x = [0.1, -0.2, 0.3, 0.05, 1.0, -1.0, 0.5, 0.2];
+    c.bench_function("Flnn::features (8 inputs, 6 tanh neurons)", |b| {
+        b.iter(|| net.features(black_box(&x))[0])
+    });
+}
+
 criterion_group!(
     benches,
+    bench_math,
     bench_bcf,
     bench_pch,
     bench_consensus,

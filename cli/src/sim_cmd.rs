@@ -226,7 +226,8 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut observers = Observers { csv, mcap };
-    let summary = sim::run(scenario, &mut observers)?;
+    let report = sim::run_report(scenario, &mut observers)?;
+    let summary = &report.summary;
     if let (Some(c), Some(path)) = (&mut observers.csv, &args.csv) {
         if let Some(e) = c.error.take() {
             return Err(e).with_context(|| format!("writing {}", path.display()));
@@ -261,9 +262,20 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
         wall,
         summary.duration_s / wall
     );
+    // The network's part only for runs that have one, so the JSON contract of a run
+    // without impairment stays as it was.
+    let impaired =
+        scenario.spec.netem.is_some() || scenario.spec.robustness.link_timeout_s.is_some();
+    if impaired {
+        print!("{}", report.network.table());
+    }
     if let Some(path) = &args.summary_json {
-        std::fs::write(path, serde_json::to_string_pretty(&summary)?)
-            .with_context(|| format!("cannot write {}", path.display()))?;
+        let json = if impaired {
+            serde_json::to_string_pretty(&report)?
+        } else {
+            serde_json::to_string_pretty(summary)?
+        };
+        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }

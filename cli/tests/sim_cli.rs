@@ -52,6 +52,45 @@ fn bad_fields_fail_with_exit_2_and_name_the_field() {
     }
 }
 
+/// A bad `[netem]` section is refused before the run, naming the file, the field and the
+/// value: an edge the graph lacks, a probability outside [0, 1], a negative delay, a
+/// switch after the horizon.
+#[test]
+fn a_bad_netem_section_fails_with_exit_2_and_names_field_and_value() {
+    for (set, field, what) in [
+        (
+            "netem.edges=[{from=5,to=1,delay_ms=5.0}]",
+            "netem.edges[0]",
+            "5->1",
+        ),
+        (
+            "netem.default.loss={model=\"bernoulli\",p=1.5}",
+            "netem.default.loss.p",
+            "1.5",
+        ),
+        (
+            "netem.default.delay_ms=-20",
+            "netem.default.delay_ms",
+            "-20",
+        ),
+        (
+            "netem.switches=[{at_s=0.5,edge={from=2,to=3},up=false}]",
+            "netem.switches[0].at_s",
+            "0.5",
+        ),
+    ] {
+        let (code, err) = sim_with(set);
+        assert_eq!(code, 2, "{set}: {err}");
+        assert!(
+            err.contains("ch5_manipulators.toml"),
+            "{set}: names the file: {err}"
+        );
+        assert!(err.contains(field), "{set}: names {field}: {err}");
+        assert!(err.contains(what), "{set}: says {what}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    }
+}
+
 #[test]
 fn broken_toml_and_missing_file_are_exit_2() {
     let bad = tmp("broken.toml");
@@ -170,4 +209,61 @@ fn the_pendulum_row_of_the_readme_comes_out_of_coop_sim() {
         "{figure}: no IP / IP = {no_ip:.4} / {ip:.4e} = {ratio:.0}, below the regression \
          bound {floor:.0} (half the published ratio)"
     );
+}
+
+/// An impaired run prints the per-edge netem table and adds `network` to the summary
+/// JSON, next to the summary fields; an unimpaired one has no `network`.
+#[test]
+fn an_impaired_run_prints_the_edge_table_and_reports_the_network_in_json() {
+    let json = tmp("impaired.json");
+    let out = coop()
+        .arg("sim")
+        .arg(scenarios().join("consensus_integrators.toml"))
+        .args([
+            "--set",
+            "netem.default={delay_ms=20.0,loss={model=\"bernoulli\",p=0.2}}",
+            "--set",
+            "time.duration_s=2",
+            "--summary-json",
+        ])
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains("offered") && stdout.contains("0->1"),
+        "{stdout}"
+    );
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert!(
+        v["agents"].is_array(),
+        "summary fields stay at the top: {v}"
+    );
+    let edge = &v["network"]["edges"][0];
+    assert_eq!(
+        (edge["from"].as_u64(), edge["to"].as_u64()),
+        (Some(0), Some(1))
+    );
+    assert!(edge["dropped"]["loss"].as_u64().unwrap() > 0, "{edge}");
+    assert_eq!(edge["balanced"], true);
+
+    let plain = tmp("plain.json");
+    let out = coop()
+        .arg("sim")
+        .arg(scenarios().join("consensus_integrators.toml"))
+        .args(["--set", "time.duration_s=2", "--summary-json"])
+        .arg(&plain)
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&plain).unwrap()).unwrap();
+    assert!(v.get("network").is_none(), "{v}");
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("in_flight"));
 }

@@ -223,6 +223,27 @@ impl Digraph {
         }
     }
 
+    /// Eigenvalues of `L + B` (complex for a directed graph), in no particular order.
+    pub fn l_plus_b_eigenvalues(&self) -> Vec<nalgebra::Complex<f64>> {
+        self.l_plus_b()
+            .complex_eigenvalues()
+            .iter()
+            .copied()
+            .collect()
+    }
+
+    /// Delay margin, s, of pinned single-integrator consensus with the same delay on the
+    /// neighbours' and the own state, `x' = -(L+B)(x(t - tau) - x_0)` (THEORY.md 6):
+    /// stable iff `tau < tau* = min over eigenvalues mu of L+B of (pi/2 - |arg mu|) / |mu|`
+    /// (undirected graphs: `pi / (2 lambda_max)`, Olfati-Saber & Murray 2004). Infinite
+    /// for an empty spectrum, which a validated graph never has.
+    pub fn delay_margin(&self) -> f64 {
+        self.l_plus_b_eigenvalues()
+            .iter()
+            .map(|mu| (std::f64::consts::FRAC_PI_2 - mu.arg().abs()) / mu.norm())
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Lemma 3.1: `q = (L+B)^-1 1`, `p_i = 1/q_i`, `Q = P(L+B) + (L+B)^T P`.
     pub fn lyapunov(&self) -> Result<GraphLyapunov, GraphError> {
         self.check_spanning_tree()?;
@@ -284,6 +305,23 @@ mod tests {
         assert_eq!(g.l_plus_b(), expected);
         assert_eq!(g.in_degree(5), 2.0);
         assert_eq!(g.in_neighbours(5), &[(3, 1.0), (4, 1.0)]);
+    }
+
+    #[test]
+    fn delay_margin_of_an_undirected_path_is_pi_over_twice_lambda_max() {
+        // 1 <-> 2, leader pins 1: L+B = [[2, -1], [-1, 1]], lambda_max = (3 + sqrt 5) / 2.
+        let g = Digraph::new(2, &[e(1, 2), e(2, 1)], &[pin(1)]).unwrap();
+        let lambda_max = (3.0 + 5f64.sqrt()) / 2.0;
+        let want = std::f64::consts::PI / (2.0 * lambda_max);
+        assert!(
+            (g.delay_margin() - want).abs() < 1e-12,
+            "{}",
+            g.delay_margin()
+        );
+        // The default digraph has a complex pair from the 1 -> 2 -> 3 -> 1 cycle.
+        let d = default_graph();
+        assert!(d.l_plus_b_eigenvalues().iter().any(|mu| mu.im.abs() > 0.1));
+        assert!(d.delay_margin() > 0.0 && d.delay_margin() < std::f64::consts::FRAC_PI_2);
     }
 
     #[test]

@@ -7,13 +7,40 @@
 //! in-neighbours published at the end of step k-1, i.e. their states at `t_k` with the
 //! accelerations evaluated under their previous controls (one period old). This breaks
 //! the algebraic loop of (5.8) the way the distributed runtime does (THEORY.md 4).
+//!
+//! Every follower receives through its [`Inbox`] (THEORY.md 5): each published sample is
+//! offered at its publish time to the inbox of every out-edge (through a netem link when
+//! the scenario has a `[netem]` section), and before each step every inbox is refreshed at
+//! the step's time, giving the [`crate::controllers::Neighbourhood`] over the live links.
+//! The live links also give, per follower, whether it still has a live path to the leader
+//! (counted in the [`NetworkReport`]) and `p_i` of Lemma 3.1 on the live links
+//! ([`LiveGraph`]). On perfect links with the default `[robustness]` the inbox hands over
+//! exactly what was published, so a run is bit-identical to one without the receive side.
 
-use crate::controllers::{Neighbour, Neighbourhood};
+use crate::live_graph::LiveGraph;
 use crate::metrics::{RunSummary, SummaryAccumulator};
-use crate::node::Node;
+use crate::network_report::{EdgeReport, NetworkReport, NodeReport};
+use crate::node::inbox::Inbox;
+use crate::node::{Node, RxContext};
 use crate::sample::Sample;
 use crate::scenario::Scenario;
 use crate::telemetry::StepTelemetry;
+use crate::wire::NodeState;
+use serde::Serialize;
+
+/// How far past a step's time the inboxes are read, s: a release due exactly at the step
+/// (a delay that is a multiple of the period) must not slip a period on rounding.
+const READ_SLACK_S: f64 = 1e-9;
+
+/// A run's summary and what the network did in it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SimReport {
+    /// The per-agent summary, as [`run`] returns it (flattened into the JSON).
+    #[serde(flatten)]
+    pub summary: RunSummary,
+    /// Every edge's sample fates and every follower's leader-path record.
+    pub network: NetworkReport,
+}
 
 /// What a caller may watch while the simulation runs (CSV or MCAP writers, tests).
 pub trait SimObserver {
@@ -45,16 +72,46 @@ pub enum SimError {
 
 struct Follower {
     node: Box<dyn Node>,
-    /// `(j, a_ij)` of the in-neighbours.
-    sources: Vec<(u32, f64)>,
-    /// Preallocated neighbour buffer, refilled every step.
-    inbox: Vec<Neighbour>,
-    pin: f64,
+    /// The receive side: in-edges, netem links, robustness policy.
+    inbox: Inbox,
+    /// Sources of the in-edges (0: the leader's pin), to offer them what they publish.
+    sources: Vec<u32>,
     acc: SummaryAccumulator,
+    /// The "no live path to the leader" warning, counted (THEORY.md 5).
+    report: NodeReport,
+    reached_before: bool,
+}
+
+/// Offers every follower the samples its in-edges' sources published at `now_s`
+/// (`published[j - 1]` for follower j, `leader` for the pin), `bytes[j]` long on the wire.
+fn offer_all(
+    followers: &mut [Follower],
+    (published, leader): (&[Sample], &Sample),
+    bytes: &[usize],
+    now_s: f64,
+) {
+    for f in followers {
+        for &j in &f.sources {
+            let s = if j == 0 {
+                *leader
+            } else {
+                published[j as usize - 1]
+            };
+            let _ = f.inbox.offer(j, s, bytes[j as usize], now_s);
+        }
+    }
 }
 
 /// Runs `scenario` to its horizon.
 pub fn run(scenario: &Scenario, observer: &mut dyn SimObserver) -> Result<RunSummary, SimError> {
+    run_report(scenario, observer).map(|r| r.summary)
+}
+
+/// Runs `scenario` to its horizon and reports what the network did as well.
+pub fn run_report(
+    scenario: &Scenario,
+    observer: &mut dyn SimObserver,
+) -> Result<SimReport, SimError> {
     let spec = &scenario.spec;
     let graph = scenario.graph();
     let dt = spec.time.control_dt_s;
@@ -62,23 +119,26 @@ pub fn run(scenario: &Scenario, observer: &mut dyn SimObserver) -> Result<RunSum
     let mut followers = (1..=graph.n() as u32)
         .map(|i| {
             let node = scenario.build_node(i)?;
-            let sources = graph.in_neighbours(i).to_vec();
-            let inbox = sources
-                .iter()
-                .map(|&(j, a)| Neighbour {
-                    weight: a,
-                    sample: Sample::zeros(j, 0, 0),
-                })
+            let inbox = scenario.build_inbox(i)?;
+            let sources = inbox
+                .leader()
+                .into_iter()
+                .chain(inbox.edges())
+                .map(|e| e.source())
                 .collect();
             Ok(Follower {
                 node,
-                sources,
                 inbox,
-                pin: graph.pin(i),
+                sources,
                 acc: SummaryAccumulator::for_horizon(
                     spec.time.duration_s,
                     spec.metrics.tail_fraction,
                 ),
+                report: NodeReport {
+                    node: i,
+                    ..NodeReport::default()
+                },
+                reached_before: false,
             })
         })
         .collect::<Result<Vec<_>, SimError>>()?;
@@ -88,22 +148,54 @@ pub fn run(scenario: &Scenario, observer: &mut dyn SimObserver) -> Result<RunSum
     for s in &published {
         observer.on_sample(s);
     }
+    // Wire sizes (netem's byte rate and corruption), by node id: shapes never change.
+    let bytes: Vec<usize> = std::iter::once(&leader_sample)
+        .chain(&published)
+        .map(|s| NodeState::from_sample(s).encode().len())
+        .collect();
+    let mut live = LiveGraph::new(graph.n());
+    let link_count = graph.links().len();
+    for (f, s) in followers.iter_mut().zip(&published) {
+        f.inbox.record_own(*s);
+    }
+    offer_all(&mut followers, (&published, &leader_sample), &bytes, 0.0);
 
     for k in 0..scenario.steps() {
         let t = k as f64 * dt;
-        for (idx, f) in followers.iter_mut().enumerate() {
-            for (slot, &(j, _)) in f.inbox.iter_mut().zip(&f.sources) {
-                slot.sample = published[j as usize - 1];
+        let now_s = t + READ_SLACK_S;
+        // Phase "read": every inbox at once, then the live digraph they leave.
+        let (mut changed, mut live_links) = (false, 0);
+        for f in followers.iter_mut() {
+            let i = f.inbox.node();
+            let _ = f.inbox.refresh(now_s, |_| true);
+            for e in f.inbox.leader().into_iter().chain(f.inbox.edges()) {
+                let w = if e.is_live() { e.weight() } else { 0.0 };
+                live_links += usize::from(e.is_live());
+                changed |= live.set_link(e.source(), i, w);
             }
-            let leader_link = (f.pin > 0.0).then_some(Neighbour {
-                weight: f.pin,
-                sample: leader_sample,
-            });
-            let nbh = Neighbourhood {
-                neighbours: &f.inbox,
-                leader: leader_link.as_ref(),
+        }
+        if changed {
+            live.update();
+        }
+        let all_live = live_links == link_count;
+        for (idx, f) in followers.iter_mut().enumerate() {
+            let reached = live.reaches(idx as u32 + 1);
+            f.report.record_path(reached, f.reached_before);
+            f.reached_before = reached;
+            // Lemma 3.1 on the live links only while some link is down: with all live it
+            // is the graph's static p_i, which the node already holds.
+            let p_i = if all_live {
+                None
+            } else {
+                live.p(idx as u32 + 1)
             };
-            let mut tel = f.node.step(t, dt, &nbh);
+            let own = f.inbox.own_delayed(now_s).copied();
+            let rx = RxContext {
+                own: own.as_ref(),
+                p_i,
+            };
+            let nbh = f.inbox.neighbourhood();
+            let mut tel = f.node.step_rx(t, dt, &nbh, &rx);
             let own = &published[idx];
             let dim = tel.dim as usize;
             for c in 0..dim {
@@ -123,16 +215,49 @@ pub fn run(scenario: &Scenario, observer: &mut dyn SimObserver) -> Result<RunSum
             }
             observer.on_sample(slot);
         }
+        for (f, s) in followers.iter_mut().zip(&published) {
+            f.inbox.record_own(*s);
+        }
         leader.advance(dt);
         leader_sample = leader.sample();
         observer.on_sample(&leader_sample);
+        let published_s = (k + 1) as f64 * dt;
+        offer_all(
+            &mut followers,
+            (&published, &leader_sample),
+            &bytes,
+            published_s,
+        );
     }
-    Ok(RunSummary {
-        scenario: spec.name.clone(),
-        duration_s: spec.time.duration_s,
-        agents: followers
+    let network = NetworkReport {
+        edges: followers
             .iter()
-            .map(|f| f.acc.finish(f.node.id()))
+            .flat_map(|f| {
+                let to = f.inbox.node();
+                f.inbox
+                    .leader()
+                    .into_iter()
+                    .chain(f.inbox.edges())
+                    .map(move |e| EdgeReport::of(to, e))
+            })
             .collect(),
+        nodes: followers
+            .iter()
+            .map(|f| NodeReport {
+                own_history_short: f.inbox.own_history_short(),
+                ..f.report
+            })
+            .collect(),
+    };
+    Ok(SimReport {
+        summary: RunSummary {
+            scenario: spec.name.clone(),
+            duration_s: spec.time.duration_s,
+            agents: followers
+                .iter()
+                .map(|f| f.acc.finish(f.node.id()))
+                .collect(),
+        },
+        network,
     })
 }

@@ -2,6 +2,10 @@
 //! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
 
 mod ch3;
+mod delay_margin;
+mod link_cut;
+mod netem_scenario;
+mod network_runs;
 mod no_alloc;
 mod published;
 mod thesis_pch;

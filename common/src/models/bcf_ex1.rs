@@ -1,7 +1,9 @@
 //! Thesis example 3.4.1: five third-order Brunovsky followers with different unknown
-//! nonlinearities, and the leader they track.
+//! nonlinearities, and the leader they track. Trigonometry by [`sin_cos`] (branch-free,
+//! one call for both), the hot spot of the chapter-3 simulation after the FLNN.
 
 use super::Brunovsky;
+use crate::math::sin_cos;
 use nalgebra::Vector3;
 
 /// One of the five followers of example 3.4.1, `variant` 1..=5 (`f_i`, `g_i` as listed in
@@ -16,15 +18,16 @@ impl Brunovsky<3> for Ex1Follower {
     fn f(&self, x: &Vector3<f64>, t: f64) -> f64 {
         let (x1, x2, x3) = (x[0], x[1], x[2]);
         match self.variant {
-            1 => x2 * x1.sin() + x3.cos().powi(2),
+            1 => x2 * sin_cos(x1).0 + sin_cos(x3).1.powi(2),
             2 => -x1 * x2 + 0.01 * x1 - 0.01 * x1 * x1,
-            3 => x2 + x3.sin(),
+            3 => x2 + sin_cos(x3).0,
             4 => {
+                let (sin_2t, cos_2t) = sin_cos(2.0 * t);
                 -3.0 * (x1 + x2 - 1.0).powi(2) * (x1 + x2 + x3 - 1.0) - x2 - x3
-                    + 0.5 * (2.0 * t).sin()
-                    + (2.0 * t).cos()
+                    + 0.5 * sin_2t
+                    + cos_2t
             }
-            _ => x1.cos() - x2,
+            _ => sin_cos(x1).1 - x2,
         }
     }
 
@@ -32,8 +35,8 @@ impl Brunovsky<3> for Ex1Follower {
         let (x1, x2) = (x[0], x[1]);
         match self.variant {
             1 => 0.1 + x2 * x2,
-            2 => 1.0 + x1.sin().powi(2),
-            3 => 1.0 + x2.cos().powi(2),
+            2 => 1.0 + sin_cos(x1).0.powi(2),
+            3 => 1.0 + sin_cos(x2).1.powi(2),
             4 => 1.0 + 0.5 * x2 * x2,
             _ => 1.0 + x1 * x1,
         }
@@ -49,7 +52,8 @@ pub struct Ex1Leader;
 impl Brunovsky<3> for Ex1Leader {
     fn f(&self, x: &Vector3<f64>, t: f64) -> f64 {
         let (x1, x2, x3) = (x[0], x[1], x[2]);
-        -x2 - 2.0 * x3 + 1.0 + 3.0 * (2.0 * t).sin() + 6.0 * (2.0 * t).cos()
+        let (sin_2t, cos_2t) = sin_cos(2.0 * t);
+        -x2 - 2.0 * x3 + 1.0 + 3.0 * sin_2t + 6.0 * cos_2t
             - (x1 + x2 - 1.0).powi(2) * (x1 + 4.0 * x2 + 3.0 * x3 - 1.0) / 3.0
     }
 

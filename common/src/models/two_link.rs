@@ -2,6 +2,7 @@
 //! `D = diag(d1, d2)`.
 
 use super::{solve_mass, Inertia, Mechanical};
+use crate::math::sin_cos;
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
 
@@ -26,14 +27,6 @@ pub struct TwoLinkParams {
 /// The arm with given parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct TwoLink(pub TwoLinkParams);
-
-/// `(sin x, cos x)` from one libm `sincos` call. Kept out of line on purpose: once the
-/// dynamics are inlined into the RK4 stages the compiler places `sin` and `cos` in
-/// different blocks and calls both (about 1.7x the time of one `sincos`).
-#[inline(never)]
-fn sin_cos(x: f64) -> (f64, f64) {
-    x.sin_cos()
-}
 
 impl TwoLink {
     /// The entries of `M(q)` and `dM/dq_2` from `cos q2` and `sin q2`:
@@ -65,7 +58,7 @@ impl Mechanical<2> for TwoLink {
         self.mass_and_partial(sin_cos(q[1])).1
     }
 
-    /// One `sin_cos` of `q2` for `M` and both partials.
+    /// One [`sin_cos`] of `q2` for `M` and both partials.
     #[inline]
     fn inertia(&self, q: &Vector2<f64>) -> Inertia<2> {
         let (mass, partial) = self.mass_and_partial(sin_cos(q[1]));

@@ -2,6 +2,7 @@
 //! fixed random input weights `V` (and bias `b`) drawn once from a seeded generator, so
 //! only the output weights `W` are tuned online (thesis 3.3, 4.4).
 
+use crate::math;
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -18,24 +19,47 @@ pub enum Basis {
 }
 
 impl Basis {
-    #[inline]
+    /// The activation of one pre-activation `z`.
+    #[cfg(test)]
     fn apply(self, z: f64) -> f64 {
         match self {
-            Basis::Sigmoid => 1.0 / (1.0 + (-z).exp()),
+            Basis::Sigmoid => sigmoid(z),
             Basis::Tanh => tanh(z),
+        }
+    }
+
+    /// The activation of every lane: one `match`, then a branch-free loop over the lanes
+    /// that the compiler evaluates in SIMD registers (all neurons of a block at once
+    /// instead of one libm `exp` call per neuron).
+    #[inline(always)]
+    fn apply_lanes<const L: usize>(self, z: [f64; L]) -> [f64; L] {
+        match self {
+            Basis::Sigmoid => math::map_lanes(z, sigmoid),
+            Basis::Tanh => math::map_lanes(z, tanh),
         }
     }
 }
 
-/// `tanh z = sign(z) (1 - 2 / (e^{2|z|} + 1))`, with one `exp` where libm's `tanh` pays
-/// for an `expm1` and more (about twice as fast; the hidden layer is the hot spot of a
-/// chapter 4-5 step). Odd by construction, exactly 0 at 0, exactly +-1 for large `|z|`,
-/// NaN for NaN. Its absolute error is a few units in the last place of 1 (< 4.5e-16, see
-/// the test), the rounding level at which the features enter `W^T phi`; unlike libm it
-/// does not keep full relative precision for `|z| << 1` (not needed here).
-#[inline]
+/// Logistic sigmoid `1 / (1 + e^-z)` with the branch-free [`math::exp`] (clamped far
+/// out in the tails, where the result is 0 or 1 to working precision).
+#[inline(always)]
+fn sigmoid(z: f64) -> f64 {
+    1.0 / (1.0 + math::exp(-z))
+}
+
+/// `tanh z = sign(z) (1 - 2 / (e^{2|z|} + 1))`, with one branch-free [`math::exp`] where
+/// libm's `tanh` pays for an `expm1` and more. `2|z|` is capped at 40, beyond which the
+/// formula gives exactly 1 anyway (`2 / (e^40 + 1) < 2^-54`). Odd by construction,
+/// exactly 0 at 0, exactly +-1 for large `|z|`, NaN for NaN. Its absolute error is a few
+/// units in the last place of 1 (< 4.5e-16, see the test), the rounding level at which
+/// the features enter `W^T phi`; unlike libm it does not keep full relative precision
+/// for `|z| << 1` (not needed here).
+#[inline(always)]
 fn tanh(z: f64) -> f64 {
-    (1.0 - 2.0 / ((2.0 * z.abs()).exp() + 1.0)).copysign(z)
+    let a = 2.0 * z.abs();
+    // Written so that NaN passes through (it compares false).
+    let a = if a > 40.0 { 40.0 } else { a };
+    (1.0 - 2.0 / (math::exp(a) + 1.0)).copysign(z)
 }
 
 /// Shape and random draw of one FLNN's hidden layer.
@@ -65,10 +89,10 @@ pub struct Flnn {
     basis: Basis,
     inputs: usize,
     /// Input weights `V` (neurons x inputs) by neuron block: the weight of input `j` into
-    /// neuron `b BLOCK + i` is `v[(b inputs + j) BLOCK + i]`; zero past the last neuron.
-    v: Vec<f64>,
-    /// Biases, zero past the last neuron.
-    bias: Vec<f64>,
+    /// neuron `b BLOCK + i` is `v[b inputs + j][i]`; zero past the last neuron.
+    v: Vec<[f64; BLOCK]>,
+    /// Biases by neuron block, zero past the last neuron.
+    bias: Vec<[f64; BLOCK]>,
     phi: DVector<f64>,
 }
 
@@ -87,14 +111,14 @@ impl Flnn {
             }
         });
         let blocks = cfg.neurons.div_ceil(BLOCK);
-        let mut packed = vec![0.0; blocks * inputs * BLOCK];
-        let mut padded_bias = vec![0.0; blocks * BLOCK];
+        let mut packed = vec![[0.0; BLOCK]; blocks * inputs];
+        let mut padded_bias = vec![[0.0; BLOCK]; blocks];
         for k in 0..cfg.neurons {
             let (b, i) = (k / BLOCK, k % BLOCK);
             for j in 0..inputs {
-                packed[(b * inputs + j) * BLOCK + i] = v[(k, j)];
+                packed[b * inputs + j][i] = v[(k, j)];
             }
-            padded_bias[k] = bias[k];
+            padded_bias[b][i] = bias[k];
         }
         Flnn {
             basis: cfg.basis,
@@ -114,25 +138,31 @@ impl Flnn {
     /// the input count.
     pub fn features(&mut self, x: &[f64]) -> &DVector<f64> {
         debug_assert_eq!(x.len(), self.inputs);
-        let block_len = self.inputs * BLOCK;
         let phi = self.phi.as_mut_slice();
-        for (b, (bias, out)) in self
-            .bias
-            .chunks_exact(BLOCK)
-            .zip(phi.chunks_mut(BLOCK))
-            .enumerate()
-        {
-            // z_k = b_k + sum_j V_kj x_j, summed over j in order for each neuron k.
-            let mut z = [0.0; BLOCK];
-            z.copy_from_slice(bias);
-            let weights = &self.v[b * block_len..(b + 1) * block_len];
-            for (w, xj) in weights.chunks_exact(BLOCK).zip(x) {
+        let blocks = self.v.chunks_exact(self.inputs).zip(&self.bias);
+        for ((weights, bias), out) in blocks.zip(phi.chunks_mut(BLOCK)) {
+            // z_k = b_k + sum_j V_kj x_j, as two sums in order (first and second half of
+            // the inputs) added at the end: two shorter chains of dependent additions.
+            let half = x.len() / 2;
+            let mut z = *bias;
+            for (w, xj) in weights[..half].iter().zip(&x[..half]) {
                 for (zi, wi) in z.iter_mut().zip(w) {
                     *zi += wi * xj;
                 }
             }
-            for (phi_k, zk) in out.iter_mut().zip(z) {
-                *phi_k = self.basis.apply(zk);
+            let mut rest = [0.0; BLOCK];
+            for (w, xj) in weights[half..].iter().zip(&x[half..]) {
+                for (zi, wi) in rest.iter_mut().zip(w) {
+                    *zi += wi * xj;
+                }
+            }
+            for (zi, ri) in z.iter_mut().zip(rest) {
+                *zi += ri;
+            }
+            // Element by element: a `copy_from_slice` of a run-time length is a libm
+            // `memcpy` call, costlier than the few moves.
+            for (o, a) in out.iter_mut().zip(self.basis.apply_lanes(z)) {
+                *o = a;
             }
         }
         &self.phi

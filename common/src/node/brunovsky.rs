@@ -1,7 +1,7 @@
 //! A Brunovsky follower (chapter 3) under the neuro-adaptive BCF law, or an integrator
 //! chain under pinned consensus.
 
-use super::Node;
+use super::{Node, RxContext};
 use crate::controllers::bcf::{self, BcfAdaptive, BcfGains};
 use crate::controllers::consensus::{self, ConsensusGains};
 use crate::controllers::Neighbourhood;
@@ -86,18 +86,37 @@ impl<const M: usize> Node for BrunovskyNode<M> {
     }
 
     fn step(&mut self, t: f64, dt: f64, nbh: &Neighbourhood) -> StepTelemetry {
+        self.step_rx(t, dt, nbh, &RxContext::default())
+    }
+
+    /// The law reads `rx.own` (processing delay, THEORY.md 6) in place of the current
+    /// state in (3.5), and `rx.p_i` (Lemma 3.1 on the live links) in place of the static
+    /// `p_i` in the tuning laws (3.31-3.32). The plant integrates from the true state.
+    fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
         let mut tel = StepTelemetry::new(self.id, 1, M);
         tel.t = t;
         for m in 0..M {
             tel.state[m] = self.x[m];
         }
+        let x_read = match rx.own {
+            Some(own) => SVector::<f64, M>::from_fn(|m, _| own.get(m, 0)),
+            None => self.x,
+        };
         let u = match &mut self.law {
             BrunovskyLaw::NeuroAdaptive {
                 gains,
                 tuning,
                 adaptive,
             } => {
-                let out = bcf::step(gains, tuning, &self.x, nbh, adaptive, dt);
+                let live_tuning;
+                let tuning: &BcfTuning = match rx.p_i {
+                    Some(p_i) => {
+                        live_tuning = BcfTuning { p_i, ..*tuning };
+                        &live_tuning
+                    }
+                    None => tuning,
+                };
+                let out = bcf::step(gains, tuning, &x_read, nbh, adaptive, dt);
                 tel.e[0] = out.e1;
                 tel.r[0] = out.r;
                 tel.indicator = out.indicator;
@@ -105,7 +124,7 @@ impl<const M: usize> Node for BrunovskyNode<M> {
                 out.u
             }
             BrunovskyLaw::Consensus(gains) => {
-                let (u, e1) = consensus::step(gains, &self.x, nbh);
+                let (u, e1) = consensus::step(gains, &x_read, nbh);
                 tel.e[0] = e1;
                 tel.r[0] = e1;
                 u

@@ -1,6 +1,7 @@
 //! The leader (node 0): the reference trajectory every follower tracks.
 
 use crate::integration::integrate;
+use crate::math;
 use crate::models::bcf_ex1::Ex1Leader;
 use crate::models::Brunovsky;
 use crate::sample::{Sample, MAX_ORDER};
@@ -26,15 +27,37 @@ pub struct Sinusoid {
 }
 
 impl Sinusoid {
-    /// k-th time derivative at `t`.
+    /// k-th time derivative at `t`: `A omega^k sin(omega t + phase + k pi/2)`, plus the
+    /// offset for `k = 0`.
     pub fn derivative(&self, k: usize, t: f64) -> f64 {
-        let shifted = self.omega * t + self.phase + k as f64 * std::f64::consts::FRAC_PI_2;
-        let base = self.amplitude * self.omega.powi(k as i32) * shifted.sin();
-        if k == 0 {
-            base + self.offset
-        } else {
-            base
+        let (sin, cos) = math::sin_cos(self.omega * t + self.phase);
+        let scale = self.amplitude * self.omega.powi(k as i32);
+        let offset = if k == 0 { self.offset } else { 0.0 };
+        scale * quarter_turns(sin, cos, k) + offset
+    }
+
+    /// Derivatives `0..out.len()` at `t` from one `sin_cos` of `omega t + phase`: the
+    /// k-th is `A omega^k` times `sin`, `cos`, `-sin`, `-cos` for `k mod 4 = 0, 1, 2, 3`.
+    pub fn derivatives(&self, t: f64, out: &mut [f64]) {
+        let (sin, cos) = math::sin_cos(self.omega * t + self.phase);
+        let mut scale = self.amplitude;
+        for (k, d) in out.iter_mut().enumerate() {
+            *d = scale * quarter_turns(sin, cos, k);
+            scale *= self.omega;
         }
+        if let Some(d0) = out.first_mut() {
+            *d0 += self.offset;
+        }
+    }
+}
+
+/// `sin(theta + k pi/2)` from `sin theta`, `cos theta`.
+fn quarter_turns(sin: f64, cos: f64, k: usize) -> f64 {
+    match k % 4 {
+        0 => sin,
+        1 => cos,
+        2 => -sin,
+        _ => -cos,
     }
 }
 
@@ -83,9 +106,11 @@ impl Leader {
         s.seq = self.seq;
         match &self.motion {
             LeaderMotion::Sinusoids(c) => {
-                for k in 0..self.orders {
-                    for (j, comp) in c.iter().enumerate().take(self.dim) {
-                        s.x[k][j] = comp.derivative(k, self.t);
+                for (j, comp) in c.iter().enumerate().take(self.dim) {
+                    let mut d = [0.0; MAX_ORDER];
+                    comp.derivatives(self.t, &mut d[..self.orders]);
+                    for (row, dk) in s.x.iter_mut().zip(d).take(self.orders) {
+                        row[j] = dk;
                     }
                 }
             }

@@ -1,7 +1,7 @@
 //! A mechanical PCH follower (chapters 4-5) under the PCH tracking law, with the NLSR of
 //! its neighbourhood (5.8) as desired trajectory.
 
-use super::Node;
+use super::{Node, RxContext};
 use crate::controllers::pch_tracking::{self, PchAdaptive, PchLaw, Reference};
 use crate::controllers::Neighbourhood;
 use crate::disturbance::Disturbance;
@@ -24,6 +24,9 @@ pub struct MechNode<P: Mechanical<N>, const N: usize> {
     seq: u64,
     substeps: u32,
     disturbance: Disturbance,
+    /// The last desired position the NLSR (5.8) gave (the initial position before any),
+    /// held while the node has no live link.
+    held_q_d: SVector<f64, N>,
 }
 
 impl<P: Mechanical<N>, const N: usize> MechNode<P, N> {
@@ -51,21 +54,26 @@ impl<P: Mechanical<N>, const N: usize> MechNode<P, N> {
             seq: 0,
             substeps,
             disturbance,
+            held_q_d: x0.q,
         }
     }
 
-    /// The NLSR (5.8) and its derivatives; with no live link the node holds its own
-    /// position (`q_d = q`, `q_d' = q'`, `q_d'' = 0`), so that only damping acts.
-    fn reference(&self, nbh: &Neighbourhood) -> Reference<N> {
+    /// The NLSR (5.8) and its derivatives. With no live link (THEORY.md 5: every link
+    /// timed out or down) the node holds the last desired position it had, with zero
+    /// desired velocity and acceleration (`q_d = q_d(t_lost)`, `q_d' = q_d'' = 0`): the
+    /// law (4.25-4.26, 5.31-5.42) then regulates to a fixed point, damping and gravity
+    /// compensation acting, instead of tracking its own drifting state.
+    fn reference(&mut self, nbh: &Neighbourhood) -> Reference<N> {
         let mut r = Reference {
-            q: self.x.q,
-            v: self.x.v,
+            q: self.held_q_d,
+            v: SVector::zeros(),
             a: SVector::zeros(),
         };
         if let Some(x_d) = nbh.nlsr_stack(3, N) {
             r.q = SVector::from_column_slice(&x_d[0][..N]);
             r.v = SVector::from_column_slice(&x_d[1][..N]);
             r.a = SVector::from_column_slice(&x_d[2][..N]);
+            self.held_q_d = r.q;
         }
         r
     }
@@ -87,12 +95,26 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
     }
 
     fn step(&mut self, t: f64, dt: f64, nbh: &Neighbourhood) -> StepTelemetry {
+        self.step_rx(t, dt, nbh, &RxContext::default())
+    }
+
+    /// The law reads `rx.own` (processing delay, THEORY.md 6: `q_i(t - tau)`,
+    /// `q_i'(t - tau)`) in place of the current state in (5.3); the plant integrates from
+    /// the true state.
+    fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
         let reference = self.reference(nbh);
+        let (q_read, v_read) = match rx.own {
+            Some(own) => (
+                SVector::<f64, N>::from_fn(|c, _| own.get(0, c)),
+                SVector::<f64, N>::from_fn(|c, _| own.get(1, c)),
+            ),
+            None => (self.x.q, self.x.v),
+        };
         let out = pch_tracking::step(
             &self.law,
             &self.nominal,
-            &self.x.q,
-            &self.x.v,
+            &q_read,
+            &v_read,
             &reference,
             self.nn.as_mut(),
             dt,

@@ -3,6 +3,7 @@
 //! and the agent process drive the same [`Node`]s; the leader is a [`leader::Leader`].
 
 pub mod brunovsky;
+pub mod inbox;
 pub mod leader;
 pub mod mechanical;
 
@@ -23,4 +24,27 @@ pub trait Node: Send {
     /// `t` (s), holds the control over `dt` (s) while integrating the plant, tunes the
     /// NN, and reports what it did. Allocation-free.
     fn step(&mut self, t: f64, dt: f64, nbh: &Neighbourhood) -> StepTelemetry;
+
+    /// [`Node::step`] with what the receive side adds ([`inbox::Inbox`], THEORY.md 5-6):
+    /// the own state as old as the neighbours' (processing delay) and `p_i` of Lemma 3.1
+    /// on the live links. With `RxContext::default()` it is [`Node::step`] exactly. Laws
+    /// that use neither ignore `rx`. Allocation-free.
+    fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
+        let _ = rx;
+        self.step(t, dt, nbh)
+    }
+}
+
+/// What a follower's receive side hands to a step beyond the [`Neighbourhood`].
+#[derive(Clone, Copy, Debug, Default)]
+pub struct RxContext<'a> {
+    /// Processing delay (THEORY.md 6): the node's own published sample as old as its
+    /// neighbours' ([`inbox::Inbox::own_delayed`]), read by the law in place of the
+    /// current state, so that it forms `x_j(t - tau) - x_i(t - tau)` in (3.5) and (5.3).
+    /// `None`: the current state.
+    pub own: Option<&'a Sample>,
+    /// `p_i` of Lemma 3.1 formed over the live links ([`crate::live_graph::LiveGraph`]),
+    /// for the tuning laws (3.31-3.32), while some link is down and the node still has a
+    /// live path to the leader. `None`: the static value of the graph.
+    pub p_i: Option<f64>,
 }

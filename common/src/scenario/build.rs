@@ -14,6 +14,7 @@ use crate::models::{bcf_ex1, Brunovsky, MechState, Mechanical};
 use crate::nn::flnn::{Flnn, FlnnConfig};
 use crate::nn::tuning::BcfTuning;
 use crate::node::brunovsky::{BrunovskyLaw, BrunovskyNode};
+use crate::node::inbox::{Inbox, Network};
 use crate::node::leader::{Leader, LeaderMotion, Sinusoid};
 use crate::node::mechanical::MechNode;
 use crate::node::Node;
@@ -325,6 +326,40 @@ impl Scenario {
             self.spec.time.plant_substeps,
             disturbance,
         )))
+    }
+
+    /// The network the followers' inboxes sit on: the `[netem]` section with its master
+    /// seed, derived from the scenario seed (same seed, same verdicts bit for bit).
+    pub fn network(&self) -> Option<Network<'_>> {
+        self.spec.netem.as_ref().map(|netem| Network {
+            netem,
+            seed: seed::derive(self.spec.seed, 0, b"netem"),
+        })
+    }
+
+    /// The receive side of follower `id` (1..=N): its in-edges and pin, netem links when
+    /// the scenario has a `[netem]` section, and the `[robustness]` policy.
+    pub fn build_inbox(&self, id: u32) -> Result<Inbox, ScenarioError> {
+        let graph = self.graph();
+        if id == 0 || id as usize > graph.n() {
+            return Err(ScenarioError::new(
+                "node",
+                format!(
+                    "{id} is not a follower of this scenario (1..={})",
+                    graph.n()
+                ),
+            ));
+        }
+        let f = self.family();
+        Inbox::new(
+            id,
+            (graph.in_neighbours(id), graph.pin(id)),
+            (f.dim(), f.orders()),
+            self.spec.time.control_dt_s,
+            self.network(),
+            self.spec.robustness.policy(),
+        )
+        .map_err(|e| ScenarioError::new(format!("netem.{}", e.field), e.to_string()))
     }
 
     /// The leader, publishing samples of this scenario's shape.

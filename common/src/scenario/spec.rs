@@ -10,6 +10,7 @@ use crate::models::mass_spring_damper::MassSpringDamperParams;
 use crate::models::pendulum::PendulumParams;
 use crate::models::two_link::TwoLinkParams;
 use crate::nn::flnn::Basis;
+use crate::node::inbox::{RxPolicy, StalePolicy};
 use crate::node::leader::Sinusoid;
 use serde::{Deserialize, Serialize};
 
@@ -43,6 +44,47 @@ pub struct ScenarioSpec {
     /// How summaries are computed.
     #[serde(default)]
     pub metrics: MetricsSpec,
+    /// Network impairment on the edges (`[netem]`, the netem crate's format: `default`,
+    /// `[[netem.edges]]` rules, outages, intermittent, `[[netem.switches]]`); node 0 is the
+    /// leader, so the pin of node i is edge `0 -> i`. Times are scenario seconds. Absent:
+    /// perfect links, and results identical to a run without the section.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub netem: Option<netem::NetemConfig>,
+    /// Receive-side robustness options (THEORY.md 5).
+    #[serde(default)]
+    pub robustness: RobustnessSpec,
+}
+
+/// What a follower does with late, missing or absent neighbour data (THEORY.md 5). The
+/// defaults change nothing on a perfect network.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RobustnessSpec {
+    /// `"hold"` (default): the law uses the latest sample as received, `x_j(t - age)`;
+    /// `"extrapolate"`: each order advanced over the sample's age with the sender's
+    /// published derivatives (`q + q' age + q'' age^2 / 2`, ...) before (3.5), (5.3), (5.8).
+    pub stale: StalePolicy,
+    /// Age (s) beyond which a link's latest sample no longer counts: the link is absent,
+    /// and `d_i + b_i`, the NLSR (5.8) and the chapter-3 weight `p_i` of (3.31-3.32)
+    /// (Lemma 3.1 on the live links) are formed over the live links only. Absent: a sample
+    /// counts however old it is (the thesis's static graph).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub link_timeout_s: Option<f64>,
+    /// Processing delay: the controller reads its own state as old as its neighbours'
+    /// samples (their weighted mean age), `x_j(t - tau) - x_i(t - tau)` as in the classical
+    /// delay margin (THEORY.md 6). Default false: the own state is current.
+    pub processing_delay: bool,
+}
+
+impl RobustnessSpec {
+    /// The inbox policy these options select.
+    pub fn policy(&self) -> RxPolicy {
+        RxPolicy {
+            stale: self.stale,
+            link_timeout_s: self.link_timeout_s,
+            processing_delay: self.processing_delay,
+        }
+    }
 }
 
 /// Horizon and step sizes.

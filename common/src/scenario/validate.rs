@@ -141,6 +141,10 @@ pub fn check(s: &ScenarioSpec) -> Check {
     }
     check_leader(&s.leader, family)?;
     check_controller(&s.controller, family)?;
+    check_netem(s)?;
+    if let Some(timeout) = s.robustness.link_timeout_s {
+        positive("robustness.link_timeout_s", timeout)?;
+    }
     match s.disturbance {
         DisturbanceSpec::None => Ok(()),
         DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std),
@@ -379,4 +383,48 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                 .try_for_each(|k| finite("controller.gains", *k))
         }
     }
+}
+
+/// The `[netem]` section: netem's own checks (ranges, one rule per edge), every rule and
+/// switch on an edge of the graph or a leader pin (`0 -> i`), and every switch inside the
+/// horizon. Field paths are netem's (`netem.edges[0] (1->2).loss.p`).
+fn check_netem(s: &ScenarioSpec) -> Check {
+    let Some(cfg) = &s.netem else {
+        return Ok(());
+    };
+    let fail = |e: netem::ConfigError| {
+        ScenarioError::new(
+            format!("netem.{}", e.field),
+            format!("{} (got {})", e.requirement, e.got),
+        )
+    };
+    cfg.validate().map_err(fail)?;
+    let topology: Vec<netem::EdgeId> = s
+        .graph
+        .edges
+        .iter()
+        .map(|e| netem::EdgeId::new(e.from, e.to))
+        .chain(s.graph.pins.iter().map(|p| netem::EdgeId::new(0, p.node)))
+        .collect();
+    cfg.check_edges(&topology).map_err(|e| {
+        let known: Vec<String> = topology.iter().map(ToString::to_string).collect();
+        let mut err = fail(e);
+        err.message += &format!(
+            "; the graph's edges and leader pins are {}",
+            known.join(", ")
+        );
+        err
+    })?;
+    for (i, sw) in cfg.switches.iter().enumerate() {
+        if sw.at_s > s.time.duration_s {
+            return Err(ScenarioError::new(
+                format!("netem.switches[{i}].at_s"),
+                format!(
+                    "must be within the horizon time.duration_s = {} s (got {})",
+                    s.time.duration_s, sw.at_s
+                ),
+            ));
+        }
+    }
+    Ok(())
 }

@@ -1,0 +1,762 @@
+//! A follower's receive side: what arrived over each incoming edge, how old it is, and
+//! whether the edge counts as live, turned into the [`Neighbourhood`] a control step reads.
+//!
+//! One [`Inbox`] per follower, used by the simulator (virtual time) and meant for the
+//! agent loop unchanged: no threads, no clock (time is the caller's `now_s`, scenario
+//! seconds), and no allocation after [`Inbox::new`] except when a corrupted message is
+//! re-encoded to flip its bit (see [`Inbox::refresh`]). The data path it holds is
+//! `sender publishes -> offer -> netem link (optional) -> poll -> validation -> slot ->
+//! refresh -> Neighbourhood`, with every sample's fate counted per edge ([`EdgeCounts`]).
+//!
+//! The leader is a named field ([`Inbox::leader`]), not a position in the edge list.
+//!
+//! The robustness options of THEORY.md 5 that act on received data live here
+//! ([`RxPolicy`]): hold or extrapolate stale samples, a link timeout after which an edge
+//! counts as absent (so `d_i + b_i` and the NLSR (5.8) are formed over live links only,
+//! which [`Neighbourhood`] does by itself for weight-0 links), and the node's own state
+//! delayed by the age of its neighbours' (processing delay).
+
+use crate::controllers::{Neighbour, Neighbourhood};
+use crate::sample::{Sample, MAX_ORDER};
+use crate::wire::{NodeState, WireError};
+use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
+use serde::{Deserialize, Serialize};
+
+/// What a control step does with a neighbour's latest sample, which is `age` seconds old.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StalePolicy {
+    /// Use the sample as received (zero-order hold of the neighbour's state, THEORY.md 5).
+    /// The law then sees `x_j(t - age)` in (3.5), (5.3) and the NLSR (5.8).
+    #[default]
+    Hold,
+    /// Extrapolate each derivative order over the age with the higher orders the sender
+    /// published (Taylor: `x^(k)(t) ~ sum_m x^(k+m)(t - age) age^m / m!`; for a mechanical
+    /// agent `q + q' age + q'' age^2 / 2`, `q' + q'' age`, `q''`). Exact for a sender
+    /// whose highest published derivative stayed constant over the age.
+    Extrapolate,
+}
+
+/// The receive-side robustness options (THEORY.md 5), one set per scenario.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RxPolicy {
+    /// Hold or extrapolate stale samples.
+    pub stale: StalePolicy,
+    /// Age (s, scenario time) beyond which an edge's latest sample no longer counts: the
+    /// edge gets weight 0, so `d_i + b_i` and the NLSR (5.8) are formed over the live links
+    /// only. `None`: a sample counts however old it is.
+    pub link_timeout_s: Option<f64>,
+    /// Processing delay: the node's own state is read as old as its neighbours' samples
+    /// (their weighted mean age), so the law sees `x_j(t - tau) - x_i(t - tau)` (THEORY.md 6).
+    pub processing_delay: bool,
+}
+
+/// Why a delivered message was refused by validation (the reasons of the runtime's
+/// receive path that a corrupted payload can trigger).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum RxReject {
+    /// Not a CDR `NodeState` any more.
+    Malformed,
+    /// The version field no longer matches [`crate::wire::WIRE_VERSION`].
+    Version,
+    /// Decodes, but the shape is impossible or not the one this edge carries.
+    Shape,
+    /// `t` or a component of `x` is NaN or infinite.
+    NonFinite,
+    /// The node id inside the payload is not the edge's source.
+    NodeMismatch,
+}
+
+impl RxReject {
+    /// Every reason, in the order of [`RxReject::index`].
+    pub const ALL: [RxReject; 5] = [
+        RxReject::Malformed,
+        RxReject::Version,
+        RxReject::Shape,
+        RxReject::NonFinite,
+        RxReject::NodeMismatch,
+    ];
+
+    /// Position in [`RxReject::ALL`], for per-reason counter arrays.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Short snake_case name, for reports (the runtime's names).
+    pub fn name(self) -> &'static str {
+        match self {
+            RxReject::Malformed => "malformed",
+            RxReject::Version => "wrong_version",
+            RxReject::Shape => "bad_shape",
+            RxReject::NonFinite => "non_finite",
+            RxReject::NodeMismatch => "node_mismatch",
+        }
+    }
+}
+
+/// Fates of the samples offered on one edge. They balance ([`EdgeCounts::balanced`]):
+/// `offered + duplicated = delivered + dropped + in_flight`,
+/// `delivered = accepted + rejected`, and every accepted sample is `used` by a refresh,
+/// `superseded` by a newer one before any refresh read it, or still `pending`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct EdgeCounts {
+    /// Samples offered to the edge.
+    pub offered: u64,
+    /// Extra copies made by netem's duplicate stage.
+    pub duplicated: u64,
+    /// Dropped by netem, per reason (in [`DropReason::ALL`] order).
+    pub dropped: [u64; 5],
+    /// Held by the link now.
+    pub in_flight: u64,
+    /// Released by the link (or, without one, handed over at once).
+    pub delivered: u64,
+    /// Delivered with a flipped bit (`Verdict::Corrupted`), accepted or rejected.
+    pub corrupted: u64,
+    /// Delivered, then refused by validation, per reason (in [`RxReject::ALL`] order).
+    pub rejected: [u64; 5],
+    /// Delivered and valid, so stored in the edge's slot (corrupted ones included).
+    pub accepted: u64,
+    /// Accepted samples read by at least one refresh.
+    pub used: u64,
+    /// Accepted samples replaced by a newer arrival before any refresh read them.
+    pub superseded: u64,
+    /// Accepted, not yet read, not yet replaced (0 or 1).
+    pub pending: u64,
+}
+
+impl EdgeCounts {
+    /// Dropped by netem for `reason`.
+    pub fn dropped(&self, reason: DropReason) -> u64 {
+        let i = DropReason::ALL
+            .iter()
+            .position(|&r| r == reason)
+            .unwrap_or(0);
+        self.dropped[i]
+    }
+
+    /// Refused by validation for `reason`.
+    pub fn rejected(&self, reason: RxReject) -> u64 {
+        self.rejected[reason.index()]
+    }
+
+    /// Whether every offered sample is accounted for (see the type's doc).
+    pub fn balanced(&self) -> bool {
+        let dropped: u64 = self.dropped.iter().sum();
+        let rejected: u64 = self.rejected.iter().sum();
+        self.offered + self.duplicated == self.delivered + dropped + self.in_flight
+            && self.delivered == self.accepted + rejected
+            && self.accepted == self.used + self.superseded + self.pending
+    }
+}
+
+/// One incoming edge `source -> node` and what arrived over it.
+pub struct InEdge {
+    source: u32,
+    weight: f64,
+    /// Latest accepted sample (meaningful once `arrived`).
+    latest: Sample,
+    /// Release instant of `latest`, s.
+    arrived_s: f64,
+    arrived: bool,
+    /// `latest` not yet read by a refresh.
+    unread: bool,
+    live: bool,
+    link: Option<Link<Sample>>,
+    counts: EdgeCounts,
+}
+
+impl InEdge {
+    fn new(source: u32, weight: f64, link: Option<Link<Sample>>) -> Self {
+        InEdge {
+            source,
+            weight,
+            latest: Sample::zeros(source, 0, 0),
+            arrived_s: f64::NEG_INFINITY,
+            arrived: false,
+            unread: false,
+            live: false,
+            link,
+            counts: EdgeCounts::default(),
+        }
+    }
+
+    /// Sending node (0 = leader).
+    pub fn source(&self) -> u32 {
+        self.source
+    }
+
+    /// `a_ij` (or `b_i` for the leader), the weight while the edge is live.
+    pub fn weight(&self) -> f64 {
+        self.weight
+    }
+
+    /// The latest accepted sample, if any arrived.
+    pub fn latest(&self) -> Option<&Sample> {
+        self.arrived.then_some(&self.latest)
+    }
+
+    /// Age of the latest sample at `now_s`: `now_s - t` of the sender's scenario time, s.
+    pub fn age(&self, now_s: f64) -> Option<f64> {
+        self.arrived.then_some(now_s - self.latest.t)
+    }
+
+    /// Release instant of the latest sample, s (NEG_INFINITY before the first).
+    pub fn arrived_s(&self) -> f64 {
+        self.arrived_s
+    }
+
+    /// Whether the last refresh counted this edge (a sample arrived, the sender is alive,
+    /// and the sample is younger than the link timeout).
+    pub fn is_live(&self) -> bool {
+        self.live
+    }
+
+    /// The fates of this edge's samples so far.
+    pub fn counts(&self) -> EdgeCounts {
+        let mut c = self.counts;
+        if let Some(link) = &self.link {
+            let s = link.stats();
+            c.duplicated = s.duplicated;
+            c.in_flight = s.queued;
+            for (slot, r) in c.dropped.iter_mut().zip(DropReason::ALL) {
+                *slot = s.dropped.get(r);
+            }
+        }
+        c.pending = u64::from(self.arrived && self.unread);
+        c
+    }
+
+    /// Stores an accepted sample; the one it replaces is superseded if nobody read it.
+    fn store(&mut self, s: Sample, arrived_s: f64) {
+        if self.arrived && self.unread {
+            self.counts.superseded += 1;
+        }
+        self.counts.accepted += 1;
+        self.latest = s;
+        self.arrived_s = arrived_s;
+        self.arrived = true;
+        self.unread = true;
+    }
+}
+
+/// How far back the own-state history of [`RxPolicy::processing_delay`] reaches beyond
+/// the worst link delay when there is no link timeout, s. Older requests get the oldest
+/// sample held and are counted ([`Inbox::own_history_short`]).
+pub const OWN_HISTORY_S: f64 = 1.0;
+
+/// Ring of the node's own published samples, for [`RxPolicy::processing_delay`].
+struct OwnHistory {
+    ring: Vec<Sample>,
+    /// Index of the newest entry.
+    head: usize,
+    len: usize,
+    /// Requests older than the oldest sample held.
+    short: u64,
+}
+
+impl OwnHistory {
+    fn new(capacity: usize) -> Self {
+        OwnHistory {
+            ring: vec![Sample::zeros(0, 0, 0); capacity.max(1)],
+            head: 0,
+            len: 0,
+            short: 0,
+        }
+    }
+
+    fn push(&mut self, s: Sample) {
+        self.head = (self.head + 1) % self.ring.len();
+        self.ring[self.head] = s;
+        self.len = (self.len + 1).min(self.ring.len());
+    }
+
+    /// Index of the newest sample with `t <= at_s` (up to rounding of the time grid), or
+    /// of the oldest held (counted as short) if none is that old.
+    fn at(&mut self, at_s: f64) -> Option<usize> {
+        let n = self.ring.len();
+        let mut oldest = None;
+        for k in 0..self.len {
+            let i = (self.head + n - k) % n;
+            if self.ring[i].t <= at_s + 1e-9 {
+                return Some(i);
+            }
+            oldest = Some(i);
+        }
+        self.short += u64::from(oldest.is_some());
+        oldest
+    }
+}
+
+/// A follower's receive side (see the module doc).
+pub struct Inbox {
+    node: u32,
+    dim: usize,
+    orders: usize,
+    policy: RxPolicy,
+    /// In-edges from followers, ascending source id.
+    edges: Vec<InEdge>,
+    /// The leader's pin edge, if the node is pinned.
+    leader: Option<InEdge>,
+    /// Topology switches of this node's edges, by time; `next_switch` is the first not
+    /// yet applied.
+    switches: Vec<netem::TopologySwitch>,
+    next_switch: usize,
+    /// What the last refresh handed to the law, one per entry of `edges`.
+    neighbours: Vec<Neighbour>,
+    leader_out: Neighbour,
+    /// Weighted mean age of the live links at the last refresh, s.
+    mean_age_s: f64,
+    own: Option<OwnHistory>,
+}
+
+/// Worst delay a link with `cfg` adds, s (delay plus the largest jitter offset; a rate
+/// stage may hold messages longer, which then drop as `QueueFull`, counted).
+fn worst_delay_s(cfg: &EdgeConfig) -> f64 {
+    let jitter_span = match cfg.jitter {
+        JitterDist::Uniform => 1.0,
+        JitterDist::Normal => netem::NORMAL_JITTER_SIGMAS,
+        JitterDist::Pareto | JitterDist::ParetoNormal => netem::dist::PARETO_CAP,
+    };
+    (cfg.delay_ms + jitter_span * cfg.jitter_ms) / 1e3
+}
+
+/// The network an inbox sits on: netem's configuration and the master seed its links'
+/// seeds are derived from ([`netem::edge_seed`], as the runtime does).
+#[derive(Clone, Copy, Debug)]
+pub struct Network<'a> {
+    /// Impairments of every edge.
+    pub netem: &'a NetemConfig,
+    /// Master seed of the links.
+    pub seed: u64,
+}
+
+impl Inbox {
+    /// The receive side of follower `node` with in-edges `in_edges` (`(j, a_ij)`), pinning
+    /// gain `pin` (0: not pinned), samples of `dim` components and `orders` derivative
+    /// orders, published every `period_s` seconds. With `network`, each edge gets a netem
+    /// link sized for the messages its worst delay holds; without, samples are handed over
+    /// at once. Allocates everything the loop will need.
+    pub fn new(
+        node: u32,
+        (in_edges, pin): (&[(u32, f64)], f64),
+        (dim, orders): (usize, usize),
+        period_s: f64,
+        network: Option<Network>,
+        policy: RxPolicy,
+    ) -> Result<Inbox, ConfigError> {
+        let mut worst_s: f64 = 0.0;
+        let mut edge = |source: u32, weight: f64| -> Result<InEdge, ConfigError> {
+            let link = match network {
+                Some(net) => {
+                    let id = EdgeId::new(source, node);
+                    let cfg = net.netem.edge_config(id);
+                    let delay_s = worst_delay_s(cfg);
+                    worst_s = worst_s.max(delay_s);
+                    // Two messages per period at most (duplicates), plus slack.
+                    let capacity = 2 * ((delay_s / period_s).ceil() as usize + 4);
+                    Some(
+                        Link::new(cfg, netem::edge_seed(net.seed, id), capacity)
+                            .map_err(|e| e.within(format!("link {id}")))?,
+                    )
+                }
+                None => None,
+            };
+            Ok(InEdge::new(source, weight, link))
+        };
+        let edges = in_edges
+            .iter()
+            .map(|&(j, a)| edge(j, a))
+            .collect::<Result<Vec<_>, _>>()?;
+        let leader = if pin > 0.0 { Some(edge(0, pin)?) } else { None };
+        let mut switches: Vec<netem::TopologySwitch> = network
+            .map(|net| {
+                net.netem
+                    .switches
+                    .iter()
+                    .filter(|s| s.edge.to == node)
+                    .copied()
+                    .collect()
+            })
+            .unwrap_or_default();
+        switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
+        let horizon_s = worst_s.max(policy.link_timeout_s.unwrap_or(OWN_HISTORY_S));
+        let own = policy
+            .processing_delay
+            .then(|| OwnHistory::new((horizon_s / period_s).ceil() as usize + 4));
+        let neighbours = edges
+            .iter()
+            .map(|e| Neighbour {
+                weight: 0.0,
+                sample: Sample::zeros(e.source, dim, orders),
+            })
+            .collect();
+        Ok(Inbox {
+            node,
+            dim,
+            orders,
+            policy,
+            edges,
+            leader,
+            switches,
+            next_switch: 0,
+            neighbours,
+            leader_out: Neighbour {
+                weight: 0.0,
+                sample: Sample::zeros(0, dim, orders),
+            },
+            mean_age_s: 0.0,
+            own,
+        })
+    }
+
+    /// The follower this inbox belongs to.
+    pub fn node(&self) -> u32 {
+        self.node
+    }
+
+    /// The in-edges from followers, ascending source id.
+    pub fn edges(&self) -> &[InEdge] {
+        &self.edges
+    }
+
+    /// The leader's pin edge, if the node is pinned.
+    pub fn leader(&self) -> Option<&InEdge> {
+        self.leader.as_ref()
+    }
+
+    fn edge_mut(&mut self, source: u32) -> Option<&mut InEdge> {
+        if source == 0 {
+            return self.leader.as_mut();
+        }
+        self.edges
+            .binary_search_by_key(&source, |e| e.source)
+            .ok()
+            .map(|k| &mut self.edges[k])
+    }
+
+    /// Applies the topology switches due at `now_s` to the links.
+    fn apply_switches(&mut self, now_s: f64) {
+        while let Some(&sw) = self.switches.get(self.next_switch) {
+            if sw.at_s > now_s {
+                break;
+            }
+            if let Some(link) = self.edge_mut(sw.edge.from).and_then(|e| e.link.as_mut()) {
+                link.set_up(sw.up);
+            }
+            self.next_switch += 1;
+        }
+    }
+
+    /// A sample `source` published at `now_s` (s), `bytes` long on the wire (for netem's
+    /// byte rate and corruption), offered to the edge `source -> node`. Without a link it
+    /// is delivered at once; with one, netem decides (the verdict is also counted in the
+    /// edge's [`EdgeCounts`]). `None` when `source` does not send to this node.
+    pub fn offer(
+        &mut self,
+        source: u32,
+        sample: Sample,
+        bytes: usize,
+        now_s: f64,
+    ) -> Option<Verdict> {
+        self.apply_switches(now_s);
+        let edge = self.edge_mut(source)?;
+        edge.counts.offered += 1;
+        Some(match &mut edge.link {
+            Some(link) => link.offer(now_s, bytes, sample),
+            None => {
+                edge.counts.delivered += 1;
+                edge.store(sample, now_s);
+                Verdict::Queued { release_s: now_s }
+            }
+        })
+    }
+
+    /// Records the node's own published sample (for [`RxPolicy::processing_delay`]; a
+    /// no-op without it).
+    pub fn record_own(&mut self, sample: Sample) {
+        if let Some(own) = &mut self.own {
+            own.push(sample);
+        }
+    }
+
+    /// With [`RxPolicy::processing_delay`], the node's own sample as old as its live
+    /// neighbours' at the last refresh (their weighted mean age); `None` without the
+    /// option or before any own sample was recorded.
+    pub fn own_delayed(&mut self, now_s: f64) -> Option<&Sample> {
+        let at_s = now_s - self.mean_age_s;
+        let own = self.own.as_mut()?;
+        let i = own.at(at_s)?;
+        Some(&own.ring[i])
+    }
+
+    /// How many [`Inbox::own_delayed`] requests reached past the own-state history (they
+    /// got the oldest sample held, which is younger than asked).
+    pub fn own_history_short(&self) -> u64 {
+        self.own.as_ref().map_or(0, |o| o.short)
+    }
+
+    /// Phase "read": releases what the links hold for `now_s` (s), validates it, and
+    /// returns the neighbourhood for the control step. An edge is live when a sample has
+    /// arrived, `alive(source)` (the sender's liveliness, always true in the simulator),
+    /// and the sample is no older than the link timeout; a dead edge gets weight 0, so the
+    /// laws form `d_i + b_i` and the NLSR (5.8) over the live links only.
+    ///
+    /// A message netem corrupted is encoded as the CDR `NodeState` it would be on the
+    /// wire, its bit flipped, and decoded with the runtime's validation: refused ones are
+    /// counted under their [`RxReject`], accepted ones (the flip still decodes) are used as
+    /// a real network would. This path allocates (the wire encoding), once per corrupted
+    /// message.
+    pub fn refresh(&mut self, now_s: f64, alive: impl Fn(u32) -> bool) -> Neighbourhood<'_> {
+        self.apply_switches(now_s);
+        let (dim, orders) = (self.dim, self.orders);
+        let policy = self.policy;
+        let (mut weight_sum, mut age_sum) = (0.0, 0.0);
+        let mut read = |e: &mut InEdge, out: &mut Neighbour| {
+            drain(e, now_s, (dim, orders));
+            let age = e.age(now_s).unwrap_or(f64::INFINITY);
+            e.live = e.arrived
+                && alive(e.source)
+                && policy.link_timeout_s.is_none_or(|timeout| age <= timeout);
+            if e.live && e.unread {
+                e.unread = false;
+                e.counts.used += 1;
+            }
+            out.weight = if e.live { e.weight } else { 0.0 };
+            out.sample = match policy.stale {
+                StalePolicy::Hold => e.latest,
+                StalePolicy::Extrapolate => extrapolate(&e.latest, age),
+            };
+            if e.live {
+                weight_sum += e.weight;
+                age_sum += e.weight * age;
+            }
+        };
+        for (e, out) in self.edges.iter_mut().zip(&mut self.neighbours) {
+            read(e, out);
+        }
+        if let Some(l) = &mut self.leader {
+            read(l, &mut self.leader_out);
+        }
+        self.mean_age_s = if weight_sum > 0.0 {
+            age_sum / weight_sum
+        } else {
+            0.0
+        };
+        self.neighbourhood()
+    }
+
+    /// The neighbourhood the last [`Inbox::refresh`] formed (live links with their weights,
+    /// dead ones with weight 0, the leader only while its pin is live), without reading
+    /// the links again.
+    pub fn neighbourhood(&self) -> Neighbourhood<'_> {
+        let leader_live = self.leader.as_ref().is_some_and(|l| l.live);
+        Neighbourhood {
+            neighbours: &self.neighbours,
+            leader: leader_live.then_some(&self.leader_out),
+        }
+    }
+}
+
+/// Moves what `e`'s link releases by `now_s` into its slot, validating corrupted ones.
+fn drain(e: &mut InEdge, now_s: f64, shape: (usize, usize)) {
+    while let Some(d) = e.link.as_mut().and_then(|l| l.poll(now_s)) {
+        e.counts.delivered += 1;
+        let sample = match d.corrupt {
+            None => Ok(d.item),
+            Some(flip) => {
+                e.counts.corrupted += 1;
+                let mut bytes = NodeState::from_sample(&d.item).encode();
+                flip.apply(&mut bytes);
+                validate(&bytes, e.source, shape)
+            }
+        };
+        match sample {
+            Ok(s) => e.store(s, d.release_s),
+            Err(reason) => e.counts.rejected[reason.index()] += 1,
+        }
+    }
+}
+
+/// The runtime's validation of a `NodeState` payload from `source`, plus the shape this
+/// edge carries: [`NodeState::decode_sample`] (version, shape, finite values), the node
+/// id, and `(dim, orders)`.
+pub fn validate(
+    bytes: &[u8],
+    source: u32,
+    (dim, orders): (usize, usize),
+) -> Result<Sample, RxReject> {
+    let s = NodeState::decode_sample(bytes).map_err(|e| match e {
+        WireError::Malformed { .. } => RxReject::Malformed,
+        WireError::Version { .. } => RxReject::Version,
+        WireError::Invalid { .. } if has_non_finite(bytes) => RxReject::NonFinite,
+        WireError::Invalid { .. } => RxReject::Shape,
+    })?;
+    if s.node != source {
+        return Err(RxReject::NodeMismatch);
+    }
+    if (s.dim as usize, s.orders as usize) != (dim, orders) {
+        return Err(RxReject::Shape);
+    }
+    Ok(s)
+}
+
+/// Whether a payload `decode_sample` found invalid carries a NaN or infinite value.
+fn has_non_finite(bytes: &[u8]) -> bool {
+    cdr::deserialize::<NodeState>(bytes)
+        .is_ok_and(|m| !m.t.is_finite() || m.x.iter().any(|v| !v.is_finite()))
+}
+
+/// [`StalePolicy::Extrapolate`]: each order advanced over `age` (s) with the higher ones.
+fn extrapolate(s: &Sample, age: f64) -> Sample {
+    if !(age > 0.0 && age.is_finite()) {
+        return *s;
+    }
+    let (orders, dim) = (s.orders as usize, s.dim as usize);
+    let mut out = *s;
+    for k in 0..orders.min(MAX_ORDER) {
+        for c in 0..dim {
+            let (mut term, mut sum) = (1.0, s.x[k][c]);
+            for m in 1..orders - k {
+                term *= age / m as f64;
+                sum += term * s.x[k + m][c];
+            }
+            out.x[k][c] = sum;
+        }
+    }
+    out.t = s.t + age;
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(node: u32, t: f64, x: f64) -> Sample {
+        let mut s = Sample::zeros(node, 1, 2);
+        s.t = t;
+        s.x[0][0] = x;
+        s.x[1][0] = 2.0;
+        s
+    }
+
+    fn inbox(netem: Option<&NetemConfig>, policy: RxPolicy) -> Inbox {
+        let network = netem.map(|n| Network { netem: n, seed: 7 });
+        Inbox::new(
+            3,
+            (&[(1, 1.0), (2, 0.5)], 1.0),
+            (1, 2),
+            0.01,
+            network,
+            policy,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn without_netem_the_latest_offer_is_used_and_fates_balance() {
+        let mut ib = inbox(None, RxPolicy::default());
+        assert_eq!(
+            ib.refresh(0.0, |_| true).total_weight(),
+            0.0,
+            "nothing arrived"
+        );
+        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0);
+        ib.offer(1, sample(1, 0.01, 2.0), 60, 0.01);
+        ib.offer(0, sample(0, 0.01, 5.0), 60, 0.01);
+        assert_eq!(ib.offer(4, sample(4, 0.0, 0.0), 60, 0.0), None);
+        let nbh = ib.refresh(0.01, |_| true);
+        assert_eq!(nbh.total_weight(), 2.0);
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 2.0);
+        assert_eq!(nbh.leader.map(|l| l.sample.x[0][0]), Some(5.0));
+        let c = ib.edges()[0].counts();
+        assert_eq!((c.offered, c.used, c.superseded), (2, 1, 1));
+        assert!(c.balanced(), "{c:?}");
+        assert!(!ib.edges()[1].is_live());
+    }
+
+    #[test]
+    fn timeout_and_extrapolation() {
+        let policy = RxPolicy {
+            stale: StalePolicy::Extrapolate,
+            link_timeout_s: Some(0.05),
+            processing_delay: false,
+        };
+        let mut ib = inbox(None, policy);
+        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0);
+        let nbh = ib.refresh(0.04, |_| true);
+        assert_eq!(nbh.total_weight(), 1.0);
+        assert!((nbh.neighbours[0].sample.x[0][0] - (1.0 + 2.0 * 0.04)).abs() < 1e-12);
+        assert_eq!(ib.refresh(0.06, |_| true).total_weight(), 0.0, "timed out");
+        ib.offer(1, sample(1, 0.06, 1.0), 60, 0.06);
+        assert_eq!(
+            ib.refresh(0.06, |s| s != 1).total_weight(),
+            0.0,
+            "not alive"
+        );
+    }
+
+    /// 2000 periods of offers from the leader and nodes 1, 2 at 100 Hz through `cfg`,
+    /// each step calling `each(inbox, t)` after the refresh.
+    fn drive(cfg: &NetemConfig, policy: RxPolicy, mut each: impl FnMut(&mut Inbox, f64)) -> Inbox {
+        let mut ib = inbox(Some(cfg), policy);
+        let bytes = NodeState::from_sample(&sample(1, 0.0, 0.0)).encode().len();
+        for k in 0..2000 {
+            let t = k as f64 * 0.01;
+            for j in [0, 1, 2] {
+                let _ = ib.offer(j, sample(j, t, t), bytes, t);
+            }
+            ib.record_own(sample(3, t, t));
+            let _ = ib.refresh(t, |_| true);
+            each(&mut ib, t);
+        }
+        ib
+    }
+
+    #[test]
+    fn netem_delays_drops_and_corrupts_countably() {
+        let cfg: NetemConfig = toml::from_str(
+            "[default]\ndelay_ms = 30.0\nloss = { model = \"bernoulli\", p = 0.2 }\ncorrupt = 0.3\n",
+        )
+        .unwrap();
+        let ib = drive(&cfg, RxPolicy::default(), |_, _| {});
+        for e in ib.edges().iter().chain(ib.leader()) {
+            let c = e.counts();
+            assert!(c.balanced(), "{c:?}");
+            assert!(c.dropped(DropReason::Loss) > 300, "{c:?}");
+            assert!(c.corrupted > 300, "{c:?}");
+            let rejected: u64 = c.rejected.iter().sum();
+            assert!(rejected > 0 && rejected < c.corrupted, "{c:?}");
+        }
+    }
+
+    #[test]
+    fn processing_delay_reads_the_own_state_as_old_as_the_neighbours() {
+        let cfg: NetemConfig = toml::from_str(
+            "[default]\ndelay_ms = 30.0\nloss = { model = \"bernoulli\", p = 0.2 }\n",
+        )
+        .unwrap();
+        let policy = RxPolicy {
+            processing_delay: true,
+            link_timeout_s: Some(0.5),
+            ..RxPolicy::default()
+        };
+        let ib = drive(&cfg, policy, |ib, t| {
+            let live = ib.edges().iter().chain(ib.leader()).filter(|e| e.is_live());
+            let (youngest, oldest) = live
+                .filter_map(|e| e.age(t))
+                .fold((f64::INFINITY, 0.0f64), |(lo, hi), a| {
+                    (lo.min(a), hi.max(a))
+                });
+            assert!(youngest >= 0.03 - 1e-9, "delayed by 30 ms at {t}");
+            if oldest > 0.0 {
+                let own = ib.own_delayed(t).unwrap().t;
+                assert!(
+                    own <= t - youngest + 1e-9,
+                    "at least as old as the youngest"
+                );
+                assert!(own >= t - oldest - 1e-9, "not older than the oldest");
+            }
+        });
+        assert_eq!(ib.own_history_short(), 0);
+    }
+}

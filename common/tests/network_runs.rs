@@ -1,0 +1,109 @@
+//! Runs over impaired networks that need `sim::run_report` (the simulator driving every
+//! follower through its `Inbox`, issue 7 item 3): determinism of the verdicts with loss,
+//! every sample's fate on the record, and what an isolated node does.
+//!
+//! Measured: the isolated arm (node 4, links down from 5 s) rests at 20 s within 1.6e-3 rad
+//! (joint 1) and 5.7e-3 rad (joint 2) of its held `q_d`, `|q'|` <= 0.014 rad/s.
+
+use common::sample::Sample;
+use common::scenario::Scenario;
+use common::sim::{run_report, SimObserver};
+use common::telemetry::StepTelemetry;
+use std::path::PathBuf;
+
+fn path(name: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name)
+}
+
+fn load(name: &str, overrides: &[&str]) -> Result<Scenario, common::scenario::ScenarioError> {
+    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
+    Scenario::load(&path(name), &o)
+}
+
+#[test]
+fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
+    let sets = [
+        "netem.default={loss={model=\"bernoulli\",p=0.3},delay_ms=30.0,jitter_ms=10.0,corrupt=0.05,duplicate=0.02}",
+        "robustness.link_timeout_s=0.2",
+    ];
+    let report = |seed: &str| {
+        let mut o = sets.to_vec();
+        o.push(seed);
+        run_report(
+            &load("consensus_integrators.toml", &o).unwrap(),
+            &mut common::sim::NoObserver,
+        )
+        .unwrap()
+    };
+    let (a, b, c) = (report("seed=1"), report("seed=1"), report("seed=2"));
+    assert_eq!(a, b, "same seed, same verdicts and summary bit for bit");
+    assert_ne!(a.summary, c.summary, "another seed draws other losses");
+    assert_ne!(a.network, c.network);
+    for e in &a.network.edges {
+        assert!(e.balanced, "{e:?}");
+        assert!(e.dropped["loss"] > 0 && e.corrupted > 0, "{e:?}");
+        let rejected: u64 = e.rejected.values().sum();
+        assert!(rejected > 0, "a flipped bit is mostly caught: {e:?}");
+    }
+    let e = a.network.edge(3, 1).unwrap();
+    eprintln!("edge 3->1 over 30 s: {e:?}");
+}
+
+/// Node 4's samples (state) and the latest samples of its in-neighbours before `cut_s`.
+struct Isolation {
+    cut_s: f64,
+    last_before: [Option<Sample>; 6],
+    end: Option<StepTelemetry>,
+}
+
+impl SimObserver for Isolation {
+    fn on_step(&mut self, tel: &StepTelemetry) {
+        if tel.node == 4 {
+            self.end = Some(*tel);
+        }
+    }
+    fn on_sample(&mut self, s: &Sample) {
+        if s.t < self.cut_s - 1e-9 {
+            self.last_before[s.node as usize] = Some(*s);
+        }
+    }
+}
+
+/// Both links of node 4 (pin 0 -> 4, edge 2 -> 4) go down for good at 5 s; after a 50 ms
+/// timeout node 4 has no live link. It holds the last desired position, the NLSR (5.8)
+/// of the last samples, `(q_2 + q_0) / 2`, with zero desired velocity and acceleration,
+/// and comes to rest near it.
+#[test]
+fn an_isolated_arm_comes_to_rest_at_its_last_desired_position() {
+    let s = load(
+        "ch5_manipulators.toml",
+        &[
+            "time.duration_s=20",
+            "netem.edges=[{from=0,to=4,outages=[{start_s=5.0,end_s=inf}]},{from=2,to=4,outages=[{start_s=5.0,end_s=inf}]}]",
+            "robustness.link_timeout_s=0.05",
+        ],
+    )
+    .unwrap();
+    let mut obs = Isolation {
+        cut_s: 5.0,
+        last_before: [None; 6],
+        end: None,
+    };
+    let report = run_report(&s, &mut obs).unwrap();
+    let (q0, q2) = (obs.last_before[0].unwrap(), obs.last_before[2].unwrap());
+    let end = obs.end.unwrap();
+    let node = report.network.node(4).unwrap();
+    assert!(
+        node.leader_path_lost == 1 && node.steps_without_leader_path > 14_900,
+        "{node:?}"
+    );
+    for c in 0..2 {
+        let q_d = 0.5 * (q0.x[0][c] + q2.x[0][c]);
+        let (q, v) = (end.state[c], end.state[2 + c]);
+        eprintln!("isolated node 4, joint {c}: q {q:.4} rad at 20 s, held q_d {q_d:.4} rad, q' {v:.4} rad/s");
+        assert!((q - q_d).abs() < 0.05, "joint {c}: q {q} vs held q_d {q_d}");
+        assert!(v.abs() < 0.1, "joint {c}: at rest, q' = {v}");
+    }
+}
