@@ -290,14 +290,17 @@ def loop_runs(args, work):
     configs = [
         ("default: SCHED_FIFO 80, sleep_then_spin:50000, cpu latency 0 us", [], False),
         ("--cpu-latency-us=off (idle CPUs may halt)", ["--cpu-latency-us=off"], False),
+        ("--sleep=sleep (no spin), cpu latency 0 us", ["--sleep=sleep"], False),
+        ("--sleep=sleep --cpu-latency-us=off", ["--sleep=sleep", "--cpu-latency-us=off"],
+         False),
         ("--rt-priority=0 (no SCHED_FIFO; memory still locked)", ["--rt-priority=0"], False),
         ("--sleep=naive (thread::sleep(period), SCHED_FIFO 80)", ["--sleep=naive"], True),
     ]
     wanted = [w for w in args.loop_configs.split(",") if w]
     configs = [c for c in configs if not wanted or any(w in c[0] for w in wanted)]
     for title, pargs, naive in configs:
-        out = os.path.join(work, "loop-" + (pargs[0].strip("-").replace("=", "-")
-                                           if pargs else "default"))
+        out = os.path.join(work, "loop-" + ("_".join(a.strip("-").replace("=", "-")
+                                                    for a in pargs) or "default"))
         before = loadavg()
         reports, cpu, other, window, _ = coop_launch(
             args.bin_dir, CH5, out, args.loop_seconds, process_args=pargs,

@@ -40,6 +40,9 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
+    if let Some(w) = scenario.sim_only_warning() {
+        eprintln!("agent {}: WARNING: {w}", args.node);
+    }
     match run::run(&args.common, &scenario, args.node) {
         Ok(None) => {
             println!(

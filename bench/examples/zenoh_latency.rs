@@ -21,16 +21,17 @@
 //!   pong's subscriber callback puts the same bytes back; ping's callback takes the time.
 //! - coop: ping's ticking thread (the "loop") pushes a `Sample` into a `Handoff`; the
 //!   `StatePublisher` thread encodes and puts it; pong's `Inbox` validates it into a `Slot`
-//!   and wakes pong's loop thread, which reads the slot and pushes the sample back through
-//!   its own `Handoff`/`StatePublisher`; ping's `Inbox` puts it in a slot, ping's reader
-//!   thread reads the slot and takes the time. So each direction is the full coop path,
-//!   plus one thread wake-up that a real loop (reading its slot on its tick) does not pay.
+//!   and, the moment it is there, pushes it back (as pong's loop would at its next tick)
+//!   through its own `Handoff`/`StatePublisher`; ping's `Inbox` validates the echo into a
+//!   slot and takes the time. So each direction is coop's state path as the README defines
+//!   it, "publish in j -> visible in i's slot": hand-off, publisher thread, encode, put,
+//!   receive, validate, slot. (An earlier version also woke a reader thread on each side,
+//!   a wake-up a real loop, which reads its slot on its own tick, does not pay.)
 //!
 //! The first second of each phase is warm-up and not counted.
 
-use std::sync::atomic::{AtomicBool, AtomicI64, AtomicU64, Ordering};
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
-use std::thread::Thread;
 use std::time::{Duration, Instant};
 
 use common::sample::Sample;
@@ -188,20 +189,18 @@ fn raw_publisher(
         .wait()
 }
 
-/// Writes into a slot and wakes the thread that reads it; optionally times the arrival.
-struct WakingSlot {
-    slot: Arc<Slot<Sample>>,
-    reader: Thread,
-    arrivals: Option<Arc<OneWay>>,
+/// Writes into the neighbour slot, as the runtime's stage does, then acts at once on the
+/// written sample: the instant a sample is "visible in the slot", which is where coop's
+/// state path ends (a real loop reads it at its next tick, whenever that is).
+struct SlotThen<F: Fn(&Sample) + Send + Sync> {
+    slot: Slot<Sample>,
+    then: F,
 }
 
-impl RxStage for WakingSlot {
+impl<F: Fn(&Sample) + Send + Sync> RxStage for SlotThen<F> {
     fn deliver(&self, _source: u32, sample: Sample, _rx_wall_ns: i64, _payload: &[u8]) {
         self.slot.write(sample);
-        if let Some(a) = &self.arrivals {
-            a.record(sample.stamp_ns);
-        }
-        self.reader.unpark();
+        (self.then)(&self.slot.read().value);
     }
 }
 
@@ -279,7 +278,7 @@ fn pong(o: &Opts) -> AnyResult<()> {
         })
         .wait()?;
 
-    // Coop echo: Inbox -> slot -> this loop thread -> Handoff -> StatePublisher.
+    // Coop echo: Inbox -> slot -> (as the loop would) Handoff -> StatePublisher.
     let queue = Arc::new(Handoff::new(64)?);
     let publisher = StatePublisher::spawn(
         &session,
@@ -289,13 +288,19 @@ fn pong(o: &Opts) -> AnyResult<()> {
         o.publish,
         None,
     )?;
-    let slot = Arc::new(Slot::new(bench_sample(PING)));
     let coop_arrivals = Arc::new(OneWay::default());
-    let stage = Arc::new(WakingSlot {
-        slot: Arc::clone(&slot),
-        reader: std::thread::current(),
-        arrivals: Some(Arc::clone(&coop_arrivals)),
-    });
+    let stage = {
+        let (queue, arrivals) = (Arc::clone(&queue), Arc::clone(&coop_arrivals));
+        Arc::new(SlotThen {
+            slot: Slot::new(bench_sample(PING)),
+            then: move |s: &Sample| {
+                arrivals.record(s.stamp_ns);
+                let mut back = *s;
+                back.node = PONG;
+                queue.push(back);
+            },
+        })
+    };
     let _inbox = Inbox::declare(
         &session,
         &scenario,
@@ -307,17 +312,8 @@ fn pong(o: &Opts) -> AnyResult<()> {
     )?;
     let watch = NeighbourWatch::declare(&session, &scenario, &[PING])?;
     let _token = liveliness::announce(&session, &scenario, PONG)?;
-
-    let mut seen = 0;
     while watch.losses() == 0 {
-        std::thread::park_timeout(Duration::from_millis(100));
-        let v = slot.read();
-        if v.version != seen {
-            seen = v.version;
-            let mut back = v.value;
-            back.node = PONG;
-            queue.push(back);
-        }
+        std::thread::sleep(Duration::from_millis(100));
     }
     publisher.shutdown();
     print_table(
@@ -540,33 +536,15 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
     // Coop: loop -> Handoff -> StatePublisher -> ... pong ... -> Inbox -> Slot -> reader.
     let coop = Phase::new(capacity);
     let (coop_sent, dropped, failed) = {
-        let slot = Arc::new(Slot::new(bench_sample(PONG)));
-        let done = Arc::new(AtomicBool::new(false));
-        let reader = {
-            let (slot, coop, done) = (Arc::clone(&slot), Arc::clone(&coop), Arc::clone(&done));
-            std::thread::Builder::new()
-                .name("ping-reader".into())
-                .spawn(move || {
-                    let mut seen = 0;
-                    while !done.load(Ordering::Acquire) {
-                        std::thread::park_timeout(Duration::from_millis(100));
-                        let v = slot.read();
-                        if v.version != seen {
-                            seen = v.version;
-                            coop.echo(v.value.seq);
-                        }
-                    }
-                })?
-        };
+        let echoes = Arc::clone(&coop);
         let inbox = Inbox::declare(
             session,
             scenario,
             vec![Edge {
                 source: PONG,
-                stage: Arc::new(WakingSlot {
-                    slot: Arc::clone(&slot),
-                    reader: reader.thread().clone(),
-                    arrivals: None,
+                stage: Arc::new(SlotThen {
+                    slot: Slot::new(bench_sample(PONG)),
+                    then: move |s: &Sample| echoes.echo(s.seq),
                 }),
             }],
             None,
@@ -580,9 +558,6 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
             s.stamp_ns = wall_clock_ns();
             queue.push(s);
         })?;
-        done.store(true, Ordering::Release);
-        reader.thread().unpark();
-        reader.join().map_err(|_| "ping reader panicked")?;
         let stats = publisher.shutdown();
         let rejected = inbox.stats()[0].rejected_total();
         if rejected > 0 {
