@@ -31,6 +31,20 @@ fn sim_with(set: &str) -> (i32, String) {
     )
 }
 
+/// `coop sim` of ch5 with override `set` exits with code 2, naming the file, `field` and
+/// `what` is wrong, without a panic.
+fn assert_refused(set: &str, field: &str, what: &str) {
+    let (code, err) = sim_with(set);
+    assert_eq!(code, 2, "{set}: {err}");
+    assert!(
+        err.contains("ch5_manipulators.toml"),
+        "{set}: names the file: {err}"
+    );
+    assert!(err.contains(field), "{set}: names {field}: {err}");
+    assert!(err.contains(what), "{set}: says {what}: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
 #[test]
 fn bad_fields_fail_with_exit_2_and_name_the_field() {
     for (set, field, what) in [
@@ -40,15 +54,7 @@ fn bad_fields_fail_with_exit_2_and_name_the_field() {
         ("controller.nn.neurons=0", "controller.nn.neurons", "0"),
         ("graph.pins=[]", "graph", "spanning tree"),
     ] {
-        let (code, err) = sim_with(set);
-        assert_eq!(code, 2, "{set}: {err}");
-        assert!(
-            err.contains("ch5_manipulators.toml"),
-            "{set}: names the file: {err}"
-        );
-        assert!(err.contains(field), "{set}: names {field}: {err}");
-        assert!(err.contains(what), "{set}: says {what}: {err}");
-        assert!(!err.contains("panicked"), "{err}");
+        assert_refused(set, field, what);
     }
 }
 
@@ -79,15 +85,7 @@ fn a_bad_netem_section_fails_with_exit_2_and_names_field_and_value() {
             "0.5",
         ),
     ] {
-        let (code, err) = sim_with(set);
-        assert_eq!(code, 2, "{set}: {err}");
-        assert!(
-            err.contains("ch5_manipulators.toml"),
-            "{set}: names the file: {err}"
-        );
-        assert!(err.contains(field), "{set}: names {field}: {err}");
-        assert!(err.contains(what), "{set}: says {what}: {err}");
-        assert!(!err.contains("panicked"), "{err}");
+        assert_refused(set, field, what);
     }
 }
 

@@ -8,4 +8,5 @@ mod netem_scenario;
 mod network_runs;
 mod no_alloc;
 mod published;
+mod support;
 mod thesis_pch;

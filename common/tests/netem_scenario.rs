@@ -1,20 +1,8 @@
 //! The scenario's `[netem]` and `[robustness]` sections: refusals that name the file, the
 //! field and the value, and overrides reaching the section.
 
-use common::scenario::Scenario;
+use crate::support::load;
 use common::sim::run;
-use std::path::PathBuf;
-
-fn path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(name)
-}
-
-fn load(name: &str, overrides: &[&str]) -> Result<Scenario, common::scenario::ScenarioError> {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&path(name), &o)
-}
 
 #[test]
 fn a_bad_netem_section_names_the_field_and_the_value() {

@@ -5,22 +5,10 @@
 //! Measured: the isolated arm (node 4, links down from 5 s) rests at 20 s within 1.6e-3 rad
 //! (joint 1) and 5.7e-3 rad (joint 2) of its held `q_d`, `|q'|` <= 0.014 rad/s.
 
+use crate::support::load;
 use common::sample::Sample;
-use common::scenario::Scenario;
 use common::sim::{run_report, SimObserver};
 use common::telemetry::StepTelemetry;
-use std::path::PathBuf;
-
-fn path(name: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../scenarios")
-        .join(name)
-}
-
-fn load(name: &str, overrides: &[&str]) -> Result<Scenario, common::scenario::ScenarioError> {
-    let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    Scenario::load(&path(name), &o)
-}
 
 #[test]
 fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
