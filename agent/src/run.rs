@@ -12,7 +12,6 @@ use runtime::process::{EdgeReport, ProcessArgs, ProcessReport};
 use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
 use runtime::rt::handoff::Handoff;
 use runtime::rt::sample_age::AgeStats;
-use runtime::rt::steal::StealMonitor;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::publisher::StatePublisher;
@@ -197,8 +196,7 @@ pub fn run(
     let out_queue = Arc::clone(&queue);
     let mut last_index = 0u64;
     let loop_stop = stop.clone();
-    let cpu_latency = args.hold_cpu_latency();
-    let steal = StealMonitor::start();
+    let host = args.loop_host();
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -274,7 +272,7 @@ pub fn run(
     let stats = handle
         .join()
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
-    let steal = steal.stop();
+    let (steal, cpu_latency) = host.finish();
     queue.close();
     let pub_stats = publisher.shutdown();
     let outcome = outcome
@@ -323,7 +321,7 @@ pub fn run(
         publish_dropped: queue.dropped(),
         edges,
         steal,
-        cpu_latency: cpu_latency.map(|h| (h.max_us, h.grant)),
+        cpu_latency,
     };
     if let Some(rec) = &record {
         let t_ns = wall_clock_ns().max(0) as u64;

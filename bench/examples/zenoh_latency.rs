@@ -108,21 +108,9 @@ impl Opts {
                     }
                 }
                 "--publisher-priority" => {
-                    o.publish.thread_priority = match value()?.as_str() {
-                        "off" => None,
-                        v => Some(v.parse().map_err(|e| {
-                            format!("--publisher-priority {v}: {e} (1..=99 or off)")
-                        })?),
-                    }
+                    o.publish.thread_priority = number_or_off(&flag, &value()?)?
                 }
-                "--cpu-latency-us" => {
-                    o.cpu_latency_us = match value()?.as_str() {
-                        "off" => None,
-                        v => Some(v.parse().map_err(|e| {
-                            format!("--cpu-latency-us {v}: {e} (microseconds or off)")
-                        })?),
-                    }
-                }
+                "--cpu-latency-us" => o.cpu_latency_us = number_or_off(&flag, &value()?)?,
                 f => return Err(format!("unknown flag {f}").into()),
             }
         }
@@ -149,6 +137,16 @@ impl Opts {
                 .map_or("off".into(), |p| p.to_string()),
         ]
     }
+}
+
+/// A whole number, or `off` for none.
+fn number_or_off<T: std::str::FromStr>(flag: &str, v: &str) -> AnyResult<Option<T>> {
+    if v == "off" {
+        return Ok(None);
+    }
+    v.parse()
+        .map(Some)
+        .map_err(|_| format!("{flag} {v}: expected a whole number or off").into())
 }
 
 /// A number > 0 (NaN fails).
@@ -200,7 +198,7 @@ struct SlotThen<F: Fn(&Sample) + Send + Sync> {
 impl<F: Fn(&Sample) + Send + Sync> RxStage for SlotThen<F> {
     fn deliver(&self, _source: u32, sample: Sample, _rx_wall_ns: i64, _payload: &[u8]) {
         self.slot.write(sample);
-        (self.then)(&self.slot.read().value);
+        (self.then)(&sample);
     }
 }
 

@@ -10,7 +10,6 @@ use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::handoff::Handoff;
-use runtime::rt::steal::StealMonitor;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::publisher::StatePublisher;
 use runtime::transport::start::StartBeacon;
@@ -108,8 +107,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let t_end_w = Arc::clone(&t_end);
     let loop_stop = stop.clone();
     let mut last_index = 0u64;
-    let cpu_latency = common.hold_cpu_latency();
-    let steal = StealMonitor::start();
+    let host = common.loop_host();
     let handle = spawn_loop(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
@@ -130,7 +128,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let stats = handle
         .join()
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
-    let steal = steal.stop();
+    let (steal, cpu_latency) = host.finish();
     beacon.stop();
     queue.close();
     let pub_stats = publisher.shutdown();
@@ -160,7 +158,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         publish_dropped: queue.dropped(),
         edges: Vec::new(),
         steal,
-        cpu_latency: cpu_latency.map(|h| (h.max_us, h.grant)),
+        cpu_latency,
     };
     report.write(common.out.as_deref())?;
     Ok(Some(report))

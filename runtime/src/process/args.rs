@@ -3,6 +3,7 @@
 use crate::record::{Clock, ProcessRole, Recorder, RecorderConfig, RecorderMeta};
 use crate::rt::sched::{CpuLatencyHold, Grant};
 use crate::rt::sleep_policy::SleepPolicy;
+use crate::rt::steal::{StealMonitor, StealStats};
 use crate::rt::LoopConfig;
 use crate::transport::publisher::PublishOptions;
 use crate::transport::session::TransportConfig;
@@ -54,6 +55,21 @@ pub struct ProcessArgs {
     pub wait_timeout_s: f64,
 }
 
+/// The host conditions a process keeps while its loop runs ([`ProcessArgs::loop_host`]).
+pub struct LoopHost {
+    cpu_latency: Option<CpuLatencyHold>,
+    steal: StealMonitor,
+}
+
+impl LoopHost {
+    /// Stops the steal monitor and drops the CPU-latency request; returns what the report
+    /// carries: the steal time of the run and the request's bound (us) with its grant.
+    pub fn finish(self) -> (StealStats, Option<(u32, Grant)>) {
+        let steal = self.steal.stop();
+        (steal, self.cpu_latency.map(|h| (h.max_us, h.grant)))
+    }
+}
+
 /// The `--cpu-latency-us` setting: a bound in us, or no request.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CpuLatency(pub Option<u32>);
@@ -78,14 +94,18 @@ impl ProcessArgs {
         }
     }
 
-    /// Makes the `--cpu-latency-us` request (logged when refused); hold the value for as
-    /// long as the loop runs.
-    pub fn hold_cpu_latency(&self) -> Option<CpuLatencyHold> {
-        let hold = CpuLatencyHold::request(self.cpu_latency_us.0?);
-        if let Grant::Refused { error, hint, .. } = &hold.grant {
+    /// What the process holds beside its loop: the `--cpu-latency-us` request (logged
+    /// when refused) and the steal-time monitor. Start it just before the loop and
+    /// [`LoopHost::finish`] it once the loop thread has ended.
+    pub fn loop_host(&self) -> LoopHost {
+        let cpu_latency = self.cpu_latency_us.0.map(CpuLatencyHold::request);
+        if let Some(Grant::Refused { error, hint, .. }) = cpu_latency.as_ref().map(|h| &h.grant) {
             tracing::warn!("CPU latency request refused ({error}); {hint}");
         }
-        Some(hold)
+        LoopHost {
+            cpu_latency,
+            steal: StealMonitor::start(),
+        }
     }
 
     /// Loads the scenario with the overrides.

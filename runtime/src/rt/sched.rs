@@ -117,7 +117,7 @@ pub fn request_realtime(priority: i32, lock_memory: bool) -> RealtimeReport {
         },
         cpu: None,
         cpu_pinning: Grant::NotRequested,
-        timer_slack: minimal_timer_slack(),
+        timer_slack: Grant::NotRequested,
     }
 }
 

@@ -121,11 +121,6 @@ impl StealMonitor {
         StealMonitor { shared, thread }
     }
 
-    /// The figures so far. Lock-free: callable on the loop thread.
-    pub fn stats(&self) -> StealStats {
-        self.shared.stats()
-    }
-
     /// Stops the thread (counting the partial last interval) and returns the final figures.
     pub fn stop(mut self) -> StealStats {
         self.halt();

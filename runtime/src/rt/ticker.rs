@@ -494,11 +494,11 @@ where
             } else {
                 Grant::NotRequested
             },
-            // Without SCHED_FIFO the kernel's 50 us default timer slack would apply.
-            timer_slack: minimal_timer_slack(),
             ..RealtimeReport::not_requested()
         },
     };
+    // Every loop sleeps to absolute deadlines: no timer slack (it matters without FIFO).
+    realtime.timer_slack = minimal_timer_slack();
     if let Some(cpu) = cfg.cpu {
         realtime.cpu = Some(cpu);
         realtime.cpu_pinning = pin_current_thread(cpu);
