@@ -3,7 +3,8 @@
 //! the leader (the warning of THEORY.md 5). Built once at the end of a run from the
 //! inboxes' counters; the counters themselves are updated without allocation.
 
-use crate::node::inbox::{EdgeCounts, InEdge, RxReject};
+use crate::node::inbox::{EdgeCounts, InEdge};
+use crate::wire::StateReject;
 use netem::DropReason;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -58,7 +59,7 @@ impl EdgeReport {
             in_flight: c.in_flight,
             delivered: c.delivered,
             corrupted: c.corrupted,
-            rejected: RxReject::ALL
+            rejected: StateReject::ALL
                 .iter()
                 .map(|&r| (r.name(), c.rejected(r)))
                 .collect(),

@@ -18,7 +18,7 @@
 
 use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_ORDER};
-use crate::wire::{NodeState, WireError};
+use crate::wire::{check_state, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -51,49 +51,6 @@ pub struct RxPolicy {
     pub processing_delay: bool,
 }
 
-/// Why a delivered message was refused by validation (the reasons of the runtime's
-/// receive path that a corrupted payload can trigger).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum RxReject {
-    /// Not a CDR `NodeState` any more.
-    Malformed,
-    /// The version field no longer matches [`crate::wire::WIRE_VERSION`].
-    Version,
-    /// Decodes, but the shape is impossible or not the one this edge carries.
-    Shape,
-    /// `t` or a component of `x` is NaN or infinite.
-    NonFinite,
-    /// The node id inside the payload is not the edge's source.
-    NodeMismatch,
-}
-
-impl RxReject {
-    /// Every reason, in the order of [`RxReject::index`].
-    pub const ALL: [RxReject; 5] = [
-        RxReject::Malformed,
-        RxReject::Version,
-        RxReject::Shape,
-        RxReject::NonFinite,
-        RxReject::NodeMismatch,
-    ];
-
-    /// Position in [`RxReject::ALL`], for per-reason counter arrays.
-    pub fn index(self) -> usize {
-        self as usize
-    }
-
-    /// Short snake_case name, for reports (the runtime's names).
-    pub fn name(self) -> &'static str {
-        match self {
-            RxReject::Malformed => "malformed",
-            RxReject::Version => "wrong_version",
-            RxReject::Shape => "bad_shape",
-            RxReject::NonFinite => "non_finite",
-            RxReject::NodeMismatch => "node_mismatch",
-        }
-    }
-}
-
 /// Fates of the samples offered on one edge. They balance ([`EdgeCounts::balanced`]):
 /// `offered + duplicated = delivered + dropped + in_flight`,
 /// `delivered = accepted + rejected`, and every accepted sample is `used` by a refresh,
@@ -112,7 +69,7 @@ pub struct EdgeCounts {
     pub delivered: u64,
     /// Delivered with a flipped bit (`Verdict::Corrupted`), accepted or rejected.
     pub corrupted: u64,
-    /// Delivered, then refused by validation, per reason (in [`RxReject::ALL`] order).
+    /// Delivered, then refused by validation, per reason (in [`StateReject::ALL`] order).
     pub rejected: [u64; 5],
     /// Delivered and valid, so stored in the edge's slot (corrupted ones included).
     pub accepted: u64,
@@ -135,7 +92,7 @@ impl EdgeCounts {
     }
 
     /// Refused by validation for `reason`.
-    pub fn rejected(&self, reason: RxReject) -> u64 {
+    pub fn rejected(&self, reason: StateReject) -> u64 {
         self.rejected[reason.index()]
     }
 
@@ -503,7 +460,7 @@ impl Inbox {
     ///
     /// A message netem corrupted is encoded as the CDR `NodeState` it would be on the
     /// wire, its bit flipped, and decoded with the runtime's validation: refused ones are
-    /// counted under their [`RxReject`], accepted ones (the flip still decodes) are used as
+    /// counted under their [`StateReject`], accepted ones (the flip still decodes) are used as
     /// a real network would. This path allocates (the wire encoding), once per corrupted
     /// message.
     pub fn refresh(&mut self, now_s: f64, alive: impl Fn(u32) -> bool) -> Neighbourhood<'_> {
@@ -577,33 +534,18 @@ fn drain(e: &mut InEdge, now_s: f64, shape: (usize, usize)) {
     }
 }
 
-/// The runtime's validation of a `NodeState` payload from `source`, plus the shape this
-/// edge carries: [`NodeState::decode_sample`] (version, shape, finite values), the node
-/// id, and `(dim, orders)`.
+/// The receivers' checks of a `NodeState` payload from `source` ([`check_state`]), plus
+/// the shape this edge carries, `(dim, orders)`.
 pub fn validate(
     bytes: &[u8],
     source: u32,
     (dim, orders): (usize, usize),
-) -> Result<Sample, RxReject> {
-    let s = NodeState::decode_sample(bytes).map_err(|e| match e {
-        WireError::Malformed { .. } => RxReject::Malformed,
-        WireError::Version { .. } => RxReject::Version,
-        WireError::Invalid { .. } if has_non_finite(bytes) => RxReject::NonFinite,
-        WireError::Invalid { .. } => RxReject::Shape,
-    })?;
-    if s.node != source {
-        return Err(RxReject::NodeMismatch);
-    }
+) -> Result<Sample, StateReject> {
+    let s = check_state(bytes, source).map_err(|(reason, _)| reason)?;
     if (s.dim as usize, s.orders as usize) != (dim, orders) {
-        return Err(RxReject::Shape);
+        return Err(StateReject::Shape);
     }
     Ok(s)
-}
-
-/// Whether a payload `decode_sample` found invalid carries a NaN or infinite value.
-fn has_non_finite(bytes: &[u8]) -> bool {
-    cdr::deserialize::<NodeState>(bytes)
-        .is_ok_and(|m| !m.t.is_finite() || m.x.iter().any(|v| !v.is_finite()))
 }
 
 /// [`StalePolicy::Extrapolate`]: each order advanced over `age` (s) with the higher ones.

@@ -5,10 +5,12 @@
 //! the `ros2msg` schemas given here. Every message carries [`WIRE_VERSION`]; a reader
 //! rejects other versions with a message that says what to do.
 
+mod check;
 mod node_state;
 mod start;
 mod time;
 
+pub use check::{check_state, StateReject};
 pub use node_state::NodeState;
 pub use start::StartAnnouncement;
 pub use time::Time;

@@ -20,7 +20,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use common::sample::Sample;
-use common::wire::{NodeState, WireError};
+use common::wire::{check_state, StateReject};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -76,6 +76,20 @@ impl Reject {
             Reject::NodeMismatch => "node_id_mismatch",
             Reject::ForeignSource => "foreign_source",
             Reject::Attachment => "bad_attachment",
+        }
+    }
+}
+
+impl From<StateReject> for Reject {
+    /// The payload checks shared with the simulator ([`check_state`]) under the runtime's
+    /// reasons.
+    fn from(r: StateReject) -> Reject {
+        match r {
+            StateReject::Malformed => Reject::Malformed,
+            StateReject::Version => Reject::Version,
+            StateReject::Shape => Reject::Shape,
+            StateReject::NonFinite => Reject::NonFinite,
+            StateReject::NodeMismatch => Reject::NodeMismatch,
         }
     }
 }
@@ -365,24 +379,7 @@ fn judge(
     if kind == SampleKind::Delete {
         return Err((Reject::Malformed, "delete on a state key".into()));
     }
-    let sample = NodeState::decode_sample(payload).map_err(|e| {
-        let reason = match &e {
-            WireError::Malformed { .. } => Reject::Malformed,
-            WireError::Version { .. } => Reject::Version,
-            WireError::Invalid { .. } if has_non_finite(payload) => Reject::NonFinite,
-            WireError::Invalid { .. } => Reject::Shape,
-        };
-        (reason, e.to_string())
-    })?;
-    if sample.node != source {
-        return Err((
-            Reject::NodeMismatch,
-            format!(
-                "payload claims node {} on the key of node {source}",
-                sample.node
-            ),
-        ));
-    }
+    let sample = check_state(payload, source).map_err(|(r, detail)| (Reject::from(r), detail))?;
     let bytes = attachment.ok_or((Reject::Attachment, "no attachment".to_owned()))?;
     let att = Attachment::decode(bytes).map_err(|e| (Reject::Attachment, e.to_string()))?;
     if att != Attachment::of(&sample) {
@@ -397,16 +394,10 @@ fn judge(
     Ok(sample)
 }
 
-/// Whether a payload that `NodeState::decode_sample` found invalid carries a NaN or infinite
-/// value (as opposed to an impossible shape). Runs only on the rejection path.
-fn has_non_finite(payload: &[u8]) -> bool {
-    cdr::deserialize::<NodeState>(payload)
-        .is_ok_and(|m| !m.t.is_finite() || m.x.iter().any(|v| !v.is_finite()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
+    use common::wire::NodeState;
 
     const KEY: &str = "coop/t/2/state";
 
