@@ -2,7 +2,6 @@
 //! node's plant, runs its controller and NN tuning in a fixed-step real-time loop, and
 //! exchanges states over Zenoh with its in-neighbours only.
 
-mod inputs;
 mod run;
 
 use clap::Parser;
@@ -40,9 +39,6 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
-    if let Some(w) = scenario.sim_only_warning() {
-        eprintln!("agent {}: WARNING: {w}", args.node);
-    }
     match run::run(&args.common, &scenario, args.node) {
         Ok(None) => {
             println!(
@@ -56,7 +52,7 @@ fn main() -> ExitCode {
             println!(
                 "agent {}: {} at t = {:.3} s; ticks {}, overruns {}, published {}; sync_rms_tail {:.6}, u_max {:.3}",
                 report.node,
-                report.ended,
+                report.ended.name(),
                 report.t_end_s,
                 report.loop_stats.ticks_run,
                 report.loop_stats.overruns,

@@ -1,20 +1,29 @@
 //! The agent's life: join the Zenoh network, wait for the in-neighbours and the leader's
 //! start, run the real-time loop, report.
+//!
+//! The receive path is the simulator's: the Zenoh callbacks only validate and push each
+//! sample into one bounded queue ([`QueueStage`]); the loop thread drains it into the
+//! node's [`Inbox`](common::node::inbox::Inbox) (netem links seeded from the scenario,
+//! staleness, link timeouts) at the sample's arrival time, reads the neighbourhood and
+//! steps the node through the same [`Follower`] as `coop sim`, so every sample's fate is
+//! decided on one thread and recorded. Scenario time (wall clock minus the leader's start
+//! instant) is the time base of the inbox, as virtual time is in the simulator.
 
-use crate::inputs::{Input, RecordingSlotStage};
 use anyhow::{bail, Context};
-use common::controllers::{Neighbour, Neighbourhood};
-use common::metrics::SummaryAccumulator;
+use common::node::follower::Follower;
+use common::node::inbox::FateEvent;
 use common::sample::Sample;
 use common::scenario::Scenario;
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
-use runtime::process::{EdgeReport, ProcessArgs, ProcessReport};
-use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
+use runtime::process::{EdgeReport, Ended, ProcessArgs, ProcessReport};
+use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RecordHandle, RxReport};
 use runtime::rt::handoff::Handoff;
+use runtime::rt::histogram::Histogram;
 use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::publisher::StatePublisher;
+use runtime::transport::stage::{Arrival, QueueStage};
 use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
@@ -22,12 +31,19 @@ use std::sync::{Arc, Mutex};
 /// Samples the loop may hand to the publisher before it has to drop (and count) one.
 const PUBLISH_QUEUE: usize = 256;
 
+/// Samples per incoming edge the arrival queue holds between two ticks before it drops
+/// (and records) one: a tick normally finds one per edge.
+const ARRIVALS_PER_EDGE: usize = 64;
+
 /// What the loop hands back when it ends.
 struct LoopOutcome {
     summary: common::metrics::AgentSummary,
     t_end_s: f64,
-    by_signal: bool,
-    used: Vec<(u32, u64)>,
+    ended: Ended,
+    /// The inbox's counts per edge, by source.
+    fates: Vec<(u32, common::network_report::EdgeReport)>,
+    /// Age of the live neighbours' samples at each step, all edges together, ns.
+    age: runtime::rt::histogram::HistogramSummary,
 }
 
 /// Runs follower `id` of `scenario` to the end of the run or a signal.
@@ -39,9 +55,6 @@ pub fn run(
 ) -> anyhow::Result<Option<ProcessReport>> {
     let stop = StopFlag::install().context("installing signal handlers")?;
     let graph = scenario.graph();
-    let family = scenario.family();
-    let (dim, orders) = (family.dim(), family.orders());
-    let mut node = scenario.build_node(id)?;
     // The scenario's reference trajectory, regenerated here for telemetry only (the
     // tracking error in the logs); the controller sees x_0 only through the leader's
     // messages, and only when pinned.
@@ -58,32 +71,23 @@ pub fn run(
     let record = recorder.as_ref().map(|r| r.handle());
     let steps_sink = recorder.as_ref().map(|r| r.step_sink());
 
-    // Incoming edges: in-neighbours, then the leader if pinned.
-    let mut inputs: Vec<Input> = graph
-        .in_neighbours(id)
+    // The follower's receive side: in-edges (and the leader if pinned), netem links.
+    let mut follower = Follower::new(scenario, id)?;
+    let sources: Vec<u32> = follower
+        .inbox()
+        .edges()
         .iter()
-        .map(|&(j, a)| Input::new(j, a, dim, orders))
+        .chain(follower.inbox().leader())
+        .map(|e| e.source())
         .collect();
-    let pin = graph.pin(id);
-    if pin > 0.0 {
-        inputs.push(Input::new(0, pin, dim, orders));
-    }
-    let sources: Vec<u32> = inputs.iter().map(|i| i.source).collect();
-    // Kept for the end of the run: what is still unread in each slot then.
-    let slots_at_end: Vec<SlotAtEnd> = inputs
+    let arrivals = Arc::new(Handoff::<Arrival>::new(
+        ARRIVALS_PER_EDGE * sources.len().max(1),
+    )?);
+    let edges = sources
         .iter()
-        .map(|i| (i.source, Arc::clone(&i.slot), Arc::clone(&i.claimed)))
-        .collect();
-    let edges = inputs
-        .iter()
-        .map(|i| Edge {
-            source: i.source,
-            stage: Arc::new(RecordingSlotStage {
-                node: id,
-                slot: Arc::clone(&i.slot),
-                claimed: Arc::clone(&i.claimed),
-                record: record.clone(),
-            }),
+        .map(|&source| Edge {
+            source,
+            stage: Arc::new(QueueStage::new(Arc::clone(&arrivals), id, record.clone())),
         })
         .collect();
     let observer: Option<Observer> = record.clone().map(|rec| {
@@ -172,46 +176,73 @@ pub fn run(
         args.publish_options(),
         tx_record,
     )?;
-    let mut first = node.sample();
+    let mut first = *follower.published();
     first.stamp_ns = wall_clock_ns();
     queue.push(first);
 
     let dt = scenario.spec.time.control_dt_s;
     let steps = scenario.steps();
-    let mut acc = SummaryAccumulator::for_horizon(
-        scenario.spec.time.duration_s,
-        scenario.spec.metrics.tail_fraction,
-    );
-    let mut ages = AgeStats::new(inputs.len())?;
-    let mut nbrs: Vec<Neighbour> = inputs
-        .iter()
-        .map(|i| Neighbour {
-            weight: 0.0,
-            sample: Sample::zeros(i.source, dim, orders),
-        })
-        .collect();
-    let has_leader = pin > 0.0;
     let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
     let outcome_w = Arc::clone(&outcome);
     let out_queue = Arc::clone(&queue);
+    let loop_arrivals = Arc::clone(&arrivals);
     let mut last_index = 0u64;
     let loop_stop = stop.clone();
     let host = args.loop_host();
+    // Wire size of a state sample (the shape never changes), for the fate records.
+    let sample_bytes = common::wire::NodeState::from_sample(&first).encode().len() as u32;
+    let scenario_s = move |wall_ns: i64| (wall_ns - start_ns) as f64 * 1e-9;
+    let mut ages = Box::new(AgeStats::new(sources.len())?);
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
         move |tick| {
             let t = tick.index as f64 * dt;
-            let ended = tick.index >= steps || loop_stop.raised();
-            if ended {
-                let used = inputs.iter().map(|i| (i.source, i.used)).collect();
-                *outcome_w.lock().expect("outcome lock") = Some(LoopOutcome {
-                    summary: acc.finish(id),
-                    t_end_s: t,
-                    by_signal: tick.index < steps,
-                    used,
-                });
+            let now = wall_clock_ns();
+            let now_s = scenario_s(now);
+            let log_ns = now.max(0) as u64;
+            let mut sink = |ev: &FateEvent| {
+                if let Some(s) = &steps_sink {
+                    let (report, reason) = RxReport::of_fate(ev, sample_bytes);
+                    s.push_rx(log_ns, &report, reason);
+                }
+            };
+            // Phase "read": what arrived since the last tick enters the edges' netem links
+            // at its arrival time, then the inbox releases what is due now.
+            while let Some(a) = loop_arrivals.pop() {
+                let at_s = scenario_s(a.rx_wall_ns);
+                let _ = follower.inbox_mut().offer(
+                    a.sample.node,
+                    a.sample,
+                    a.bytes as usize,
+                    at_s,
+                    &mut sink,
+                );
+            }
+            let ended = if loop_stop.raised() {
+                Some(Ended::Signal)
+            } else {
+                (tick.index >= steps).then_some(Ended::Completed)
+            };
+            if let Some(ended) = ended {
+                finish(
+                    &mut follower,
+                    &ages,
+                    &outcome_w,
+                    (t, now_s, ended),
+                    &mut sink,
+                );
                 return Flow::Stop;
+            }
+            let _ = follower.read(
+                now_s,
+                |s| watch.neighbour(s).is_none_or(|l| l.is_alive()),
+                &mut sink,
+            );
+            let inbox = follower.inbox();
+            for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
+                let age = e.age(now_s).filter(|_| e.is_live());
+                ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
             }
             // Periods since the last executed tick: skipped ticks lengthen the step.
             let step_dt = (tick.index - last_index).max(1) as f64 * dt;
@@ -219,52 +250,28 @@ pub fn run(
                 reference.advance((tick.index - last_index) as f64 * dt);
             }
             last_index = tick.index;
-            let now = wall_clock_ns();
-            // Phase "read slots".
-            for (k, (input, slot)) in inputs.iter_mut().zip(nbrs.iter_mut()).enumerate() {
-                let alive = watch.neighbour(input.source).is_none_or(|l| l.is_alive());
-                let (nb, fresh) = input.read(alive);
-                *slot = nb;
-                let age = (nb.weight > 0.0).then(|| (now - nb.sample.stamp_ns).max(0) as u64);
-                ages.record(k, age);
-                if let (Some(seq), Some(sink)) = (fresh, &steps_sink) {
-                    let report = RxReport {
-                        node: id,
-                        source: input.source,
-                        seq,
-                        fate: Fate::Delivered,
-                        netem_delay_ns: 0,
-                        age_used_ns: age.map_or(-1, |a| a as i64),
-                        payload_size: 0,
-                    };
-                    sink.push_rx(now.max(0) as u64, &report);
-                }
-            }
-            let (leader, neighbours) = if has_leader {
-                let (last, rest) = nbrs.split_last().expect("pinned node has a leader input");
-                (Some(last), rest)
-            } else {
-                (None, &nbrs[..])
-            };
-            let nbh = Neighbourhood {
-                neighbours,
-                leader: leader.filter(|l| l.weight > 0.0),
-            };
             // Phase "step".
-            let mut tel = node.step(t, step_dt, &nbh);
-            let x0 = reference.sample();
-            let d = tel.dim as usize;
-            for c in 0..d {
-                tel.tracking[c] = tel.state[c] - x0.x[0][c];
-            }
-            acc.record(t, &tel.tracking[..d], &tel.e[..d], &tel.u[..d]);
+            let tel = match follower.step((t, step_dt), now_s, &reference.sample(), None) {
+                Ok(tel) => tel,
+                Err(_) => {
+                    // Reported as the run's end; the state it reached is in the log.
+                    finish(
+                        &mut follower,
+                        &ages,
+                        &outcome_w,
+                        (t, now_s, Ended::Diverged),
+                        &mut sink,
+                    );
+                    return Flow::Stop;
+                }
+            };
             // Phase "publish": hand off, never touch Zenoh here.
-            let mut s = node.sample();
+            let mut s = *follower.published();
             s.stamp_ns = wall_clock_ns();
             out_queue.push(s);
             // Phase "log".
             if let Some(sink) = &steps_sink {
-                sink.push(now.max(0) as u64, &tel);
+                sink.push(log_ns, &tel);
             }
             Flow::Continue
         },
@@ -281,6 +288,13 @@ pub fn run(
         .take()
         .context("the loop ended without an outcome")?;
 
+    // No more arrivals for the loop: what reached the queue after its last drain is
+    // recorded as lost there, and what arrives from now on is refused by the closed queue
+    // (and recorded by the stage).
+    arrivals.close();
+    while let Some(a) = arrivals.pop() {
+        record_late_arrival(record.as_ref(), id, &a);
+    }
     let edges: Vec<EdgeReport> = inbox
         .stats()
         .iter()
@@ -293,49 +307,42 @@ pub fn run(
                 .filter(|r| e.rejected(**r) > 0)
                 .map(|r| (r.name().to_string(), e.rejected(*r)))
                 .collect(),
-            used: outcome
-                .used
+            fates: outcome
+                .fates
                 .iter()
                 .find(|(s, _)| *s == e.source())
-                .map_or(0, |u| u.1),
+                .map(|(_, f)| f.clone())
+                .unwrap_or_default(),
         })
         .collect();
-    // No more arrivals: every sample that reached a slot has its fate once this is done.
     drop(inbox);
-    if let Some(rec) = &record {
-        record_unused_at_end(rec, id, &slots_at_end);
-    }
     let report = ProcessReport {
-        role: "agent".into(),
+        role: ProcessRole::Agent,
         node: id,
         scenario: scenario.spec.name.clone(),
-        ended: if outcome.by_signal {
-            "signal".into()
-        } else {
-            "completed".into()
-        },
+        ended: outcome.ended,
         t_end_s: outcome.t_end_s,
         summary: Some(outcome.summary),
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
         published: pub_stats.published(),
         publish_dropped: queue.dropped(),
+        rx_queue_dropped: arrivals.dropped(),
         edges,
         steal,
         cpu_latency,
     };
     if let Some(rec) = &record {
         let t_ns = wall_clock_ns().max(0) as u64;
-        rec.loop_stats(
-            t_ns,
-            &runtime::record::LoopStats::from_loop(
-                id,
-                outcome.t_end_s,
-                true,
-                &stats,
-                &report_rx(&report),
-                &report.steal,
-            ),
+        let mut loop_stats = runtime::record::LoopStats::from_loop(
+            id,
+            outcome.t_end_s,
+            true,
+            &stats,
+            &report_rx(&report),
+            &report.steal,
         );
+        loop_stats.neighbour_age_ns = outcome.age;
+        rec.loop_stats(t_ns, &loop_stats);
     }
     if let Some(r) = recorder {
         r.close().context("closing the MCAP log")?;
@@ -344,44 +351,78 @@ pub fn run(
     Ok(Some(report))
 }
 
-/// Delivered / invalid counts for the loop-stats record.
-fn report_rx(r: &ProcessReport) -> (u64, u64) {
-    let delivered = r.edges.iter().map(|e| e.accepted).sum();
-    let invalid = r
-        .edges
+/// The loop's last act: every sample still unread or on a link gets its fate, and the
+/// outcome (summary, per-edge counts) is handed to the main thread. Allocates (the
+/// outcome), once.
+fn finish(
+    follower: &mut Follower,
+    ages: &AgeStats,
+    outcome: &Mutex<Option<LoopOutcome>>,
+    (t, now_s, ended): (f64, f64, Ended),
+    sink: &mut dyn FnMut(&FateEvent),
+) {
+    follower.inbox_mut().finish(now_s, sink);
+    let to = follower.id();
+    let inbox = follower.inbox();
+    let fates = inbox
+        .edges()
         .iter()
-        .map(|e| e.rejected.values().sum::<u64>())
-        .sum();
-    (delivered, invalid)
-}
-
-/// An edge's source, slot and fate counter, kept for the end-of-run check.
-type SlotAtEnd = (
-    u32,
-    Arc<runtime::rt::slot::Slot<Sample>>,
-    Arc<std::sync::atomic::AtomicU64>,
-);
-
-/// Records the sample still in each slot that no step read, as "unused at end".
-fn record_unused_at_end(rec: &runtime::record::RecordHandle, id: u32, slots: &[SlotAtEnd]) {
-    use std::sync::atomic::Ordering;
-    for (source, slot, claimed) in slots {
-        let v = slot.read();
-        if v.version != 0 && claimed.fetch_max(v.version, Ordering::AcqRel) < v.version {
-            let report = RxReport {
-                node: id,
-                source: *source,
-                seq: v.value.seq,
-                fate: Fate::UnusedAtEnd,
-                netem_delay_ns: 0,
-                age_used_ns: -1,
-                payload_size: 0,
-            };
-            rec.rx_event(
-                wall_clock_ns().max(0) as u64,
-                &report,
-                "still in the slot when the run ended".into(),
-            );
+        .chain(inbox.leader())
+        .map(|e| (e.source(), common::network_report::EdgeReport::of(to, e)))
+        .collect();
+    let mut age = Histogram::new();
+    for k in 0..ages.len() {
+        if let Some(h) = ages.age(k) {
+            age.merge(h);
         }
     }
+    *outcome
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(LoopOutcome {
+        summary: follower.summary(),
+        t_end_s: t,
+        ended,
+        fates,
+        age: age.summary(),
+    });
+}
+
+/// Records a sample the loop never took from the arrival queue (it arrived after the
+/// last step) as [`Fate::DroppedQueue`].
+fn record_late_arrival(record: Option<&RecordHandle>, id: u32, a: &Arrival) {
+    if let Some(rec) = record {
+        let report = RxReport {
+            node: id,
+            source: a.sample.node,
+            seq: a.sample.seq,
+            fate: Fate::DroppedQueue,
+            netem_delay_ns: 0,
+            age_used_ns: -1,
+            payload_size: a.bytes,
+        };
+        rec.rx_event(
+            wall_clock_ns().max(0) as u64,
+            &report,
+            "arrived after the last step".into(),
+        );
+    }
+}
+
+/// Totals over the edges for the loop-stats record.
+fn report_rx(r: &ProcessReport) -> runtime::record::RxTotals {
+    let mut totals = runtime::record::RxTotals {
+        invalid: r
+            .edges
+            .iter()
+            .map(|e| e.rejected.values().sum::<u64>())
+            .sum(),
+        ..Default::default()
+    };
+    for f in r.edges.iter().map(|e| &e.fates) {
+        totals.delivered += f.used;
+        totals.netem += f.dropped.values().sum::<u64>();
+        totals.invalid += f.rejected.values().sum::<u64>();
+        totals.stale += f.stale;
+    }
+    totals
 }

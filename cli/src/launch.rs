@@ -120,9 +120,6 @@ pub fn run(args: LaunchArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
-    if let Some(w) = scenario.sim_only_warning() {
-        eprintln!("coop launch: WARNING: {w}");
-    }
     match launch(&args, &scenario, &set) {
         Ok(summary) => {
             print!("{}", summary.table());
@@ -264,7 +261,10 @@ fn collect_summary(
 ) -> anyhow::Result<RunSummary> {
     let mut agents = Vec::new();
     for i in 1..=scenario.spec.graph.nodes as u32 {
-        let path = out.join(ProcessReport::file_name("agent", i));
+        let path = out.join(ProcessReport::file_name(
+            runtime::record::ProcessRole::Agent,
+            i,
+        ));
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("agent {i} wrote no report ({})", path.display()))?;
         let report: ProcessReport = serde_json::from_str(&text)

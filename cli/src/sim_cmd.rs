@@ -2,6 +2,7 @@
 //! recording (the same file layout as the distributed processes, in scenario time).
 
 use crate::EXIT_BAD_INPUT;
+use common::node::inbox::FateEvent;
 use common::sample::Sample;
 use common::scenario::Scenario;
 use common::sim::{self, SimObserver};
@@ -9,7 +10,7 @@ use common::telemetry::StepTelemetry;
 use common::wire::NodeState;
 use runtime::record::{
     scenario_time_ns, Clock, Direction, MessageSchema, ProcessRole, RecordHandle, Recorder,
-    RecorderConfig, RecorderMeta, StepSink,
+    RecorderConfig, RecorderMeta, RxReport, StepSink,
 };
 use runtime::transport::keys;
 use std::io::Write;
@@ -99,16 +100,21 @@ pub fn run(args: SimArgs) -> ExitCode {
     }
 }
 
-/// Writes every step and every published sample into a [`Recorder`] in scenario time:
-/// the ControlStep of each node and step on `coop/<scenario>/<node>/control`, each
-/// NodeState as `Direction::Tx` on the sender's state key, `log_time = publish_time =`
-/// [`scenario_time_ns`]`(t)`.
+/// Writes every step, every published sample and every sample's fate into a
+/// [`Recorder`] in scenario time: the ControlStep of each node and step on
+/// `coop/<scenario>/<node>/control`, each NodeState as `Direction::Tx` on the sender's
+/// state key, `log_time = publish_time =` [`scenario_time_ns`]`(t)`, and each fate the
+/// receiving inbox decided (netem verdicts included) as an RxEvent on
+/// `coop/<scenario>/<node>/rx_events` at the time it was decided, as the agents record
+/// theirs.
 struct McapObserver {
     sink: StepSink,
     handle: RecordHandle,
     /// State key of node `i` at index `i` (0 = leader), shared so a message allocates
     /// only its payload.
     state_topics: Vec<Arc<str>>,
+    /// Wire size of a state sample, bytes (the shape never changes).
+    sample_bytes: u32,
     /// Records the recorder refused (only when its writer thread died: the simulator's
     /// recorder blocks instead of dropping).
     refused: u64,
@@ -120,10 +126,13 @@ impl McapObserver {
         let state_topics = (0..=scenario.spec.graph.nodes as u32)
             .map(|n| Arc::from(keys::state(&name, n)))
             .collect();
+        let f = scenario.family();
+        let shape = Sample::zeros(0, f.dim(), f.orders());
         Ok(McapObserver {
             sink: recorder.step_sink(),
             handle: recorder.handle(),
             state_topics,
+            sample_bytes: NodeState::from_sample(&shape).encode().len() as u32,
             refused: 0,
         })
     }
@@ -155,6 +164,16 @@ impl SimObserver for McapObserver {
             self.refused += 1;
         }
     }
+
+    fn on_fate(&mut self, ev: &FateEvent) {
+        let (report, reason) = RxReport::of_fate(ev, self.sample_bytes);
+        if !self
+            .sink
+            .push_rx(scenario_time_ns(ev.at_s), &report, reason)
+        {
+            self.refused += 1;
+        }
+    }
 }
 
 /// Every observer the flags asked for; with none, each callback is two `None` checks.
@@ -176,6 +195,12 @@ impl<W: Write> SimObserver for Observers<W> {
     fn on_sample(&mut self, s: &Sample) {
         if let Some(m) = &mut self.mcap {
             m.on_sample(s);
+        }
+    }
+
+    fn on_fate(&mut self, ev: &FateEvent) {
+        if let Some(m) = &mut self.mcap {
+            m.on_fate(ev);
         }
     }
 }

@@ -140,7 +140,16 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     assert_eq!(u_max, a[0]["u_max"].as_f64().unwrap());
     assert!(got["effort"][0]["u_sq_integral"].as_f64().unwrap() > 0.0);
     assert_eq!(got["settling"].as_array().unwrap().len(), 5);
-    assert_eq!(got["edges"].as_array().unwrap().len(), 0);
+    // The inboxes' fates are on the record: every edge, every sample used or accounted
+    // for, no netem section (the scenario has none), no sent/lost (no receptions).
+    let edges = got["edges"].as_array().unwrap();
+    assert_eq!(edges.len(), 8, "{edges:?}");
+    for e in edges {
+        assert!(e["fates"]["delivered"].as_u64().unwrap() > 3900, "{e}");
+        assert!(e["netem"].is_null() && e["lost"].is_null(), "{e}");
+        let age = e["age_used"]["max_ms"].as_f64().unwrap();
+        assert!(age < 1e-3, "one step old at most in virtual time: {e}");
+    }
     assert_eq!(got["files"][0]["role"], "sim");
     assert_eq!(got["files"][0]["complete"], true);
     // CSV: header plus one row per agent and step (5 agents x 4000 steps).

@@ -263,5 +263,5 @@ fn an_impaired_run_prints_the_edge_table_and_reports_the_network_in_json() {
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&plain).unwrap()).unwrap();
     assert!(v.get("network").is_none(), "{v}");
-    assert!(!String::from_utf8_lossy(&out.stdout).contains("in_flight"));
+    assert!(!String::from_utf8_lossy(&out.stdout).contains("at_end"));
 }

@@ -6,11 +6,11 @@
 use crate::node::inbox::{EdgeCounts, InEdge};
 use crate::wire::StateReject;
 use netem::DropReason;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
 /// The fates of the samples of one edge `from -> to` (0 = leader), see [`EdgeCounts`].
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct EdgeReport {
     /// Sending node.
     pub from: u32,
@@ -22,24 +22,31 @@ pub struct EdgeReport {
     pub duplicated: u64,
     /// Dropped by netem, by reason (`loss`, `outage`, `topology_down`, `queue_full`,
     /// `rate_limit`).
-    pub dropped: BTreeMap<&'static str, u64>,
-    /// Still held by the link at the end.
+    pub dropped: BTreeMap<String, u64>,
+    /// Still held by the link (0 once the run ended: see `flushed`).
     pub in_flight: u64,
+    /// Still held by the link when the run ended, taken off unreleased.
+    pub flushed: u64,
     /// Released by the link.
     pub delivered: u64,
     /// Delivered with a flipped bit.
     pub corrupted: u64,
     /// Refused by validation, by reason (`malformed`, `wrong_version`, `bad_shape`,
     /// `non_finite`, `node_mismatch`).
-    pub rejected: BTreeMap<&'static str, u64>,
+    pub rejected: BTreeMap<String, u64>,
     /// Delivered and valid.
     pub accepted: u64,
     /// Accepted and read by a control step.
     pub used: u64,
     /// Accepted and replaced before any control step read it.
     pub superseded: u64,
-    /// Accepted, not yet read at the end.
+    /// Released after a newer sample of the same sender (reordered or duplicated), so
+    /// not stored.
+    pub stale: u64,
+    /// Accepted, not yet read (0 once the run ended: see `unused`).
     pub pending: u64,
+    /// Accepted and never read: still in the slot when the run ended.
+    pub unused: u64,
     /// Whether the counts add up ([`EdgeCounts::balanced`]): nothing lost silently.
     pub balanced: bool,
 }
@@ -54,19 +61,22 @@ impl EdgeReport {
             duplicated: c.duplicated,
             dropped: DropReason::ALL
                 .iter()
-                .map(|&r| (r.as_str(), c.dropped(r)))
+                .map(|&r| (r.as_str().to_owned(), c.dropped(r)))
                 .collect(),
             in_flight: c.in_flight,
+            flushed: c.flushed,
             delivered: c.delivered,
             corrupted: c.corrupted,
             rejected: StateReject::ALL
                 .iter()
-                .map(|&r| (r.name(), c.rejected(r)))
+                .map(|&r| (r.name().to_owned(), c.rejected(r)))
                 .collect(),
             accepted: c.accepted,
             used: c.used,
             superseded: c.superseded,
+            stale: c.stale,
             pending: c.pending,
+            unused: c.unused,
             balanced: c.balanced(),
         }
     }
@@ -124,32 +134,35 @@ impl NetworkReport {
     }
 
     /// The per-edge and per-node table `coop sim` prints for a run with a `[netem]`
-    /// section or link timeouts.
+    /// section or link timeouts (`at_end`: on the link or unread in the slot when the run
+    /// ended).
     pub fn table(&self) -> String {
         let mut out = format!(
-            "{:>6} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
+            "{:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8}\n",
             "edge",
             "offered",
             "dropped",
             "corrupt",
             "rejected",
+            "stale",
             "accepted",
             "used",
             "supers.",
-            "in_flight"
+            "at_end"
         );
         for e in &self.edges {
             out += &format!(
-                "{:>6} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>10}\n",
+                "{:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>9} {:>8} {:>8} {:>8}\n",
                 format!("{}->{}", e.from, e.to),
                 e.offered,
                 e.dropped.values().sum::<u64>(),
                 e.corrupted,
                 e.rejected.values().sum::<u64>(),
+                e.stale,
                 e.accepted,
                 e.used,
                 e.superseded,
-                e.in_flight,
+                e.in_flight + e.flushed + e.pending + e.unused,
             );
         }
         for n in self.nodes.iter().filter(|n| n.leader_path_lost > 0) {

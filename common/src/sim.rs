@@ -18,10 +18,10 @@
 //! exactly what was published, so a run is bit-identical to one without the receive side.
 
 use crate::live_graph::LiveGraph;
-use crate::metrics::{RunSummary, SummaryAccumulator};
+use crate::metrics::RunSummary;
 use crate::network_report::{EdgeReport, NetworkReport, NodeReport};
-use crate::node::inbox::Inbox;
-use crate::node::{Node, RxContext};
+use crate::node::follower::{Diverged, Follower};
+use crate::node::inbox::FateEvent;
 use crate::sample::Sample;
 use crate::scenario::Scenario;
 use crate::telemetry::StepTelemetry;
@@ -48,6 +48,9 @@ pub trait SimObserver {
     fn on_step(&mut self, _tel: &StepTelemetry) {}
     /// Every sample published (followers after each step, the leader each period).
     fn on_sample(&mut self, _s: &Sample) {}
+    /// Every sample's fate on every edge (netem verdicts, used, superseded, ...), as the
+    /// inboxes decide them.
+    fn on_fate(&mut self, _ev: &FateEvent) {}
 }
 
 /// An observer that watches nothing.
@@ -61,22 +64,14 @@ pub enum SimError {
     #[error(transparent)]
     Scenario(#[from] crate::scenario::ScenarioError),
     /// A node's state became NaN or infinite.
-    #[error("node {node} diverged at t = {t:.4} s (non-finite state); try a smaller time.control_dt_s or other gains")]
-    Diverged {
-        /// Node id.
-        node: u32,
-        /// Scenario time, s.
-        t: f64,
-    },
+    #[error(transparent)]
+    Diverged(#[from] Diverged),
 }
 
-struct Follower {
-    node: Box<dyn Node>,
-    /// The receive side: in-edges, netem links, robustness policy.
-    inbox: Inbox,
+struct Driven {
+    follower: Follower,
     /// Sources of the in-edges (0: the leader's pin), to offer them what they publish.
     sources: Vec<u32>,
-    acc: SummaryAccumulator,
     /// The "no live path to the leader" warning, counted (THEORY.md 5).
     report: NodeReport,
     reached_before: bool,
@@ -85,19 +80,25 @@ struct Follower {
 /// Offers every follower the samples its in-edges' sources published at `now_s`
 /// (`published[j - 1]` for follower j, `leader` for the pin), `bytes[j]` long on the wire.
 fn offer_all(
-    followers: &mut [Follower],
+    followers: &mut [Driven],
     (published, leader): (&[Sample], &Sample),
     bytes: &[usize],
     now_s: f64,
+    observer: &mut dyn SimObserver,
 ) {
-    for f in followers {
-        for &j in &f.sources {
+    for d in followers {
+        for &j in &d.sources {
             let s = if j == 0 {
                 *leader
             } else {
                 published[j as usize - 1]
             };
-            let _ = f.inbox.offer(j, s, bytes[j as usize], now_s);
+            let _ = d
+                .follower
+                .inbox_mut()
+                .offer(j, s, bytes[j as usize], now_s, &mut |ev| {
+                    observer.on_fate(ev)
+                });
         }
     }
 }
@@ -118,22 +119,17 @@ pub fn run_report(
     let mut leader = scenario.build_leader();
     let mut followers = (1..=graph.n() as u32)
         .map(|i| {
-            let node = scenario.build_node(i)?;
-            let inbox = scenario.build_inbox(i)?;
+            let follower = Follower::new(scenario, i)?;
+            let inbox = follower.inbox();
             let sources = inbox
                 .leader()
                 .into_iter()
                 .chain(inbox.edges())
                 .map(|e| e.source())
                 .collect();
-            Ok(Follower {
-                node,
-                inbox,
+            Ok(Driven {
+                follower,
                 sources,
-                acc: SummaryAccumulator::for_horizon(
-                    spec.time.duration_s,
-                    spec.metrics.tail_fraction,
-                ),
                 report: NodeReport {
                     node: i,
                     ..NodeReport::default()
@@ -142,7 +138,7 @@ pub fn run_report(
             })
         })
         .collect::<Result<Vec<_>, SimError>>()?;
-    let mut published: Vec<Sample> = followers.iter().map(|f| f.node.sample()).collect();
+    let mut published: Vec<Sample> = followers.iter().map(|d| *d.follower.published()).collect();
     let mut leader_sample = leader.sample();
     observer.on_sample(&leader_sample);
     for s in &published {
@@ -155,20 +151,26 @@ pub fn run_report(
         .collect();
     let mut live = LiveGraph::new(graph.n());
     let link_count = graph.links().len();
-    for (f, s) in followers.iter_mut().zip(&published) {
-        f.inbox.record_own(*s);
-    }
-    offer_all(&mut followers, (&published, &leader_sample), &bytes, 0.0);
+    offer_all(
+        &mut followers,
+        (&published, &leader_sample),
+        &bytes,
+        0.0,
+        observer,
+    );
 
     for k in 0..scenario.steps() {
         let t = k as f64 * dt;
         let now_s = t + READ_SLACK_S;
         // Phase "read": every inbox at once, then the live digraph they leave.
         let (mut changed, mut live_links) = (false, 0);
-        for f in followers.iter_mut() {
-            let i = f.inbox.node();
-            let _ = f.inbox.refresh(now_s, |_| true);
-            for e in f.inbox.leader().into_iter().chain(f.inbox.edges()) {
+        for d in followers.iter_mut() {
+            let _ = d
+                .follower
+                .read(now_s, |_| true, &mut |ev| observer.on_fate(ev));
+            let inbox = d.follower.inbox();
+            let i = inbox.node();
+            for e in inbox.leader().into_iter().chain(inbox.edges()) {
                 let w = if e.is_live() { e.weight() } else { 0.0 };
                 live_links += usize::from(e.is_live());
                 changed |= live.set_link(e.source(), i, w);
@@ -178,10 +180,10 @@ pub fn run_report(
             live.update();
         }
         let all_live = live_links == link_count;
-        for (idx, f) in followers.iter_mut().enumerate() {
+        for (idx, d) in followers.iter_mut().enumerate() {
             let reached = live.reaches(idx as u32 + 1);
-            f.report.record_path(reached, f.reached_before);
-            f.reached_before = reached;
+            d.report.record_path(reached, d.reached_before);
+            d.reached_before = reached;
             // Lemma 3.1 on the live links only while some link is down: with all live it
             // is the graph's static p_i, which the node already holds.
             let p_i = if all_live {
@@ -189,34 +191,12 @@ pub fn run_report(
             } else {
                 live.p(idx as u32 + 1)
             };
-            let own = f.inbox.own_delayed(now_s).copied();
-            let rx = RxContext {
-                own: own.as_ref(),
-                p_i,
-            };
-            let nbh = f.inbox.neighbourhood();
-            let mut tel = f.node.step_rx(t, dt, &nbh, &rx);
-            let own = &published[idx];
-            let dim = tel.dim as usize;
-            for c in 0..dim {
-                tel.tracking[c] = own.x[0][c] - leader_sample.x[0][c];
-            }
-            f.acc
-                .record(t, &tel.tracking[..dim], &tel.e[..dim], &tel.u[..dim]);
+            let tel = d.follower.step((t, dt), now_s, &leader_sample, p_i)?;
             observer.on_step(&tel);
         }
-        for (slot, f) in published.iter_mut().zip(&followers) {
-            *slot = f.node.sample();
-            if !slot.is_finite() {
-                return Err(SimError::Diverged {
-                    node: slot.node,
-                    t: t + dt,
-                });
-            }
+        for (slot, d) in published.iter_mut().zip(&followers) {
+            *slot = *d.follower.published();
             observer.on_sample(slot);
-        }
-        for (f, s) in followers.iter_mut().zip(&published) {
-            f.inbox.record_own(*s);
         }
         leader.advance(dt);
         leader_sample = leader.sample();
@@ -227,25 +207,33 @@ pub fn run_report(
             (&published, &leader_sample),
             &bytes,
             published_s,
+            observer,
         );
+    }
+    let end_s = scenario.steps() as f64 * dt + READ_SLACK_S;
+    for d in &mut followers {
+        d.follower
+            .inbox_mut()
+            .finish(end_s, &mut |ev| observer.on_fate(ev));
     }
     let network = NetworkReport {
         edges: followers
             .iter()
-            .flat_map(|f| {
-                let to = f.inbox.node();
-                f.inbox
+            .flat_map(|d| {
+                let inbox = d.follower.inbox();
+                let to = inbox.node();
+                inbox
                     .leader()
                     .into_iter()
-                    .chain(f.inbox.edges())
+                    .chain(inbox.edges())
                     .map(move |e| EdgeReport::of(to, e))
             })
             .collect(),
         nodes: followers
             .iter()
-            .map(|f| NodeReport {
-                own_history_short: f.inbox.own_history_short(),
-                ..f.report
+            .map(|d| NodeReport {
+                own_history_short: d.follower.inbox().own_history_short(),
+                ..d.report
             })
             .collect(),
     };
@@ -253,10 +241,7 @@ pub fn run_report(
         summary: RunSummary {
             scenario: spec.name.clone(),
             duration_s: spec.time.duration_s,
-            agents: followers
-                .iter()
-                .map(|f| f.acc.finish(f.node.id()))
-                .collect(),
+            agents: followers.iter().map(|d| d.follower.summary()).collect(),
         },
         network,
     })

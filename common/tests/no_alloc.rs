@@ -6,6 +6,8 @@
 //! the same neighbour slots as the simulator.
 
 use common::controllers::{Neighbour, Neighbourhood};
+use common::node::follower::Follower;
+use common::node::inbox::FateEvent;
 use common::node::Node;
 use common::sample::Sample;
 use common::scenario::Scenario;
@@ -257,14 +259,17 @@ gains = [1.0, 2.0]
 
 /// The receive side too: each follower's [`common::node::inbox::Inbox`] with netem links
 /// (delay, jitter, loss, duplicates, an outage, a switch) and the robustness options, as
-/// the simulator drives it: offer every published sample to its out-edges, refresh, step.
+/// the simulator drives it: offer every published sample to its out-edges, read, step.
+/// The delay is short because extrapolation over longer ages destabilises ch5 (measured:
+/// with processing delay it diverges within 0.3 s from 5 ms on; README, "Network impairment
+/// in the scenario").
 /// Corruption is left out: a corrupted message is re-encoded to flip its bit, which
 /// allocates (documented on `Inbox::refresh`).
 #[test]
 fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml");
     let overrides = [
-        "netem.default={delay_ms=20.0,jitter_ms=5.0,loss={model=\"bernoulli\",p=0.1},duplicate=0.05}",
+        "netem.default={delay_ms=2.0,jitter_ms=1.0,loss={model=\"bernoulli\",p=0.1},duplicate=0.05}",
         "netem.edges=[{from=0,to=1,outages=[{start_s=0.3,end_s=0.6}]}]",
         "netem.switches=[{at_s=0.5,edge={from=2,to=3},up=false}]",
         "robustness={stale=\"extrapolate\",link_timeout_s=0.1,processing_delay=true}",
@@ -275,38 +280,45 @@ fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
     let dt = s.spec.time.control_dt_s;
     let n = graph.n() as u32;
     let mut leader = s.build_leader();
-    let mut nodes: Vec<Box<dyn Node>> = (1..=n).map(|i| s.build_node(i).unwrap()).collect();
-    let mut inboxes: Vec<_> = (1..=n).map(|i| s.build_inbox(i).unwrap()).collect();
+    let mut followers: Vec<Follower> = (1..=n).map(|i| Follower::new(&s, i).unwrap()).collect();
     let links = graph.links();
     let bytes = 100;
-    let mut total = 0;
+    let (mut total, mut fates) = (0, 0u64);
     for k in 0..STEPS {
         let t = k as f64 * dt;
         let (allocs, ()) = allocations_during(|| {
+            let reference = leader.sample();
             let published: [Sample; 6] = std::array::from_fn(|j| match j {
-                0 => leader.sample(),
-                j if j as u32 <= n => nodes[j - 1].sample(),
+                0 => reference,
+                j if j as u32 <= n => *followers[j - 1].published(),
                 _ => Sample::zeros(0, 0, 0),
             });
+            let mut sink = |_: &FateEvent| fates += 1;
             for &(from, to, _) in &links {
-                let _ = inboxes[to as usize - 1].offer(from, published[from as usize], bytes, t);
+                let _ = followers[to as usize - 1].inbox_mut().offer(
+                    from,
+                    published[from as usize],
+                    bytes,
+                    t,
+                    &mut sink,
+                );
             }
-            for (i, (node, inbox)) in nodes.iter_mut().zip(&mut inboxes).enumerate() {
-                inbox.record_own(published[i + 1]);
-                let nbh = inbox.refresh(t, |_| true);
-                black_box(node.step(t, dt, &nbh));
+            for f in &mut followers {
+                let _ = f.read(t, |_| true, &mut sink);
+                black_box(f.step((t, dt), t, &reference, None).unwrap());
             }
             leader.advance(dt);
         });
         total += allocs;
     }
+    assert!(fates > 0, "fates were reported");
     assert_eq!(
         total, 0,
-        "heap allocations in offer, refresh and step over {STEPS} steps"
+        "heap allocations in offer, read and step over {STEPS} steps"
     );
-    let lost: u64 = inboxes
+    let lost: u64 = followers
         .iter()
-        .flat_map(|ib| ib.edges().iter().chain(ib.leader()))
+        .flat_map(|f| f.inbox().edges().iter().chain(f.inbox().leader()))
         .map(|e| e.counts().dropped.iter().sum::<u64>())
         .sum();
     assert!(lost > 0, "netem was on the path");

@@ -7,7 +7,7 @@ use clap::Parser;
 use common::sample::Sample;
 use common::scenario::Scenario;
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
-use runtime::process::{ProcessArgs, ProcessReport};
+use runtime::process::{Ended, ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::handoff::Handoff;
 use runtime::rt::{spawn_loop, Flow};
@@ -49,7 +49,11 @@ fn main() -> ExitCode {
         Ok(Some(r)) => {
             println!(
                 "leader: {} at t = {:.3} s; ticks {}, overruns {}, published {}",
-                r.ended, r.t_end_s, r.loop_stats.ticks_run, r.loop_stats.overruns, r.published
+                r.ended.name(),
+                r.t_end_s,
+                r.loop_stats.ticks_run,
+                r.loop_stats.overruns,
+                r.published
             );
             ExitCode::SUCCESS
         }
@@ -136,26 +140,34 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     if let Some(rec) = &record {
         rec.loop_stats(
             wall_clock_ns().max(0) as u64,
-            &runtime::record::LoopStats::from_loop(0, t_end_s, true, &stats, &(0, 0), &steal),
+            &runtime::record::LoopStats::from_loop(
+                0,
+                t_end_s,
+                true,
+                &stats,
+                &runtime::record::RxTotals::default(),
+                &steal,
+            ),
         );
     }
     if let Some(r) = recorder {
         r.close().context("closing the MCAP log")?;
     }
     let report = ProcessReport {
-        role: "leader".into(),
+        role: ProcessRole::Leader,
         node: 0,
         scenario: scenario.spec.name.clone(),
         ended: if t_end_s + 1e-9 < scenario.spec.time.duration_s {
-            "signal".into()
+            Ended::Signal
         } else {
-            "completed".into()
+            Ended::Completed
         },
         t_end_s,
         summary: None,
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
         published: pub_stats.published(),
         publish_dropped: queue.dropped(),
+        rx_queue_dropped: 0,
         edges: Vec::new(),
         steal,
         cpu_latency,

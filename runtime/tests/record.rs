@@ -168,7 +168,7 @@ fn write_all_kinds(path: &Path, steps: u64) -> Written {
             accepted +=
                 handle.rx_event(now, &report(1, 2, i, fate), "dim 9 outside 1..=6".into()) as u64;
         } else {
-            accepted += sink.push_rx(now, &report(1, 2, i, fate)) as u64;
+            accepted += sink.push_rx(now, &report(1, 2, i, fate), "") as u64;
         }
     }
     accepted += handle.message(
@@ -212,12 +212,11 @@ fn every_record_kind_round_trips() {
     let w = write_all_kinds(&path, 3000);
     assert_eq!(w.stats.dropped(), 0);
     // Fates cycle over Fate::ALL; the invalid ones travel with their reason as messages.
-    let per_fate = 3000 / Fate::ALL.len() as u64;
-    assert_eq!(
-        w.stats.loop_records_written,
-        3000 + per_fate * (Fate::ALL.len() as u64 - 1) + 1
-    );
-    assert_eq!(w.stats.messages_written, 2 * 3000 + per_fate + 2);
+    let invalid = (0..3000usize)
+        .filter(|i| Fate::ALL[i % Fate::ALL.len()] == Fate::DroppedInvalid)
+        .count() as u64;
+    assert_eq!(w.stats.loop_records_written, 3000 + (3000 - invalid) + 1);
+    assert_eq!(w.stats.messages_written, 2 * 3000 + invalid + 2);
 
     let r = Recording::read(&path).unwrap();
     assert!(r.is_complete(), "{:?}", r.end);
@@ -300,7 +299,10 @@ fn every_record_kind_round_trips() {
         }
     }
     assert_eq!(fates.len(), Fate::ALL.len());
-    assert!(fates.values().all(|&n| n == 3000 / Fate::ALL.len() as u64));
+    for (k, f) in Fate::ALL.iter().enumerate() {
+        let expected = (0..3000usize).filter(|i| i % Fate::ALL.len() == k).count() as u64;
+        assert_eq!(fates[f.name()], expected, "{f:?}");
+    }
 
     // The last RecorderStats is the final one and agrees with close().
     let last = r.messages_on("coop/rt/1/recorder_stats").last().unwrap();

@@ -9,7 +9,7 @@
 //! serialises the tests inside one binary when the harness runs them on several threads.
 
 use runtime::process::ProcessReport;
-use runtime::record::{Decoded, Recording};
+use runtime::record::{Decoded, ProcessRole, Recording};
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -342,7 +342,7 @@ pub fn wait_for_scenario_time(
 }
 
 /// The end-of-run report `<dir>/<role>-<node>.report.json`.
-pub fn read_report(dir: &Path, role: &str, node: u32) -> ProcessReport {
+pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
     let path = dir.join(ProcessReport::file_name(role, node));
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));

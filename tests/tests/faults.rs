@@ -6,6 +6,8 @@ use coop_tests::{
     agent_pid, bin, coop_launch, pids_of_run, read_report, repo_root, scenario_path, send_signal,
     serial, spawn, wait_for_scenario_time, RunDir,
 };
+use runtime::process::Ended;
+use runtime::record::ProcessRole;
 use std::process::Command;
 use std::time::Duration;
 
@@ -67,8 +69,8 @@ fn a_killed_agent_stops_the_run_naming_it() {
     }
     for i in [1, 2, 4, 5] {
         assert_eq!(
-            read_report(dir.path(), "agent", i).ended,
-            "signal",
+            read_report(dir.path(), ProcessRole::Agent, i).ended,
+            Ended::Signal,
             "agent {i}"
         );
     }
@@ -136,14 +138,17 @@ fn sigterm_to_the_launcher_stops_every_process_cleanly() {
             "{}",
             out.text()
         );
-        let r = read_report(dir.path(), "agent", i);
-        assert_eq!(r.ended, "signal", "agent {i}");
+        let r = read_report(dir.path(), ProcessRole::Agent, i);
+        assert_eq!(r.ended, Ended::Signal, "agent {i}");
         assert!(
             r.t_end_s > 0.0 && r.t_end_s < 20.0,
             "agent {i}: t_end {}",
             r.t_end_s
         );
     }
-    assert_eq!(read_report(dir.path(), "leader", 0).ended, "signal");
+    assert_eq!(
+        read_report(dir.path(), ProcessRole::Leader, 0).ended,
+        Ended::Signal
+    );
     assert_nothing_left(&dir);
 }

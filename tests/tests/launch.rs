@@ -7,6 +7,7 @@
 use coop_tests::{
     bin, control_steps, coop_launch, read_json, repo_root, scenario_path, serial, RunDir,
 };
+use runtime::record::ProcessRole;
 use std::collections::HashMap;
 use std::process::Command;
 use std::time::Duration;
@@ -132,7 +133,7 @@ fn launch_tracks_like_the_simulator() {
         let rec = control_steps(&dir.join(&format!("agent-{node}.mcap")), NAME, node);
         // Every executed step is on the record (the last tick ends the loop without a step);
         // a loaded machine may skip ticks, which is counted, not asserted on.
-        let report = coop_tests::read_report(dir.path(), "agent", node);
+        let report = coop_tests::read_report(dir.path(), ProcessRole::Agent, node);
         assert_eq!(
             rec.len() as u64 + 1,
             report.loop_stats.ticks_run,

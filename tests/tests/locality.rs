@@ -10,7 +10,8 @@ use coop_tests::{
     cmdline, coop_launch, pids_of_run, read_report, scenario_path, serial, wait_for,
     wait_for_scenario_time, RunDir,
 };
-use runtime::record::{Decoded, Direction, Recording};
+use runtime::process::Ended;
+use runtime::record::{Decoded, Direction, ProcessRole, Recording};
 use runtime::transport::session::{self, TransportConfig};
 use std::collections::{BTreeMap, BTreeSet};
 use std::time::Duration;
@@ -121,8 +122,8 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
     );
 
     for i in 1..=graph.n() as u32 {
-        let report = read_report(dir.path(), "agent", i);
-        assert_eq!(report.ended, "completed", "agent {i}");
+        let report = read_report(dir.path(), ProcessRole::Agent, i);
+        assert_eq!(report.ended, Ended::Completed, "agent {i}");
         let mut expected: BTreeSet<u32> = graph.in_neighbours(i).iter().map(|&(j, _)| j).collect();
         if graph.pin(i) > 0.0 {
             expected.insert(0);
@@ -131,7 +132,7 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
         assert_eq!(sources, expected, "agent {i}: sources it received from");
         for e in &report.edges {
             assert!(
-                e.received > 0 && e.accepted > 0 && e.used > 0,
+                e.received > 0 && e.accepted > 0 && e.fates.used > 0,
                 "agent {i}, edge from {}: {e:?}",
                 e.source
             );
@@ -176,7 +177,7 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
     }
 
     // Agent 1 rejected the rogue's puts on its in-neighbour's key, and only those.
-    let a1 = read_report(dir.path(), "agent", 1);
+    let a1 = read_report(dir.path(), ProcessRole::Agent, 1);
     let edge3 = a1
         .edges
         .iter()
@@ -194,7 +195,7 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
     );
     assert_eq!(edge3.rejected.len(), 2, "{edge3:?}");
     // The foreign key's puts did reach the network (agent 3 listens to node 2).
-    let a3 = read_report(dir.path(), "agent", 3);
+    let a3 = read_report(dir.path(), ProcessRole::Agent, 3);
     let edge2 = a3
         .edges
         .iter()

@@ -5,3 +5,4 @@ mod faults;
 mod launch;
 mod locality;
 mod mcap_external;
+mod netem_launch;

@@ -6,7 +6,7 @@ use coop_tests::{
     agent_pid, bin, control_steps, coop_launch, python, repo_root, scenario_path, send_signal,
     serial, wait_for_scenario_time, RunDir,
 };
-use runtime::record::{Decoded, Direction, Recording};
+use runtime::record::{Decoded, Direction, ProcessRole, Recording};
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -119,7 +119,7 @@ fn every_message_is_readable_externally_and_accounted_for() {
         if graph.pin(i) > 0.0 {
             sources.push(0);
         }
-        let report = coop_tests::read_report(dir.path(), "agent", i);
+        let report = coop_tests::read_report(dir.path(), ProcessRole::Agent, i);
         // Fates recorded by agent i, by (source, seq).
         let mut fates: HashMap<(u32, u64), Vec<String>> = HashMap::new();
         for m in rec[&i].messages_on(&runtime::record::topics::rx_events(NAME, i)) {
@@ -193,7 +193,7 @@ fn every_message_is_readable_externally_and_accounted_for() {
             );
             assert_eq!(
                 by_fate.get("delivered").copied().unwrap_or(0),
-                edge.used,
+                edge.fates.used,
                 "{j}->{i}: delivered events vs used"
             );
         }

@@ -2,7 +2,7 @@
 //! fates and data age (from the agents' wall-clock files), and loop timing.
 
 use super::load::RunData;
-use runtime::record::{Fate, HistogramSummary};
+use runtime::record::{Fate, HistogramSummary, RxEvent};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -53,7 +53,8 @@ pub struct EdgeFigures {
     /// Rx records repeating a sequence number already received.
     pub duplicates: u64,
     /// Samples the sender recorded sending (Tx) up to the receiver file's last record;
-    /// `None` without the sender's file.
+    /// `None` without the sender's file, or for a simulated run (which records no
+    /// receptions).
     pub sent: Option<u64>,
     /// Of those, never recorded by the receiver (lost between the two recorders).
     pub lost: Option<u64>,
@@ -66,6 +67,64 @@ pub struct EdgeFigures {
     pub fates: BTreeMap<String, u64>,
     /// Age of the sample when a step first used it (RxEvent `age_used_ns`), ms.
     pub age_used: Option<Distribution>,
+    /// The edge's netem impairment as configured and as measured from its RxEvents, when
+    /// the scenario has a `[netem]` section.
+    pub netem: Option<NetemFigures>,
+}
+
+/// One edge's impairment: what the scenario's `[netem]` section asked for next to what
+/// the receiver's link did (from the RxEvents' fates and `netem_delay_ns`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct NetemFigures {
+    /// Configured delay, ms.
+    pub delay_ms: f64,
+    /// Configured jitter, ms.
+    pub jitter_ms: f64,
+    /// Configured long-run loss fraction (the loss model's stationary mean).
+    pub loss: f64,
+    /// Delay the link added to the samples it released, ms.
+    pub added_delay: Option<Distribution>,
+    /// Mean of `added_delay`, ms.
+    pub added_delay_mean_ms: Option<f64>,
+    /// Fraction of the samples offered to the link (distinct sequence numbers that
+    /// reached it) that netem dropped.
+    pub measured_loss: f64,
+}
+
+impl NetemFigures {
+    /// The figures of edge `from -> to` from its RxEvents, with `cfg` its configuration.
+    fn of(cfg: &netem::EdgeConfig, events: &[&RxEvent]) -> NetemFigures {
+        // Samples that reached the link: every fate but those decided before it (refused
+        // on arrival, lost on the queue to the loop). Duplicates share a seq.
+        let on_link: Vec<&&RxEvent> = events
+            .iter()
+            .filter(|e| !matches!(e.fate(), Some(Fate::DroppedQueue | Fate::DroppedInvalid)))
+            .collect();
+        let offered: BTreeSet<u64> = on_link.iter().map(|e| e.seq).collect();
+        let dropped = on_link
+            .iter()
+            .filter(|e| e.fate() == Some(Fate::DroppedNetem))
+            .count();
+        let delays: Vec<i64> = on_link
+            .iter()
+            .filter(|e| e.fate() != Some(Fate::DroppedNetem))
+            .map(|e| e.netem_delay_ns)
+            .collect();
+        let mean = (!delays.is_empty())
+            .then(|| delays.iter().map(|&d| d as f64).sum::<f64>() / delays.len() as f64 * 1e-6);
+        NetemFigures {
+            delay_ms: cfg.delay_ms,
+            jitter_ms: cfg.jitter_ms,
+            loss: cfg.loss.mean_loss(),
+            added_delay: Distribution::of_ns(delays),
+            added_delay_mean_ms: mean,
+            measured_loss: if offered.is_empty() {
+                0.0
+            } else {
+                dropped as f64 / offered.len() as f64
+            },
+        }
+    }
 }
 
 /// Figures of every edge that has receptions or reception events.
@@ -89,7 +148,10 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         }
     }
     let end = run.file_end_ns.get(&to).copied().unwrap_or(u64::MAX);
-    let (sent, lost) = match run.tx.get(&from) {
+    // The simulator records what nodes send and what their inboxes decide, not the
+    // receptions: sent/lost compare two processes' files.
+    let simulated = run.files.iter().any(|f| f.role == "sim");
+    let (sent, lost) = match run.tx.get(&from).filter(|_| !simulated) {
         Some(tx) => {
             let sent: Vec<u64> = tx
                 .iter()
@@ -120,11 +182,15 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
     );
     let mut fates = BTreeMap::new();
     let mut ages = Vec::new();
-    for e in run.rx_events.get(&to).into_iter().flatten() {
-        let e = &e.value;
-        if e.source != from {
-            continue;
-        }
+    let events: Vec<&RxEvent> = run
+        .rx_events
+        .get(&to)
+        .into_iter()
+        .flatten()
+        .map(|e| &e.value)
+        .filter(|e| e.source == from)
+        .collect();
+    for &e in &events {
         *fates.entry(e.fate_name.clone()).or_insert(0) += 1;
         if e.fate() == Some(Fate::Delivered) && e.age_used_ns >= 0 {
             ages.push(e.age_used_ns);
@@ -141,6 +207,12 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         latency,
         fates,
         age_used: Distribution::of_ns(ages),
+        netem: run
+            .scenario
+            .spec
+            .netem
+            .as_ref()
+            .map(|n| NetemFigures::of(n.edge_config(netem::EdgeId::new(from, to)), &events)),
     }
 }
 

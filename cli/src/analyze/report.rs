@@ -314,6 +314,31 @@ pub fn tables(a: &Analysis) -> String {
             );
         }
         out += "(latency and age in ms)\n";
+        let impaired: Vec<_> = s
+            .edges
+            .iter()
+            .filter_map(|e| e.netem.as_ref().map(|n| (e, n)))
+            .collect();
+        if !impaired.is_empty() {
+            out += &format!(
+                "{:>6} {:>9} {:>9} {:>8} {:>10} {:>10} {:>10} {:>9}  (netem: configured | measured)\n",
+                "edge", "delay_ms", "jitter_ms", "loss", "added_mean", "added_p50", "added_p99", "loss"
+            );
+            for (e, n) in impaired {
+                out += &format!(
+                    "{:>6} {:>9.3} {:>9.3} {:>8.4} {:>10} {:>10} {:>10} {:>9.4}\n",
+                    format!("{}->{}", e.from, e.to),
+                    n.delay_ms,
+                    n.jitter_ms,
+                    n.loss,
+                    n.added_delay_mean_ms
+                        .map_or("-".into(), |m| format!("{m:.3}")),
+                    opt_ms(&n.added_delay, |d| d.p50_ms),
+                    opt_ms(&n.added_delay, |d| d.p99_ms),
+                    n.measured_loss
+                );
+            }
+        }
     }
     if !s.processes.is_empty() {
         out += &format!(

@@ -6,7 +6,8 @@
 //! seconds), and no allocation after [`Inbox::new`] except when a corrupted message is
 //! re-encoded to flip its bit (see [`Inbox::refresh`]). The data path it holds is
 //! `sender publishes -> offer -> netem link (optional) -> poll -> validation -> slot ->
-//! refresh -> Neighbourhood`, with every sample's fate counted per edge ([`EdgeCounts`]).
+//! refresh -> Neighbourhood`, with every sample's fate counted per edge ([`EdgeCounts`])
+//! and reported, one [`FateEvent`] per sample, to the caller's sink (the recorder).
 //!
 //! The leader is a named field ([`Inbox::leader`]), not a position in the edge list.
 //!
@@ -37,6 +38,74 @@ pub enum StalePolicy {
     Extrapolate,
 }
 
+/// What became of one sample offered to an edge: each sample (and each netem duplicate)
+/// gets exactly one, reported once through the sink of [`Inbox::offer`],
+/// [`Inbox::refresh`] or [`Inbox::finish`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SampleFate {
+    /// A refresh read it for the first time (it reached the control step), `age_s` (s)
+    /// after the sender's scenario time `t`.
+    Used {
+        /// Age when first read, s.
+        age_s: f64,
+    },
+    /// Replaced by a newer sample before any refresh read it.
+    Superseded,
+    /// Released after a newer sample of the same sender (reordered by jitter, or a netem
+    /// duplicate): the edge kept the newer one. Order is by the sender's sequence number
+    /// as the transport carries it (a corrupted payload cannot reorder).
+    Stale,
+    /// Dropped by netem, for this reason.
+    Dropped(DropReason),
+    /// Released by netem with a flipped bit and refused by validation, for this reason.
+    Rejected(StateReject),
+    /// Never read: still in the edge's slot (`in_flight: false`) or still held by the
+    /// netem link (`in_flight: true`) when the run ended.
+    UnusedAtEnd {
+        /// Held by the link rather than the slot.
+        in_flight: bool,
+    },
+}
+
+impl SampleFate {
+    /// Short snake_case reason for records: the drop or rejection reason, or what the
+    /// fate means.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            SampleFate::Used { .. } => "",
+            SampleFate::Superseded => "replaced before a step read it",
+            SampleFate::Stale => "older than the sample already held",
+            SampleFate::Dropped(r) => r.as_str(),
+            SampleFate::Rejected(r) => r.name(),
+            SampleFate::UnusedAtEnd { in_flight: false } => "still in the slot when the run ended",
+            SampleFate::UnusedAtEnd { in_flight: true } => {
+                "still on the netem link when the run ended"
+            }
+        }
+    }
+}
+
+/// One sample's fate on the edge `source -> node`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FateEvent {
+    /// Receiving follower.
+    pub node: u32,
+    /// Sending node (0 = leader).
+    pub source: u32,
+    /// The sender's sequence number.
+    pub seq: u64,
+    /// What became of it.
+    pub fate: SampleFate,
+    /// Delay the netem link added (release minus offer), s; 0 without a link or when
+    /// dropped on offer.
+    pub netem_delay_s: f64,
+    /// When it was decided, s of the inbox's clock (scenario time).
+    pub at_s: f64,
+}
+
+/// Where an inbox reports each [`FateEvent`] (the recorder, a test, or nothing).
+pub type FateSink<'a> = &'a mut dyn FnMut(&FateEvent);
+
 /// The receive-side robustness options (THEORY.md 5), one set per scenario.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RxPolicy {
@@ -52,9 +121,10 @@ pub struct RxPolicy {
 }
 
 /// Fates of the samples offered on one edge. They balance ([`EdgeCounts::balanced`]):
-/// `offered + duplicated = delivered + dropped + in_flight`,
-/// `delivered = accepted + rejected`, and every accepted sample is `used` by a refresh,
-/// `superseded` by a newer one before any refresh read it, or still `pending`.
+/// `offered + duplicated = delivered + dropped + in_flight + flushed`,
+/// `delivered = accepted + rejected + stale`, and every accepted sample is `used` by a
+/// refresh, `superseded` by a newer one before any refresh read it, still `pending`, or
+/// `unused` at the end.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub struct EdgeCounts {
     /// Samples offered to the edge.
@@ -65,6 +135,8 @@ pub struct EdgeCounts {
     pub dropped: [u64; 5],
     /// Held by the link now.
     pub in_flight: u64,
+    /// Taken off the link unreleased by [`Inbox::finish`] (fate "unused at end").
+    pub flushed: u64,
     /// Released by the link (or, without one, handed over at once).
     pub delivered: u64,
     /// Delivered with a flipped bit (`Verdict::Corrupted`), accepted or rejected.
@@ -77,8 +149,12 @@ pub struct EdgeCounts {
     pub used: u64,
     /// Accepted samples replaced by a newer arrival before any refresh read them.
     pub superseded: u64,
+    /// Delivered after a newer sample of the same sender, so not stored.
+    pub stale: u64,
     /// Accepted, not yet read, not yet replaced (0 or 1).
     pub pending: u64,
+    /// Accepted and never read: still in the slot at [`Inbox::finish`].
+    pub unused: u64,
 }
 
 impl EdgeCounts {
@@ -100,9 +176,9 @@ impl EdgeCounts {
     pub fn balanced(&self) -> bool {
         let dropped: u64 = self.dropped.iter().sum();
         let rejected: u64 = self.rejected.iter().sum();
-        self.offered + self.duplicated == self.delivered + dropped + self.in_flight
-            && self.delivered == self.accepted + rejected
-            && self.accepted == self.used + self.superseded + self.pending
+        self.offered + self.duplicated == self.delivered + dropped + self.in_flight + self.flushed
+            && self.delivered == self.accepted + rejected + self.stale
+            && self.accepted == self.used + self.superseded + self.pending + self.unused
     }
 }
 
@@ -112,6 +188,10 @@ pub struct InEdge {
     weight: f64,
     /// Latest accepted sample (meaningful once `arrived`).
     latest: Sample,
+    /// The sender's sequence number of `latest`, as the transport carried it.
+    latest_seq: u64,
+    /// Delay netem added to `latest`, s.
+    latest_delay_s: f64,
     /// Release instant of `latest`, s.
     arrived_s: f64,
     arrived: bool,
@@ -128,6 +208,8 @@ impl InEdge {
             source,
             weight,
             latest: Sample::zeros(source, 0, 0),
+            latest_seq: 0,
+            latest_delay_s: 0.0,
             arrived_s: f64::NEG_INFINITY,
             arrived: false,
             unread: false,
@@ -183,16 +265,55 @@ impl InEdge {
         c
     }
 
-    /// Stores an accepted sample; the one it replaces is superseded if nobody read it.
-    fn store(&mut self, s: Sample, arrived_s: f64) {
+    /// Stores a released sample (`seq` as the transport carried it, `delay_s` added by
+    /// netem), unless it is older than the one held ([`SampleFate::Stale`]); the one it
+    /// replaces is superseded if nobody read it.
+    fn store(
+        &mut self,
+        (s, seq): (Sample, u64),
+        (arrived_s, delay_s): (f64, f64),
+        node: u32,
+        sink: FateSink,
+    ) {
+        let mut event = FateEvent {
+            node,
+            source: self.source,
+            seq,
+            fate: SampleFate::Stale,
+            netem_delay_s: delay_s,
+            at_s: arrived_s,
+        };
+        if self.arrived && seq <= self.latest_seq {
+            self.counts.stale += 1;
+            sink(&event);
+            return;
+        }
         if self.arrived && self.unread {
             self.counts.superseded += 1;
+            event.seq = self.latest_seq;
+            event.netem_delay_s = self.latest_delay_s;
+            event.fate = SampleFate::Superseded;
+            sink(&event);
         }
         self.counts.accepted += 1;
         self.latest = s;
+        self.latest_seq = seq;
+        self.latest_delay_s = delay_s;
         self.arrived_s = arrived_s;
         self.arrived = true;
         self.unread = true;
+    }
+
+    /// A fate of the latest sample.
+    fn latest_event(&self, node: u32, fate: SampleFate, at_s: f64) -> FateEvent {
+        FateEvent {
+            node,
+            source: self.source,
+            seq: self.latest_seq,
+            fate,
+            netem_delay_s: self.latest_delay_s,
+            at_s,
+        }
     }
 }
 
@@ -407,22 +528,43 @@ impl Inbox {
     /// A sample `source` published at `now_s` (s), `bytes` long on the wire (for netem's
     /// byte rate and corruption), offered to the edge `source -> node`. Without a link it
     /// is delivered at once; with one, netem decides (the verdict is also counted in the
-    /// edge's [`EdgeCounts`]). `None` when `source` does not send to this node.
+    /// edge's [`EdgeCounts`], and a drop reported to `sink`). `None` when `source` does
+    /// not send to this node.
     pub fn offer(
         &mut self,
         source: u32,
         sample: Sample,
         bytes: usize,
         now_s: f64,
+        sink: FateSink,
     ) -> Option<Verdict> {
         self.apply_switches(now_s);
+        let (node, dim, orders) = (self.node, self.dim, self.orders);
         let edge = self.edge_mut(source)?;
         edge.counts.offered += 1;
+        let seq = sample.seq;
+        // What the link holds that is due by now leaves it first, so that a burst of
+        // offers between two reads (a loop that woke late) cannot fill a link sized for
+        // its delay.
+        drain(edge, now_s, (node, dim, orders), &mut *sink);
         Some(match &mut edge.link {
-            Some(link) => link.offer(now_s, bytes, sample),
+            Some(link) => {
+                let verdict = link.offer(now_s, bytes, sample);
+                if let Verdict::Dropped(reason) = verdict {
+                    sink(&FateEvent {
+                        node,
+                        source,
+                        seq,
+                        fate: SampleFate::Dropped(reason),
+                        netem_delay_s: 0.0,
+                        at_s: now_s,
+                    });
+                }
+                verdict
+            }
             None => {
                 edge.counts.delivered += 1;
-                edge.store(sample, now_s);
+                edge.store((sample, seq), (now_s, 0.0), node, sink);
                 Verdict::Queued { release_s: now_s }
             }
         })
@@ -462,14 +604,19 @@ impl Inbox {
     /// wire, its bit flipped, and decoded with the runtime's validation: refused ones are
     /// counted under their [`StateReject`], accepted ones (the flip still decodes) are used as
     /// a real network would. This path allocates (the wire encoding), once per corrupted
-    /// message.
-    pub fn refresh(&mut self, now_s: f64, alive: impl Fn(u32) -> bool) -> Neighbourhood<'_> {
+    /// message. Every fate decided here (used, superseded, stale, rejected) goes to `sink`.
+    pub fn refresh(
+        &mut self,
+        now_s: f64,
+        alive: impl Fn(u32) -> bool,
+        sink: FateSink,
+    ) -> Neighbourhood<'_> {
         self.apply_switches(now_s);
-        let (dim, orders) = (self.dim, self.orders);
+        let (node, dim, orders) = (self.node, self.dim, self.orders);
         let policy = self.policy;
         let (mut weight_sum, mut age_sum) = (0.0, 0.0);
         let mut read = |e: &mut InEdge, out: &mut Neighbour| {
-            drain(e, now_s, (dim, orders));
+            drain(e, now_s, (node, dim, orders), &mut *sink);
             let age = e.age(now_s).unwrap_or(f64::INFINITY);
             e.live = e.arrived
                 && alive(e.source)
@@ -477,6 +624,7 @@ impl Inbox {
             if e.live && e.unread {
                 e.unread = false;
                 e.counts.used += 1;
+                sink(&e.latest_event(node, SampleFate::Used { age_s: age }, now_s));
             }
             out.weight = if e.live { e.weight } else { 0.0 };
             out.sample = match policy.stale {
@@ -502,6 +650,31 @@ impl Inbox {
         self.neighbourhood()
     }
 
+    /// The end of the run at `now_s`: reports every sample no refresh read, still in a
+    /// slot or still on a link, as [`SampleFate::UnusedAtEnd`] (links are emptied, counted
+    /// in [`EdgeCounts::flushed`]), so that every offered sample has had its fate.
+    pub fn finish(&mut self, now_s: f64, sink: FateSink) {
+        let node = self.node;
+        for e in self.edges.iter_mut().chain(self.leader.as_mut()) {
+            if e.arrived && e.unread {
+                e.unread = false;
+                e.counts.unused += 1;
+                sink(&e.latest_event(node, SampleFate::UnusedAtEnd { in_flight: false }, now_s));
+            }
+            while let Some(d) = e.link.as_mut().and_then(|l| l.poll(f64::INFINITY)) {
+                e.counts.flushed += 1;
+                sink(&FateEvent {
+                    node,
+                    source: e.source,
+                    seq: d.item.seq,
+                    fate: SampleFate::UnusedAtEnd { in_flight: true },
+                    netem_delay_s: d.delay_s(),
+                    at_s: now_s,
+                });
+            }
+        }
+    }
+
     /// The neighbourhood the last [`Inbox::refresh`] formed (live links with their weights,
     /// dead ones with weight 0, the leader only while its pin is live), without reading
     /// the links again.
@@ -515,21 +688,32 @@ impl Inbox {
 }
 
 /// Moves what `e`'s link releases by `now_s` into its slot, validating corrupted ones.
-fn drain(e: &mut InEdge, now_s: f64, shape: (usize, usize)) {
+fn drain(e: &mut InEdge, now_s: f64, (node, dim, orders): (u32, usize, usize), sink: FateSink) {
     while let Some(d) = e.link.as_mut().and_then(|l| l.poll(now_s)) {
         e.counts.delivered += 1;
+        let seq = d.item.seq;
         let sample = match d.corrupt {
             None => Ok(d.item),
             Some(flip) => {
                 e.counts.corrupted += 1;
                 let mut bytes = NodeState::from_sample(&d.item).encode();
                 flip.apply(&mut bytes);
-                validate(&bytes, e.source, shape)
+                validate(&bytes, e.source, (dim, orders))
             }
         };
         match sample {
-            Ok(s) => e.store(s, d.release_s),
-            Err(reason) => e.counts.rejected[reason.index()] += 1,
+            Ok(s) => e.store((s, seq), (d.release_s, d.delay_s()), node, &mut *sink),
+            Err(reason) => {
+                e.counts.rejected[reason.index()] += 1;
+                sink(&FateEvent {
+                    node,
+                    source: e.source,
+                    seq,
+                    fate: SampleFate::Rejected(reason),
+                    netem_delay_s: d.delay_s(),
+                    at_s: d.release_s,
+                });
+            }
         }
     }
 }
@@ -576,6 +760,7 @@ mod tests {
     fn sample(node: u32, t: f64, x: f64) -> Sample {
         let mut s = Sample::zeros(node, 1, 2);
         s.t = t;
+        s.seq = (t * 100.0).round() as u64;
         s.x[0][0] = x;
         s.x[1][0] = 2.0;
         s
@@ -598,15 +783,15 @@ mod tests {
     fn without_netem_the_latest_offer_is_used_and_fates_balance() {
         let mut ib = inbox(None, RxPolicy::default());
         assert_eq!(
-            ib.refresh(0.0, |_| true).total_weight(),
+            ib.refresh(0.0, |_| true, &mut |_| {}).total_weight(),
             0.0,
             "nothing arrived"
         );
-        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0);
-        ib.offer(1, sample(1, 0.01, 2.0), 60, 0.01);
-        ib.offer(0, sample(0, 0.01, 5.0), 60, 0.01);
-        assert_eq!(ib.offer(4, sample(4, 0.0, 0.0), 60, 0.0), None);
-        let nbh = ib.refresh(0.01, |_| true);
+        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
+        ib.offer(1, sample(1, 0.01, 2.0), 60, 0.01, &mut |_| {});
+        ib.offer(0, sample(0, 0.01, 5.0), 60, 0.01, &mut |_| {});
+        assert_eq!(ib.offer(4, sample(4, 0.0, 0.0), 60, 0.0, &mut |_| {}), None);
+        let nbh = ib.refresh(0.01, |_| true, &mut |_| {});
         assert_eq!(nbh.total_weight(), 2.0);
         assert_eq!(nbh.neighbours[0].sample.x[0][0], 2.0);
         assert_eq!(nbh.leader.map(|l| l.sample.x[0][0]), Some(5.0));
@@ -624,34 +809,46 @@ mod tests {
             processing_delay: false,
         };
         let mut ib = inbox(None, policy);
-        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0);
-        let nbh = ib.refresh(0.04, |_| true);
+        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
+        let nbh = ib.refresh(0.04, |_| true, &mut |_| {});
         assert_eq!(nbh.total_weight(), 1.0);
         assert!((nbh.neighbours[0].sample.x[0][0] - (1.0 + 2.0 * 0.04)).abs() < 1e-12);
-        assert_eq!(ib.refresh(0.06, |_| true).total_weight(), 0.0, "timed out");
-        ib.offer(1, sample(1, 0.06, 1.0), 60, 0.06);
         assert_eq!(
-            ib.refresh(0.06, |s| s != 1).total_weight(),
+            ib.refresh(0.06, |_| true, &mut |_| {}).total_weight(),
+            0.0,
+            "timed out"
+        );
+        ib.offer(1, sample(1, 0.06, 1.0), 60, 0.06, &mut |_| {});
+        assert_eq!(
+            ib.refresh(0.06, |s| s != 1, &mut |_| {}).total_weight(),
             0.0,
             "not alive"
         );
     }
 
     /// 2000 periods of offers from the leader and nodes 1, 2 at 100 Hz through `cfg`,
-    /// each step calling `each(inbox, t)` after the refresh.
-    fn drive(cfg: &NetemConfig, policy: RxPolicy, mut each: impl FnMut(&mut Inbox, f64)) -> Inbox {
+    /// each step calling `each(inbox, t)` after the refresh, then the end of the run; with
+    /// every fate reported.
+    fn drive(
+        cfg: &NetemConfig,
+        policy: RxPolicy,
+        mut each: impl FnMut(&mut Inbox, f64),
+    ) -> (Inbox, Vec<FateEvent>) {
         let mut ib = inbox(Some(cfg), policy);
+        let mut events = Vec::new();
+        let mut sink = |e: &FateEvent| events.push(*e);
         let bytes = NodeState::from_sample(&sample(1, 0.0, 0.0)).encode().len();
         for k in 0..2000 {
             let t = k as f64 * 0.01;
             for j in [0, 1, 2] {
-                let _ = ib.offer(j, sample(j, t, t), bytes, t);
+                let _ = ib.offer(j, sample(j, t, t), bytes, t, &mut sink);
             }
             ib.record_own(sample(3, t, t));
-            let _ = ib.refresh(t, |_| true);
+            let _ = ib.refresh(t, |_| true, &mut sink);
             each(&mut ib, t);
         }
-        ib
+        ib.finish(20.0, &mut sink);
+        (ib, events)
     }
 
     #[test]
@@ -660,10 +857,25 @@ mod tests {
             "[default]\ndelay_ms = 30.0\nloss = { model = \"bernoulli\", p = 0.2 }\ncorrupt = 0.3\n",
         )
         .unwrap();
-        let ib = drive(&cfg, RxPolicy::default(), |_, _| {});
+        let cfg_jitter: NetemConfig = toml::from_str(
+            "[default]\ndelay_ms = 30.0\njitter_ms = 20.0\nduplicate = 0.1\nloss = { model = \"bernoulli\", p = 0.2 }\ncorrupt = 0.3\n",
+        )
+        .unwrap();
+        let (ib, events) = drive(&cfg, RxPolicy::default(), |_, _| {});
+        let (jittered, jitter_events) = drive(&cfg_jitter, RxPolicy::default(), |_, _| {});
+        let stale = jittered.edges()[0].counts().stale;
+        assert!(stale > 100, "jitter reorders and duplicates: {stale} stale");
+        for (ib, events) in [(&ib, &events), (&jittered, &jitter_events)] {
+            for e in ib.edges().iter().chain(ib.leader()) {
+                let c = e.counts();
+                assert!(c.balanced(), "{c:?}");
+                assert_eq!((c.in_flight, c.pending), (0, 0), "all decided at the end");
+                let fates = events.iter().filter(|f| f.source == e.source()).count() as u64;
+                assert_eq!(fates, c.offered + c.duplicated, "one fate per copy: {c:?}");
+            }
+        }
         for e in ib.edges().iter().chain(ib.leader()) {
             let c = e.counts();
-            assert!(c.balanced(), "{c:?}");
             assert!(c.dropped(DropReason::Loss) > 300, "{c:?}");
             assert!(c.corrupted > 300, "{c:?}");
             let rejected: u64 = c.rejected.iter().sum();
@@ -682,7 +894,7 @@ mod tests {
             link_timeout_s: Some(0.5),
             ..RxPolicy::default()
         };
-        let ib = drive(&cfg, policy, |ib, t| {
+        let (ib, _) = drive(&cfg, policy, |ib, t| {
             let live = ib.edges().iter().chain(ib.leader()).filter(|e| e.is_live());
             let (youngest, oldest) = live
                 .filter_map(|e| e.age(t))

@@ -3,6 +3,7 @@
 //! and the agent process drive the same [`Node`]s; the leader is a [`leader::Leader`].
 
 pub mod brunovsky;
+pub mod follower;
 pub mod inbox;
 pub mod leader;
 pub mod mechanical;

@@ -56,28 +56,6 @@ pub struct Scenario {
 }
 
 impl Scenario {
-    /// A warning when the scenario has sections that only `coop sim` applies so far
-    /// (`[netem]`, a non-default `[robustness]`): the distributed runtime ignores them
-    /// and runs on the real network as it is, which its processes must say, not hide.
-    pub fn sim_only_warning(&self) -> Option<String> {
-        let mut sections = Vec::new();
-        if self.spec.netem.is_some() {
-            sections.push("[netem]");
-        }
-        if self.spec.robustness != RobustnessSpec::default() {
-            sections.push("[robustness]");
-        }
-        (!sections.is_empty()).then(|| {
-            format!(
-                "{} of this scenario {} applied by `coop sim` only: the distributed runtime \
-                 does not apply {} yet and runs on the network as it is",
-                sections.join(" and "),
-                if sections.len() == 1 { "is" } else { "are" },
-                if sections.len() == 1 { "it" } else { "them" },
-            )
-        })
-    }
-
     /// Reads `path`, applies `key=value` overrides in order, parses and validates.
     pub fn load(path: &Path, overrides: &[String]) -> Result<Scenario, ScenarioError> {
         let file = path.display().to_string();

@@ -8,7 +8,7 @@ pub mod signals;
 pub mod tx_log;
 
 pub use args::ProcessArgs;
-pub use report::{EdgeReport, ProcessReport};
+pub use report::{EdgeReport, Ended, ProcessReport};
 
 /// Process logs on stderr, filtered by `RUST_LOG` (default `info`).
 pub fn init_logging() {

@@ -1,38 +1,65 @@
 //! The end-of-run report each process writes as `<out>/<role>-<node>.report.json`, which
 //! `coop launch` turns into the run summary.
 
+use crate::record::ProcessRole;
 use crate::rt::sched::Grant;
 use crate::rt::steal::StealStats;
 use crate::rt::LoopStatsSnapshot;
 use common::metrics::AgentSummary;
 use serde::{Deserialize, Serialize};
 
-/// What one incoming edge saw.
+/// What one incoming edge saw: the transport's counts (what arrived over Zenoh and passed
+/// validation) and the receive side's (netem, staleness, use by the controller), the same
+/// counts `coop sim` reports.
 #[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct EdgeReport {
     /// Sending node (0 = leader).
     pub source: u32,
     /// Samples received on the edge's subscription.
     pub received: u64,
-    /// Samples accepted and handed to the slot.
+    /// Samples accepted by validation and queued for the loop.
     pub accepted: u64,
     /// Samples rejected by validation, by reason.
     pub rejected: std::collections::BTreeMap<String, u64>,
-    /// Distinct samples a control step used.
-    pub used: u64,
+    /// What became of the samples the loop took from the queue (offered to the edge's
+    /// inbox): netem verdicts, stale, used, superseded, unused at the end.
+    pub fates: common::network_report::EdgeReport,
+}
+
+/// Why a process's run ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Ended {
+    /// The scenario's horizon was reached.
+    Completed,
+    /// SIGINT or SIGTERM (or the launcher) stopped it first.
+    Signal,
+    /// The node's state became NaN or infinite (agents only).
+    Diverged,
+}
+
+impl Ended {
+    /// How the report names it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Ended::Completed => "completed",
+            Ended::Signal => "signal",
+            Ended::Diverged => "diverged",
+        }
+    }
 }
 
 /// A process's end-of-run report.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ProcessReport {
-    /// `agent` or `leader`.
-    pub role: String,
+    /// Leader or agent.
+    pub role: ProcessRole,
     /// Node id.
     pub node: u32,
     /// Scenario name.
     pub scenario: String,
-    /// Why the run ended: `completed`, `signal`.
-    pub ended: String,
+    /// Why the run ended.
+    pub ended: Ended,
     /// Scenario time reached, s.
     pub t_end_s: f64,
     /// Per-agent summary (agents only; the tracking error against the scenario's reference).
@@ -43,6 +70,9 @@ pub struct ProcessReport {
     pub published: u64,
     /// Samples the loop could not hand to the publisher (queue full).
     pub publish_dropped: u64,
+    /// Accepted samples lost between the receive callbacks and the loop (arrival queue
+    /// full, or arrived after the last step); each is recorded as `dropped_queue`.
+    pub rx_queue_dropped: u64,
     /// Incoming edges (agents only).
     pub edges: Vec<EdgeReport>,
     /// The host's steal time during the run (machine-wide), to tell a stalled VM from a
@@ -54,8 +84,8 @@ pub struct ProcessReport {
 
 impl ProcessReport {
     /// File name in the run directory.
-    pub fn file_name(role: &str, node: u32) -> String {
-        format!("{role}-{node}.report.json")
+    pub fn file_name(role: ProcessRole, node: u32) -> String {
+        format!("{}-{node}.report.json", role.name())
     }
 }
 
@@ -64,7 +94,7 @@ impl ProcessReport {
     pub fn write(&self, dir: Option<&std::path::Path>) -> anyhow::Result<()> {
         use anyhow::Context;
         if let Some(dir) = dir {
-            let path = dir.join(ProcessReport::file_name(&self.role, self.node));
+            let path = dir.join(ProcessReport::file_name(self.role, self.node));
             std::fs::write(&path, serde_json::to_string_pretty(self)?)
                 .with_context(|| format!("cannot write {}", path.display()))?;
         }

@@ -5,8 +5,9 @@ use super::RecordError;
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-/// Which coop process writes the file.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// Which coop process writes the file (or the report).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum ProcessRole {
     /// The leader process (node 0).
     Leader,

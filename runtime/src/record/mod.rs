@@ -74,7 +74,7 @@ mod writer;
 pub use config::{Clock, Compression, Overflow, ProcessRole, RecorderConfig, RecorderMeta};
 pub use messages::{
     ControlStep, DecodeError, Fate, HistogramSummary, LoopStats, RecorderStats, RxEvent, RxReport,
-    RECORD_VERSION,
+    RxTotals, RECORD_VERSION,
 };
 pub use reader::{Decoded, FileEnd, McapReader, RecordEvent, RecordedMessage, Recording};
 pub use recorder::{Direction, MessageSchema, RecordHandle, Recorder, StepSink};

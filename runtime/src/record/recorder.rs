@@ -64,7 +64,7 @@ impl MessageSchema {
 #[derive(Clone, Copy, Debug)]
 pub(super) enum LoopRecord {
     Step(StepTelemetry),
-    Rx(RxReport),
+    Rx(RxReport, &'static str),
     Stats(LoopStats),
 }
 
@@ -172,10 +172,12 @@ impl StepSink {
     }
 
     /// Records what happened to a received message (e.g. its age when a step used it) on
-    /// `coop/<scenario>/<report.node>/rx_events`, with no reason text.
+    /// `coop/<scenario>/<report.node>/rx_events`, with a static reason text (a fixed
+    /// reason name, so that the loop thread does not allocate).
     #[inline]
-    pub fn push_rx(&self, log_time_ns: u64, report: &RxReport) -> bool {
-        self.shared.push_loop(log_time_ns, LoopRecord::Rx(*report))
+    pub fn push_rx(&self, log_time_ns: u64, report: &RxReport, reason: &'static str) -> bool {
+        self.shared
+            .push_loop(log_time_ns, LoopRecord::Rx(*report, reason))
     }
 
     /// Records loop statistics on `coop/<scenario>/<stats.node>/loop_stats`.

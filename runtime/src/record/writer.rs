@@ -265,7 +265,7 @@ impl FileWriter {
                     .map_err(encode_err(ControlStep::SCHEMA_NAME))?;
                 self.write_buf(ch, log, log)
             }
-            LoopRecord::Rx(r) => self.write_rx(log, r, ""),
+            LoopRecord::Rx(r, reason) => self.write_rx(log, r, reason),
             LoopRecord::Stats(s) => self.write_loop_stats(log, s),
         }
     }

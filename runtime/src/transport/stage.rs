@@ -1,14 +1,18 @@
 //! The receive stage: where an accepted sample goes after the subscriber has validated it.
 //!
-//! This is the seam of the data path between Zenoh and the neighbour slot. By default
-//! ([`SlotStage`]) the sample is written straight into the edge's slot; the network
-//! impairment layer (netem: per-edge delay, loss, reordering) implements [`RxStage`] by
-//! offering the sample to its queue instead and releasing it into the slot later.
+//! This is the seam of the data path between Zenoh and the loop. The agents use
+//! [`QueueStage`]: every accepted sample is pushed, with its arrival time and wire size,
+//! into one bounded lock-free queue the loop thread drains at each tick into its
+//! [`common::node::inbox::Inbox`] (netem links, validation of corrupted messages, fates),
+//! so every sample's fate is decided on one thread. [`SlotStage`] writes straight into a
+//! latest-value slot, for transport tests and the latency benchmark.
 
 use std::sync::Arc;
 
 use common::sample::Sample;
 
+use crate::record::{Fate, RecordHandle, RxReport};
+use crate::rt::handoff::Handoff;
 use crate::rt::slot::Slot;
 
 /// Receives every sample the subscriber of one incoming edge accepted.
@@ -36,5 +40,67 @@ impl SlotStage {
 impl RxStage for SlotStage {
     fn deliver(&self, _source: u32, sample: Sample, _rx_wall_ns: i64, _payload: &[u8]) {
         self.slot.write(sample);
+    }
+}
+
+/// One accepted sample on its way from a Zenoh callback to the loop thread.
+#[derive(Clone, Copy, Debug)]
+pub struct Arrival {
+    /// The validated sample (its `node` is the edge's source).
+    pub sample: Sample,
+    /// Wall clock at arrival, ns since the UNIX epoch.
+    pub rx_wall_ns: i64,
+    /// Payload length, bytes (what netem's byte rate and corruption act on).
+    pub bytes: u32,
+}
+
+/// The agents' stage: pushes every accepted sample into the node's arrival queue (shared
+/// by all its edges). A full (or closed) queue drops the sample, counted by the queue and
+/// recorded as [`Fate::DroppedQueue`].
+pub struct QueueStage {
+    queue: Arc<Handoff<Arrival>>,
+    node: u32,
+    record: Option<RecordHandle>,
+}
+
+impl QueueStage {
+    /// A stage of node `node` feeding `queue`, recording drops into `record` if given.
+    pub fn new(queue: Arc<Handoff<Arrival>>, node: u32, record: Option<RecordHandle>) -> Self {
+        QueueStage {
+            queue,
+            node,
+            record,
+        }
+    }
+}
+
+impl RxStage for QueueStage {
+    fn deliver(&self, source: u32, sample: Sample, rx_wall_ns: i64, payload: &[u8]) {
+        let bytes = payload.len() as u32;
+        let seq = sample.seq;
+        let arrival = Arrival {
+            sample,
+            rx_wall_ns,
+            bytes,
+        };
+        if self.queue.push(arrival) {
+            return;
+        }
+        if let Some(rec) = &self.record {
+            let report = RxReport {
+                node: self.node,
+                source,
+                seq,
+                fate: Fate::DroppedQueue,
+                netem_delay_ns: 0,
+                age_used_ns: -1,
+                payload_size: bytes,
+            };
+            rec.rx_event(
+                rx_wall_ns.max(0) as u64,
+                &report,
+                "receive queue to the loop full or closed".into(),
+            );
+        }
     }
 }

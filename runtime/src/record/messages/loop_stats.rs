@@ -3,6 +3,19 @@
 use super::{decode, encode_into, DecodeError, HistogramSummary, SCHEMA_SEPARATOR};
 use serde::{Deserialize, Serialize};
 
+/// Receive totals over a node's edges, for [`LoopStats`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RxTotals {
+    /// Samples a step used.
+    pub delivered: u64,
+    /// Dropped by netem.
+    pub netem: u64,
+    /// Refused by validation (on arrival, or after netem corrupted them).
+    pub invalid: u64,
+    /// Released after a newer sample of the same sender.
+    pub stale: u64,
+}
+
 /// Loop statistics since the start of the run, reported periodically and once at the end.
 ///
 /// All-`Copy`, so the loop thread can hand it to the recorder without allocating.
@@ -52,7 +65,7 @@ impl LoopStats {
         t: f64,
         is_final: bool,
         stats: &crate::rt::LoopStats,
-        rx: &(u64, u64),
+        rx: &RxTotals,
         steal: &crate::rt::steal::StealStats,
     ) -> Self {
         LoopStats {
@@ -63,10 +76,10 @@ impl LoopStats {
             ticks: stats.ticks_run,
             overruns: stats.overruns,
             skipped_ticks: stats.skipped,
-            rx_delivered: rx.0,
-            rx_dropped_netem: 0,
-            rx_dropped_invalid: rx.1,
-            rx_dropped_stale: 0,
+            rx_delivered: rx.delivered,
+            rx_dropped_netem: rx.netem,
+            rx_dropped_invalid: rx.invalid,
+            rx_dropped_stale: rx.stale,
             lateness_ns: stats.lateness.summary(),
             compute_ns: stats.compute.summary(),
             neighbour_age_ns: HistogramSummary::default(),

@@ -2,6 +2,7 @@
 //! used it.
 
 use super::{decode, encode_into, DecodeError, RECORD_VERSION};
+use common::node::inbox::{FateEvent, SampleFate};
 use serde::{Deserialize, Serialize};
 
 /// The fate of one received message.
@@ -21,19 +22,24 @@ pub enum Fate {
     DroppedStale = 3,
     /// Reached the neighbour slot but was replaced by a newer sample before any step read it.
     Superseded = 4,
-    /// Still in the neighbour slot when the run ended: no step read it.
+    /// Never read by a step: still in the neighbour slot, or still on the netem link, when
+    /// the run ended.
     UnusedAtEnd = 5,
+    /// Accepted by the receive callback but lost before the loop saw it: the bounded
+    /// queue between the Zenoh thread and the loop was full (or the loop had ended).
+    DroppedQueue = 6,
 }
 
 impl Fate {
     /// Every fate, in code order.
-    pub const ALL: [Fate; 6] = [
+    pub const ALL: [Fate; 7] = [
         Fate::Delivered,
         Fate::DroppedNetem,
         Fate::DroppedInvalid,
         Fate::DroppedStale,
         Fate::Superseded,
         Fate::UnusedAtEnd,
+        Fate::DroppedQueue,
     ];
 
     /// The `fate_name` string written next to the code (the schema constant's name, lower
@@ -46,6 +52,7 @@ impl Fate {
             Fate::DroppedStale => "dropped_stale",
             Fate::Superseded => "superseded",
             Fate::UnusedAtEnd => "unused_at_end",
+            Fate::DroppedQueue => "dropped_queue",
         }
     }
 
@@ -70,11 +77,37 @@ pub struct RxReport {
     pub fate: Fate,
     /// Delay the netem model added, ns (0 when none or dropped before the delay stage).
     pub netem_delay_ns: i64,
-    /// Age of the sample when a step first read it (reader's clock minus the sender's
-    /// stamp), ns; -1 when no step read it.
+    /// Age of the sample when a step first read it (the reader's scenario time minus the
+    /// sample's, the same in both clocks), ns; -1 when no step read it.
     pub age_used_ns: i64,
     /// Payload length as received, bytes.
     pub payload_size: u32,
+}
+
+impl RxReport {
+    /// The record of a fate the receive side ([`common::node::inbox::Inbox`]) decided,
+    /// with the reason text to record next to it ([`SampleFate::reason`]); the same in
+    /// the simulator and the agent. `payload_size` is the sample's wire size, bytes.
+    pub fn of_fate(ev: &FateEvent, payload_size: u32) -> (RxReport, &'static str) {
+        let (fate, age_used_ns) = match ev.fate {
+            SampleFate::Used { age_s } => (Fate::Delivered, (age_s.max(0.0) * 1e9).round() as i64),
+            SampleFate::Superseded => (Fate::Superseded, -1),
+            SampleFate::Stale => (Fate::DroppedStale, -1),
+            SampleFate::Dropped(_) => (Fate::DroppedNetem, -1),
+            SampleFate::Rejected(_) => (Fate::DroppedInvalid, -1),
+            SampleFate::UnusedAtEnd { .. } => (Fate::UnusedAtEnd, -1),
+        };
+        let report = RxReport {
+            node: ev.node,
+            source: ev.source,
+            seq: ev.seq,
+            fate,
+            netem_delay_ns: (ev.netem_delay_s * 1e9).round() as i64,
+            age_used_ns,
+            payload_size,
+        };
+        (report, ev.fate.reason())
+    }
 }
 
 /// The recorded form of an [`RxReport`] with its reason text.
@@ -92,7 +125,8 @@ pub struct RxEvent {
     pub fate: u8,
     /// [`Fate::name`] of `fate`, so that a plot legend needs no lookup table.
     pub fate_name: String,
-    /// Why validation rejected it (empty for other fates).
+    /// Why: the validation or netem drop reason, or what the fate means; empty for
+    /// `delivered`.
     pub reason: String,
     /// Delay added by netem, ns.
     pub netem_delay_ns: i64,
@@ -115,13 +149,14 @@ uint8 FATE_DROPPED_INVALID=2
 uint8 FATE_DROPPED_STALE=3
 uint8 FATE_SUPERSEDED=4
 uint8 FATE_UNUSED_AT_END=5
+uint8 FATE_DROPPED_QUEUE=6
 uint16 version
 uint32 node            # receiving node
 uint32 source          # sender node (0 = leader)
 uint64 seq             # sender's sequence number
 uint8 fate             # one of the FATE_ constants
 string fate_name       # the constant's name, lower case, without FATE_
-string reason          # why validation rejected it, empty otherwise
+string reason          # validation or netem drop reason, or what the fate means
 int64 netem_delay_ns   # delay added by netem, ns
 int64 age_used_ns      # age when a step first read it, ns; -1 when never read
 uint32 payload_size    # bytes

@@ -1,0 +1,123 @@
+//! One follower's control period, the same in both clocks: the simulator (virtual time)
+//! and the agent process (real time) each hold a [`Follower`] per node and call its two
+//! phases, [`Follower::read`] (the inbox hands over the live neighbourhood) and
+//! [`Follower::step`] (control step, tracking error, summary, divergence check, own-state
+//! history). What differs between the drivers is only where samples come from (the
+//! simulator's published vector or Zenoh) and what the clock is.
+
+use crate::controllers::Neighbourhood;
+use crate::metrics::{AgentSummary, SummaryAccumulator};
+use crate::node::inbox::{FateSink, Inbox};
+use crate::node::{Node, RxContext};
+use crate::sample::Sample;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::telemetry::StepTelemetry;
+
+/// A node's state became NaN or infinite: the run cannot go on.
+#[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
+#[error("node {node} diverged at t = {t:.4} s (non-finite state); try a smaller time.control_dt_s or other gains")]
+pub struct Diverged {
+    /// Node id.
+    pub node: u32,
+    /// Scenario time reached by the step that diverged, s.
+    pub t: f64,
+}
+
+/// A follower node with its receive side and its run summary.
+pub struct Follower {
+    node: Box<dyn Node>,
+    inbox: Inbox,
+    acc: SummaryAccumulator,
+    /// What the node published last: its state at the time the next step starts.
+    published: Sample,
+}
+
+impl Follower {
+    /// Follower `id` (1..=N) of `scenario`: node, inbox (netem links, robustness policy)
+    /// and summary accumulator, with the initial sample recorded as published.
+    pub fn new(scenario: &Scenario, id: u32) -> Result<Follower, ScenarioError> {
+        let node = scenario.build_node(id)?;
+        let mut inbox = scenario.build_inbox(id)?;
+        let published = node.sample();
+        inbox.record_own(published);
+        let spec = &scenario.spec;
+        Ok(Follower {
+            node,
+            inbox,
+            acc: SummaryAccumulator::for_horizon(spec.time.duration_s, spec.metrics.tail_fraction),
+            published,
+        })
+    }
+
+    /// Node id, 1..=N.
+    pub fn id(&self) -> u32 {
+        self.node.id()
+    }
+
+    /// The receive side.
+    pub fn inbox(&self) -> &Inbox {
+        &self.inbox
+    }
+
+    /// The receive side, to offer it what the in-neighbours publish.
+    pub fn inbox_mut(&mut self) -> &mut Inbox {
+        &mut self.inbox
+    }
+
+    /// The latest sample this node published (after [`Follower::step`]: its state at the
+    /// end of the step), to hand to the transport.
+    pub fn published(&self) -> &Sample {
+        &self.published
+    }
+
+    /// Phase "read" at `now_s` (scenario s): the inbox releases, validates and weighs what
+    /// arrived ([`Inbox::refresh`]); `alive` is the senders' liveliness.
+    pub fn read(
+        &mut self,
+        now_s: f64,
+        alive: impl Fn(u32) -> bool,
+        sink: FateSink,
+    ) -> Neighbourhood<'_> {
+        self.inbox.refresh(now_s, alive, sink)
+    }
+
+    /// Phase "step" of the period starting at `t` (s), `dt` long: the control step on the
+    /// neighbourhood of the last read (with the own state delayed as the policy says and
+    /// `p_i` on the live links if given), the tracking error against `reference` (the
+    /// leader's sample at `t`), the summary, then the new published sample, checked finite
+    /// and kept for processing delay. Allocation-free.
+    pub fn step(
+        &mut self,
+        (t, dt): (f64, f64),
+        now_s: f64,
+        reference: &Sample,
+        p_i: Option<f64>,
+    ) -> Result<StepTelemetry, Diverged> {
+        let own = self.inbox.own_delayed(now_s).copied();
+        let rx = RxContext {
+            own: own.as_ref(),
+            p_i,
+        };
+        let mut tel = self.node.step_rx(t, dt, &self.inbox.neighbourhood(), &rx);
+        let dim = tel.dim as usize;
+        for c in 0..dim {
+            tel.tracking[c] = self.published.x[0][c] - reference.x[0][c];
+        }
+        self.acc
+            .record(t, &tel.tracking[..dim], &tel.e[..dim], &tel.u[..dim]);
+        self.published = self.node.sample();
+        if !self.published.is_finite() {
+            return Err(Diverged {
+                node: self.published.node,
+                t: t + dt,
+            });
+        }
+        self.inbox.record_own(self.published);
+        Ok(tel)
+    }
+
+    /// The run's summary so far.
+    pub fn summary(&self) -> AgentSummary {
+        self.acc.finish(self.node.id())
+    }
+}

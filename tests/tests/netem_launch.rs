@@ -1,0 +1,131 @@
+//! Issue 7 acceptance, real processes: a `[netem]` impairment on one edge of a `coop
+//! launch` does what it says, `coop analyze` measures it from the MCAP files, and the
+//! link draws the same verdicts as in `coop sim --record` (one inbox, one seeding, both
+//! clocks).
+
+use coop_tests::{bin, coop_launch, read_json, repo_root, scenario_path, serial, RunDir};
+use runtime::record::{topics, Decoded, Fate, Recording};
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+const SCENARIO: &str = "ch5_manipulators.toml";
+const NAME: &str = "ch5_manipulators";
+const DURATION_S: f64 = 10.0;
+/// 20 ms +- 5 ms (uniform, reordering as tc-netem does with jitter) and 10 % loss on 2->3.
+const IMPAIRMENT: &str = "netem.edges=[{from=2,to=3,delay_ms=20.0,jitter_ms=5.0,reorder=true,\
+                          loss={model=\"bernoulli\",p=0.1}}]";
+
+/// `(fate, netem_delay_ns)` of every RxEvent of node `to` from `from`, by sequence number
+/// (several for a duplicate).
+fn fates(path: &Path, to: u32, from: u32) -> BTreeMap<u64, Vec<(Fate, i64)>> {
+    let rec = Recording::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
+    let mut out: BTreeMap<u64, Vec<(Fate, i64)>> = BTreeMap::new();
+    for m in rec.messages_on(&topics::rx_events(NAME, to)) {
+        let Ok(Decoded::RxEvent(e)) = m.decode() else {
+            panic!("{}: bad RxEvent", path.display())
+        };
+        if e.source == from {
+            let fate = e.fate().expect("known fate");
+            out.entry(e.seq).or_default().push((fate, e.netem_delay_ns));
+        }
+    }
+    out
+}
+
+#[test]
+fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
+    let _serial = serial();
+    let dir = RunDir::new("netem-launch");
+    let out = coop_launch(SCENARIO, DURATION_S, &dir, &["--set", IMPAIRMENT])
+        .wait(Duration::from_secs(120));
+    assert!(out.status.success(), "coop launch failed:\n{}", out.text());
+
+    // `coop analyze` from the files alone: the configured impairment next to the measured.
+    let analysis = dir.join("analysis");
+    let an = Command::new(bin("coop"))
+        .arg("analyze")
+        .arg(dir.path())
+        .arg("--out")
+        .arg(&analysis)
+        .arg("--no-plots")
+        .output()
+        .expect("run coop analyze");
+    assert!(
+        an.status.success(),
+        "coop analyze failed: {}",
+        String::from_utf8_lossy(&an.stderr)
+    );
+    let text = String::from_utf8_lossy(&an.stdout);
+    assert!(text.contains("netem: configured | measured"), "{text}");
+    let summary = read_json(&analysis.join("summary.json"));
+    let edges = summary["edges"].as_array().expect("edges[]");
+    assert_eq!(edges.len(), 8, "ch5 has 8 edges with the pins: {summary}");
+    for e in edges {
+        let (from, to) = (e["from"].as_u64().unwrap(), e["to"].as_u64().unwrap());
+        let n = &e["netem"];
+        let mean = n["added_delay_mean_ms"].as_f64().expect("added delay");
+        let loss = n["measured_loss"].as_f64().expect("measured loss");
+        eprintln!("{from}->{to}: added delay mean {mean:.3} ms, loss {loss:.4}");
+        if (from, to) == (2, 3) {
+            assert_eq!(n["delay_ms"], 20.0);
+            assert!((mean - 20.0).abs() <= 1.0, "2->3 added delay {mean} ms");
+            assert!((loss - 0.1).abs() <= 0.01, "2->3 loss {loss}");
+            let fates = &e["fates"];
+            assert!(fates["dropped_netem"].as_u64().unwrap() > 500, "{fates}");
+        } else {
+            assert!(mean.abs() < 1e-6, "{from}->{to} unimpaired: {mean} ms");
+            assert_eq!(loss, 0.0, "{from}->{to} unimpaired");
+            assert!(e["fates"].get("dropped_netem").is_none(), "{e}");
+        }
+    }
+
+    // The same draws in both clocks: `coop sim --record` of the same scenario and seed.
+    let sim_dir = RunDir::new("netem-sim");
+    let sim = Command::new(bin("coop"))
+        .current_dir(repo_root())
+        .arg("sim")
+        .arg(scenario_path(SCENARIO))
+        .args(["--set", &format!("time.duration_s={DURATION_S}")])
+        .args(["--set", IMPAIRMENT])
+        .arg("--record")
+        .arg(sim_dir.path())
+        .output()
+        .expect("run coop sim");
+    assert!(
+        sim.status.success(),
+        "coop sim failed: {}",
+        String::from_utf8_lossy(&sim.stderr)
+    );
+    let simulated = fates(&sim_dir.join("sim.mcap"), 3, 2);
+    let launched = fates(&dir.join("agent-3.mcap"), 3, 2);
+    let (mut compared, mut dropped, mut worst_ns) = (0, 0, 0i64);
+    for (seq, real) in &launched {
+        let Some(virt) = simulated.get(seq) else {
+            continue;
+        };
+        let netem_of = |f: &[(Fate, i64)]| -> (bool, i64) {
+            let drop = f.iter().any(|(fate, _)| *fate == Fate::DroppedNetem);
+            (drop, f.iter().map(|(_, d)| *d).max().unwrap_or(0))
+        };
+        let ((real_drop, real_delay), (virt_drop, virt_delay)) = (netem_of(real), netem_of(virt));
+        assert_eq!(
+            real_drop, virt_drop,
+            "seq {seq}: launch {real:?} vs sim {virt:?}"
+        );
+        dropped += usize::from(real_drop);
+        worst_ns = worst_ns.max((real_delay - virt_delay).abs());
+        compared += 1;
+    }
+    eprintln!(
+        "2->3: {compared} samples compared, {dropped} dropped in both, worst delay difference {worst_ns} ns"
+    );
+    assert!(
+        compared as f64 >= 0.95 * DURATION_S / 0.001,
+        "{compared} compared"
+    );
+    // The delay draws are the same numbers; they differ only where the link's clock
+    // (never backwards) held an offer a little later in real time.
+    assert!(worst_ns < 1_000_000, "delay draws differ by {worst_ns} ns");
+}
