@@ -39,6 +39,9 @@ fn main() -> ExitCode {
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
+    for w in scenario.warnings() {
+        eprintln!("agent {}: WARNING: {w}", args.node);
+    }
     match run::run(&args.common, &scenario, args.node) {
         Ok(None) => {
             println!(

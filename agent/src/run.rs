@@ -54,7 +54,9 @@ pub fn run(
     id: u32,
 ) -> anyhow::Result<Option<ProcessReport>> {
     let stop = StopFlag::install().context("installing signal handlers")?;
-    let graph = scenario.graph();
+    // The graph and its switches: the inbox holds the union of the in-edges, the step
+    // gets the current graph's p_i after a switch (before one, the node's own).
+    let topology = scenario.topology();
     // The scenario's reference trajectory, regenerated here for telemetry only (the
     // tracking error in the logs); the controller sees x_0 only through the leader's
     // messages, and only when pinned.
@@ -128,9 +130,7 @@ pub fn run(
     // Wait for the out-neighbours too: once their tokens are here their subscriptions are
     // known, so our first sample reaches them.
     let mut peers = sources.clone();
-    peers.extend(
-        (1..=graph.n() as u32).filter(|&k| graph.in_neighbours(k).iter().any(|&(j, _)| j == id)),
-    );
+    peers.extend(topology.out_neighbours(id));
 
     let timeout = args.wait_timeout();
     let waited = wait_unless_stopped(&stop, timeout, |t| {
@@ -251,7 +251,10 @@ pub fn run(
             }
             last_index = tick.index;
             // Phase "step".
-            let tel = match follower.step((t, step_dt), now_s, &reference.sample(), None) {
+            let p_i = (topology.phase_at(t).at_s > 0.0)
+                .then(|| topology.p_at(t, id))
+                .flatten();
+            let tel = match follower.step((t, step_dt), now_s, &reference.sample(), p_i) {
                 Ok(tel) => tel,
                 Err(_) => {
                     // Reported as the run's end; the state it reached is in the log.

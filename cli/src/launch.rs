@@ -120,6 +120,9 @@ pub fn run(args: LaunchArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    for w in scenario.warnings() {
+        eprintln!("coop launch: WARNING: {w}");
+    }
     match launch(&args, &scenario, &set) {
         Ok(summary) => {
             print!("{}", summary.table());

@@ -91,6 +91,9 @@ pub fn run(args: SimArgs) -> ExitCode {
             return ExitCode::from(EXIT_BAD_INPUT);
         }
     };
+    for w in scenario.warnings() {
+        eprintln!("coop sim: WARNING: {w}");
+    }
     match simulate(&scenario, &args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

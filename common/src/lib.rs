@@ -22,4 +22,5 @@ pub mod scenario;
 pub mod seed;
 pub mod sim;
 pub mod telemetry;
+pub mod topology;
 pub mod wire;

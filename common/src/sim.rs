@@ -150,7 +150,7 @@ pub fn run_report(
         .map(|s| NodeState::from_sample(s).encode().len())
         .collect();
     let mut live = LiveGraph::new(graph.n());
-    let link_count = graph.links().len();
+    let topology = scenario.topology();
     offer_all(
         &mut followers,
         (&published, &leader_sample),
@@ -172,20 +172,23 @@ pub fn run_report(
             let i = inbox.node();
             for e in inbox.leader().into_iter().chain(inbox.edges()) {
                 let w = if e.is_live() { e.weight() } else { 0.0 };
-                live_links += usize::from(e.is_live());
+                live_links += usize::from(w > 0.0);
                 changed |= live.set_link(e.source(), i, w);
             }
         }
         if changed {
             live.update();
         }
-        let all_live = live_links == link_count;
+        // The graph of the base phase with every link live: the nodes' static p_i holds.
+        let phase = topology.phase_at(now_s);
+        let all_live = phase.at_s == 0.0 && live_links == phase.links;
         for (idx, d) in followers.iter_mut().enumerate() {
             let reached = live.reaches(idx as u32 + 1);
             d.report.record_path(reached, d.reached_before);
             d.reached_before = reached;
-            // Lemma 3.1 on the live links only while some link is down: with all live it
-            // is the graph's static p_i, which the node already holds.
+            // Lemma 3.1 on the live links of the graph in force while some link is down or
+            // after a switch: with all of the base graph live it is the static p_i, which
+            // the node already holds.
             let p_i = if all_live {
                 None
             } else {

@@ -9,4 +9,5 @@ mod network_runs;
 mod no_alloc;
 mod published;
 mod support;
+mod switching;
 mod thesis_pch;

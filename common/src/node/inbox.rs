@@ -19,6 +19,7 @@
 
 use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_ORDER};
+use crate::topology::WeightSwitch;
 use crate::wire::{check_state, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
@@ -379,6 +380,10 @@ pub struct Inbox {
     /// yet applied.
     switches: Vec<netem::TopologySwitch>,
     next_switch: usize,
+    /// Weight changes of the in-edges at the switches of a switching topology, by time;
+    /// `next_weight` is the first not yet applied.
+    weights: Vec<WeightSwitch>,
+    next_weight: usize,
     /// What the last refresh handed to the law, one per entry of `edges`.
     neighbours: Vec<Neighbour>,
     leader_out: Neighbour,
@@ -409,14 +414,15 @@ pub struct Network<'a> {
 }
 
 impl Inbox {
-    /// The receive side of follower `node` with in-edges `in_edges` (`(j, a_ij)`), pinning
-    /// gain `pin` (0: not pinned), samples of `dim` components and `orders` derivative
+    /// The receive side of follower `node` with in-edges `in_edges` (`(j, a_ij)`, weight 0
+    /// for an edge not in the graph until a switch), the leader's pin edge with gain `pin`
+    /// (`None`: never pinned; `Some(0.0)`: pinned only after a switch), samples of `dim` components and `orders` derivative
     /// orders, published every `period_s` seconds. With `network`, each edge gets a netem
     /// link sized for the messages its worst delay holds; without, samples are handed over
     /// at once. Allocates everything the loop will need.
     pub fn new(
         node: u32,
-        (in_edges, pin): (&[(u32, f64)], f64),
+        (in_edges, pin): (&[(u32, f64)], Option<f64>),
         (dim, orders): (usize, usize),
         period_s: f64,
         network: Option<Network>,
@@ -445,7 +451,7 @@ impl Inbox {
             .iter()
             .map(|&(j, a)| edge(j, a))
             .collect::<Result<Vec<_>, _>>()?;
-        let leader = if pin > 0.0 { Some(edge(0, pin)?) } else { None };
+        let leader = pin.map(|b| edge(0, b)).transpose()?;
         let mut switches: Vec<netem::TopologySwitch> = network
             .map(|net| {
                 net.netem
@@ -477,6 +483,8 @@ impl Inbox {
             leader,
             switches,
             next_switch: 0,
+            weights: Vec::new(),
+            next_weight: 0,
             neighbours,
             leader_out: Neighbour {
                 weight: 0.0,
@@ -485,6 +493,14 @@ impl Inbox {
             mean_age_s: 0.0,
             own,
         })
+    }
+
+    /// The inbox with the weight changes of a switching topology
+    /// ([`crate::topology::Topology::weight_switches`]), applied as time reaches them.
+    pub fn with_weight_switches(mut self, mut weights: Vec<WeightSwitch>) -> Inbox {
+        weights.sort_by(|a, b| a.0.total_cmp(&b.0));
+        self.weights = weights;
+        self
     }
 
     /// The follower this inbox belongs to.
@@ -512,8 +528,17 @@ impl Inbox {
             .map(|k| &mut self.edges[k])
     }
 
-    /// Applies the topology switches due at `now_s` to the links.
+    /// Applies the topology switches due at `now_s` to the links and the edge weights.
     fn apply_switches(&mut self, now_s: f64) {
+        while let Some(&(at_s, source, weight)) = self.weights.get(self.next_weight) {
+            if at_s > now_s {
+                break;
+            }
+            if let Some(e) = self.edge_mut(source) {
+                e.weight = weight;
+            }
+            self.next_weight += 1;
+        }
         while let Some(&sw) = self.switches.get(self.next_switch) {
             if sw.at_s > now_s {
                 break;
@@ -770,7 +795,7 @@ mod tests {
         let network = netem.map(|n| Network { netem: n, seed: 7 });
         Inbox::new(
             3,
-            (&[(1, 1.0), (2, 0.5)], 1.0),
+            (&[(1, 1.0), (2, 0.5)], Some(1.0)),
             (1, 2),
             0.01,
             network,

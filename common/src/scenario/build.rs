@@ -19,6 +19,7 @@ use crate::node::leader::{Leader, LeaderMotion, Sinusoid};
 use crate::node::mechanical::MechNode;
 use crate::node::Node;
 use crate::seed;
+use crate::topology::Topology;
 use nalgebra::{SVector, Vector3};
 use serde::{de::DeserializeOwned, Serialize};
 use std::fmt;
@@ -115,10 +116,41 @@ fn perturbed<T: Serialize + DeserializeOwned>(nominal: &T, uncertainty: &T) -> T
 }
 
 impl Scenario {
-    /// The communication digraph (validated at load).
+    /// The communication digraph (validated at load); with a switching schedule, the one
+    /// in force from t = 0 until the first switch.
     pub fn graph(&self) -> Digraph {
         let g = &self.spec.graph;
         Digraph::new(g.nodes, &g.edges, &g.pins).expect("validated at load")
+    }
+
+    /// The graph and its switching schedule (`[[graph.schedule]]`).
+    pub fn topology(&self) -> Topology {
+        let g = &self.spec.graph;
+        let switches = g
+            .schedule
+            .iter()
+            .map(|p| {
+                let graph = Digraph::new(g.nodes, &p.edges, &p.pins).expect("validated at load");
+                (p.at_s, graph)
+            })
+            .collect();
+        Topology::new(self.graph(), switches)
+    }
+
+    /// What loading found worth a warning but not a refusal: phases of the switching
+    /// schedule without a spanning tree rooted at the leader.
+    pub fn warnings(&self) -> Vec<String> {
+        self.topology()
+            .without_spanning_tree()
+            .into_iter()
+            .map(|(at_s, e)| {
+                format!(
+                    "graph.schedule: the digraph in force from {at_s} s has no spanning tree \
+                     rooted at the leader ({e}); the followers it cuts off drift until the \
+                     next switch"
+                )
+            })
+            .collect()
     }
 
     /// The shape every node's samples have.
@@ -337,8 +369,9 @@ impl Scenario {
         })
     }
 
-    /// The receive side of follower `id` (1..=N): its in-edges and pin, netem links when
-    /// the scenario has a `[netem]` section, and the `[robustness]` policy.
+    /// The receive side of follower `id` (1..=N): its in-edges and pin over the whole
+    /// switching schedule (weights switched at each switch), netem links when the scenario
+    /// has a `[netem]` section, and the `[robustness]` policy.
     pub fn build_inbox(&self, id: u32) -> Result<Inbox, ScenarioError> {
         let graph = self.graph();
         if id == 0 || id as usize > graph.n() {
@@ -351,14 +384,17 @@ impl Scenario {
             ));
         }
         let f = self.family();
+        let topology = self.topology();
+        let (edges, pin) = topology.in_edges(id);
         Inbox::new(
             id,
-            (graph.in_neighbours(id), graph.pin(id)),
+            (&edges, pin),
             (f.dim(), f.orders()),
             self.spec.time.control_dt_s,
             self.network(),
             self.spec.robustness.policy(),
         )
+        .map(|inbox| inbox.with_weight_switches(topology.weight_switches(id)))
         .map_err(|e| ScenarioError::new(format!("netem.{}", e.field), e.to_string()))
     }
 

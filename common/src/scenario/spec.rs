@@ -115,6 +115,27 @@ pub struct GraphSpec {
     pub edges: Vec<Edge>,
     /// Followers the leader sends to, with gains `b_i`.
     pub pins: Vec<Pin>,
+    /// Switching topology: whole digraphs (`[[graph.schedule]]`) that replace this one
+    /// from their `at_s` on, in time order (THEORY.md 5). Empty: a fixed graph.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub schedule: Vec<GraphPhaseSpec>,
+}
+
+/// One entry of the switching schedule: from `at_s` (s, scenario time, in (0, horizon])
+/// on, the followers communicate over `edges` and the leader pins `pins`. A phase without
+/// a spanning tree rooted at the leader is allowed (jointly connected switching can still
+/// synchronise); loading it warns.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GraphPhaseSpec {
+    /// Switching time, s.
+    pub at_s: f64,
+    /// Directed edges between followers in this phase.
+    #[serde(default)]
+    pub edges: Vec<Edge>,
+    /// Pinned followers in this phase.
+    #[serde(default)]
+    pub pins: Vec<Pin>,
 }
 
 /// The leader's motion.

@@ -110,6 +110,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
     g.check_spanning_tree()
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
+    check_schedule(s)?;
 
     let family = check_model("model", &s.model)?;
     let mut seen = std::collections::BTreeSet::new();
@@ -385,6 +386,30 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
     }
 }
 
+/// `[[graph.schedule]]`: every phase a valid digraph of the same followers, switching
+/// times increasing within (0, horizon]. A phase without a spanning tree is allowed (the
+/// loader warns, [`super::Scenario::warnings`]).
+fn check_schedule(s: &ScenarioSpec) -> Check {
+    let mut last = 0.0;
+    for (k, phase) in s.graph.schedule.iter().enumerate() {
+        let field = format!("graph.schedule[{k}]");
+        if !(phase.at_s > last && phase.at_s <= s.time.duration_s) {
+            return Err(ScenarioError::new(
+                format!("{field}.at_s"),
+                format!(
+                    "must be after the previous switch ({last} s) and within the horizon \
+                     time.duration_s = {} s (got {})",
+                    s.time.duration_s, phase.at_s
+                ),
+            ));
+        }
+        last = phase.at_s;
+        Digraph::new(s.graph.nodes, &phase.edges, &phase.pins)
+            .map_err(|e| ScenarioError::new(field, e.to_string()))?;
+    }
+    Ok(())
+}
+
 /// The `[netem]` section: netem's own checks (ranges, one rule per edge), every rule and
 /// switch on an edge of the graph or a leader pin (`0 -> i`), and every switch inside the
 /// horizon. Field paths are netem's (`netem.edges[0] (1->2).loss.p`).
@@ -399,13 +424,19 @@ fn check_netem(s: &ScenarioSpec) -> Check {
         )
     };
     cfg.validate().map_err(fail)?;
-    let topology: Vec<netem::EdgeId> = s
-        .graph
-        .edges
-        .iter()
-        .map(|e| netem::EdgeId::new(e.from, e.to))
-        .chain(s.graph.pins.iter().map(|p| netem::EdgeId::new(0, p.node)))
+    // Every edge and pin of the graph and of its switching schedule.
+    let phases = std::iter::once((&s.graph.edges, &s.graph.pins))
+        .chain(s.graph.schedule.iter().map(|p| (&p.edges, &p.pins)));
+    let mut topology: Vec<netem::EdgeId> = phases
+        .flat_map(|(edges, pins)| {
+            edges
+                .iter()
+                .map(|e| netem::EdgeId::new(e.from, e.to))
+                .chain(pins.iter().map(|p| netem::EdgeId::new(0, p.node)))
+        })
         .collect();
+    topology.sort_by_key(|e| (e.from, e.to));
+    topology.dedup();
     cfg.check_edges(&topology).map_err(|e| {
         let known: Vec<String> = topology.iter().map(ToString::to_string).collect();
         let mut err = fail(e);

@@ -1,0 +1,110 @@
+//! Switching topologies (issue 7, part 4): a schedule of whole digraphs on the pinned
+//! consensus of five integrators. From 5 s the followers lose the leader and node 1 its
+//! only in-edge (a phase without a spanning tree: loading warns); from 10 s a ring pinned
+//! at node 5 only, which the base graph never pins. Each switch recomputes `d_i + b_i`
+//! and the law from the graph in force: node 1 receives nothing between 5 and 10 s, so its
+//! control is exactly 0 and its state frozen; node 5's pin, absent at the start, brings
+//! every node to the leader by the end.
+
+use crate::support::load;
+use common::sim::{run_report, SimObserver};
+use common::telemetry::StepTelemetry;
+
+const SCHEDULE: &str = "graph.schedule=[\
+    {at_s=5.0,edges=[{from=1,to=2},{from=2,to=3},{from=3,to=4},{from=4,to=5}]},\
+    {at_s=10.0,edges=[{from=5,to=1},{from=1,to=2},{from=2,to=3},{from=3,to=4},{from=4,to=5}],\
+     pins=[{node=5}]}]";
+
+/// Node 1's controls and states by step.
+#[derive(Default)]
+struct Node1 {
+    /// `(t, u, x)` of every step.
+    steps: Vec<(f64, f64, f64)>,
+}
+
+impl SimObserver for Node1 {
+    fn on_step(&mut self, tel: &StepTelemetry) {
+        if tel.node == 1 {
+            self.steps.push((tel.t, tel.u[0], tel.state[0]));
+        }
+    }
+}
+
+#[test]
+fn each_switch_changes_the_graph_the_laws_use() {
+    let s = load("consensus_integrators.toml", &[SCHEDULE]).unwrap_or_else(|e| panic!("{e}"));
+    let warnings = s.warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("from 5 s"), "{warnings:?}");
+    let topology = s.topology();
+    assert_eq!(topology.phases().len(), 3);
+    assert_eq!(
+        topology.p_at(7.0, 1),
+        None,
+        "no Lemma 3.1 without a spanning tree"
+    );
+    assert!(topology.p_at(12.0, 1).is_some());
+
+    let mut obs = Node1::default();
+    let report = run_report(&s, &mut obs).unwrap();
+    let during = |a: f64, b: f64| obs.steps.iter().filter(move |(t, _, _)| *t >= a && *t < b);
+    assert!(
+        during(0.0, 5.0).any(|&(_, u, _)| u != 0.0),
+        "node 1 is steered first"
+    );
+    let frozen: Vec<_> = during(5.0 + 1e-9, 10.0).collect();
+    assert!(
+        frozen.iter().all(|&&(_, u, _)| u == 0.0),
+        "no in-edge from 5 s"
+    );
+    let x = frozen[0].2;
+    assert!(
+        frozen.iter().all(|&&(_, _, xi)| xi == x),
+        "node 1 frozen at {x}"
+    );
+    assert!(
+        (x - 2.0).abs() > 1e-3,
+        "and not yet at the leader: the switch happened mid-transient"
+    );
+    assert!(
+        during(10.0 + 1e-9, 30.0).any(|&(_, u, _)| u != 0.0),
+        "steered again"
+    );
+    // The last phase pins node 5 only, through a ring: everyone converges to the leader,
+    // slowly (the ring's slowest mode): measured tail maxima (22.5-30 s) 0.015 (node 5) to
+    // 0.028 (node 4), from initial errors of up to 6; bounded at 2x the worst.
+    for a in &report.summary.agents {
+        eprintln!("node {}: tail max {:.4}", a.node, a.tracking_error_max_tail);
+        assert!(
+            a.tracking_error_max_tail < 0.057,
+            "node {} ends {} from the leader",
+            a.node,
+            a.tracking_error_max_tail
+        );
+    }
+    // Node 5 had an edge from the leader over the whole run, live from 10 s on.
+    let pin5 = report
+        .network
+        .edges
+        .iter()
+        .find(|e| (e.from, e.to) == (0, 5));
+    assert!(pin5.is_some_and(|e| e.used > 0), "{pin5:?}");
+}
+
+#[test]
+fn bad_schedules_are_refused_naming_the_phase() {
+    for (over, field) in [
+        ("graph.schedule=[{at_s=40.0}]", "graph.schedule[0].at_s"),
+        (
+            "graph.schedule=[{at_s=5.0},{at_s=4.0}]",
+            "graph.schedule[1].at_s",
+        ),
+        (
+            "graph.schedule=[{at_s=5.0,edges=[{from=1,to=9}]}]",
+            "graph.schedule[0]",
+        ),
+    ] {
+        let e = load("consensus_integrators.toml", &[over]).expect_err(over);
+        assert_eq!(e.field, field, "{over}: {e}");
+    }
+}
