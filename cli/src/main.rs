@@ -1,8 +1,9 @@
-//! `coop`: the user-facing command (sim, launch, analyze).
+//! `coop`: the user-facing command (sim, launch, analyze, sweep).
 
 mod analyze;
 mod launch;
 mod sim_cmd;
+mod sweep;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -23,6 +24,8 @@ enum Command {
     Launch(launch::LaunchArgs),
     /// Analyse recorded runs (MCAP): tables, summary.json, CSV, PNG plots, comparisons.
     Analyze(analyze::AnalyzeArgs),
+    /// Sweep a grid of scenario overrides: verdicts, table, CSV, JSON and PNG plots.
+    Sweep(sweep::SweepArgs),
 }
 
 /// Exit status of a command that failed on its input (bad scenario, bad flag).
@@ -34,5 +37,6 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim_cmd::run(args),
         Command::Launch(args) => launch::run(args),
         Command::Analyze(args) => analyze::run(args),
+        Command::Sweep(args) => sweep::run(args),
     }
 }

@@ -3,3 +3,4 @@
 
 mod analyze;
 mod sim_cli;
+mod sweep;

@@ -7,7 +7,7 @@ mod compare;
 mod figures;
 mod load;
 mod network;
-mod plots;
+pub(crate) mod plots;
 mod report;
 mod series;
 
@@ -19,7 +19,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 /// Prints `text` to stdout; a closed pipe (`coop analyze ... | head`) is not an error.
-fn emit(text: &str) -> anyhow::Result<()> {
+pub(crate) fn emit(text: &str) -> anyhow::Result<()> {
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e).context("writing to stdout"),
         _ => Ok(()),

@@ -2,6 +2,11 @@
 //! the leader, tracking errors, synchronisation errors, control inputs, the chapter-3
 //! indicator, and a network panel (latency and data age per edge).
 //!
+//! The drawing part ([`draw`] of [`Panel`]s of [`Series`]) knows nothing about runs: any
+//! x axis (time, a numeric parameter, or named categories), lines, dots, lines with
+//! markers and filled bands. `coop sweep` draws its metric-against-parameter figures
+//! with it.
+//!
 //! Text is drawn with a font compiled into the binary (Hack, from `epaint_default_fonts`,
 //! through plotters' `ab_glyph` feature), so figures look the same on any machine and
 //! need no system fonts. Every figure is [`WIDTH`] pixels wide and [`PANEL_HEIGHT`] per
@@ -19,6 +24,8 @@ pub const WIDTH: u32 = 1200;
 pub const PANEL_HEIGHT: u32 = 320;
 /// Height of the figure title band, px.
 pub const TITLE_HEIGHT: u32 = 40;
+/// x axis description of the time plots.
+const TIME_DESC: &str = "t [s]";
 /// Most points drawn per line: longer series are thinned to every n-th step.
 const MAX_POINTS: usize = 4000;
 /// Font family name the embedded font is registered under.
@@ -47,6 +54,12 @@ pub enum Style {
     Reference,
     /// Dots in palette colour `i` (network samples).
     Dots(usize),
+    /// A line with a marker at every point, in palette colour `i` (few points, such as
+    /// one per swept parameter value).
+    Marked(usize),
+    /// A translucent filled polygon in palette colour `i` whose vertices are the points
+    /// (a spread: the upper edge left to right, then the lower edge back); no legend entry.
+    Band(usize),
 }
 
 /// One named series of a panel.
@@ -63,6 +76,11 @@ pub struct Series {
 pub struct Panel {
     /// Panel caption.
     pub title: String,
+    /// x axis description.
+    pub x_desc: String,
+    /// Names of the x positions 0, 1, 2, ... for an axis of categories (`None`: numeric
+    /// ticks).
+    pub x_categories: Option<Vec<String>>,
     /// y axis description.
     pub y_desc: String,
     /// Logarithmic y axis (non-positive values skipped).
@@ -71,6 +89,8 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Text shown instead when there is no data.
     pub empty_text: &'static str,
+    /// Corner of the legend.
+    pub legend: SeriesLabelPosition,
 }
 
 fn register_font() -> anyhow::Result<()> {
@@ -207,17 +227,30 @@ fn fill<'a, Y>(
 where
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
+    let category = |v: &f64| -> String {
+        let names = panel.x_categories.as_deref().unwrap_or_default();
+        let i = v.round();
+        match names.get(i as usize) {
+            Some(name) if (v - i).abs() < 1e-6 && i >= 0.0 => name.clone(),
+            _ => String::new(),
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(&panel.x_desc)
         .y_desc(&panel.y_desc)
         .y_label_formatter(&tick)
-        .label_style((FONT, 14))
-        .draw()?;
+        .label_style((FONT, 14));
+    match &panel.x_categories {
+        Some(names) => mesh
+            .x_label_formatter(&category)
+            .x_labels(names.len().max(2)),
+        None => mesh.x_label_formatter(&tick),
+    };
+    mesh.draw()?;
     for (s, points) in series {
         add_series(&mut chart, s.label.clone(), s.style, points.clone())?;
     }
-    legend(&mut chart)
+    legend(&mut chart, panel.legend.clone())
 }
 
 fn add_series<'a, Y>(
@@ -234,7 +267,8 @@ where
     Y: Ranged<ValueType = f64>,
 {
     let (color, width) = match style {
-        Style::Line(i) | Style::Dots(i) => (COLORS[i % COLORS.len()], 1),
+        Style::Line(i) | Style::Dots(i) | Style::Band(i) => (COLORS[i % COLORS.len()], 1),
+        Style::Marked(i) => (COLORS[i % COLORS.len()], 2),
         Style::Reference => (BLACK, 2),
     };
     let legend_color = color;
@@ -244,6 +278,16 @@ where
                 .into_iter()
                 .map(move |p| Circle::new(p, 2, color.filled())),
         )?,
+        Style::Marked(_) => {
+            chart.draw_series(LineSeries::new(points, color.stroke_width(width)).point_size(4))?
+        }
+        Style::Band(_) => {
+            chart.draw_series(std::iter::once(Polygon::new(
+                points,
+                color.mix(0.15).filled(),
+            )))?;
+            return Ok(());
+        }
         _ => chart.draw_series(LineSeries::new(points, color.stroke_width(width)))?,
     };
     ann.label(label).legend(move |(x, y)| {
@@ -258,13 +302,14 @@ fn legend<'a, Y>(
         BitMapBackend<'a>,
         Cartesian2d<plotters::coord::types::RangedCoordf64, Y>,
     >,
+    position: SeriesLabelPosition,
 ) -> DrawResult<'a>
 where
     Y: Ranged<ValueType = f64>,
 {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperRight)
+        .position(position)
         .label_font((FONT, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
@@ -282,6 +327,8 @@ fn per_component(
     (0..dim.max(1))
         .map(|c| Panel {
             title: format!("{what}, component {}", c + 1),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: y_desc.to_owned(),
             log_y: false,
             series: a
@@ -297,6 +344,7 @@ fn per_component(
                 })
                 .collect(),
             empty_text: "no data",
+            legend: SeriesLabelPosition::UpperRight,
         })
         .collect()
 }
@@ -358,6 +406,8 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
     {
         let panel = Panel {
             title: "indicator I_i, Eq. (3.26)".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "I_i".into(),
             log_y: false,
             series: a
@@ -376,6 +426,7 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
                 })
                 .collect(),
             empty_text: "no data",
+            legend: SeriesLabelPosition::UpperRight,
         };
         figure(
             "indicator.png",
@@ -437,17 +488,23 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
     vec![
         Panel {
             title: "end-to-end latency per edge (receiver log time - sender stamp)".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "latency [ms]".into(),
             log_y: false,
             series: latency,
             empty_text: empty,
+            legend: SeriesLabelPosition::UpperRight,
         },
         Panel {
             title: "age of the sample when a step used it".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "age [ms]".into(),
             log_y: false,
             series: age,
             empty_text: empty,
+            legend: SeriesLabelPosition::UpperRight,
         },
     ]
 }
@@ -473,10 +530,13 @@ pub fn write_compare(a: &Analysis, b: &Analysis, out: &Path) -> anyhow::Result<(
                 .collect();
             Panel {
                 title: format!("agent {node}: |x_i - x_0|"),
+                x_desc: TIME_DESC.into(),
+                x_categories: None,
                 y_desc: "|x_i - x_0|".into(),
                 log_y: true,
                 series,
                 empty_text: "no data",
+                legend: SeriesLabelPosition::UpperRight,
             }
         })
         .collect::<Vec<_>>();
