@@ -10,7 +10,8 @@
 //! Text is drawn with a font compiled into the binary (Hack, from `epaint_default_fonts`,
 //! through plotters' `ab_glyph` feature), so figures look the same on any machine and
 //! need no system fonts. Every figure is [`WIDTH`] pixels wide and [`PANEL_HEIGHT`] per
-//! panel plus [`TITLE_HEIGHT`] high.
+//! panel plus [`TITLE_HEIGHT`] high (panels with a [`Legend::Right`] column of many series
+//! grow to fit it).
 
 use super::report::Analysis;
 use super::series::norm;
@@ -22,6 +23,10 @@ use std::sync::OnceLock;
 pub const WIDTH: u32 = 1200;
 /// Height of one panel, px.
 pub const PANEL_HEIGHT: u32 = 320;
+/// Where a legend column starts below the panel's top, px.
+const LEGEND_TOP: u32 = 40;
+/// Height of one entry of a legend column, px.
+const LEGEND_ROW: u32 = 20;
 /// Height of the figure title band, px.
 pub const TITLE_HEIGHT: u32 = 40;
 /// x axis description of the time plots.
@@ -89,8 +94,38 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Text shown instead when there is no data.
     pub empty_text: &'static str,
-    /// Corner of the legend.
-    pub legend: SeriesLabelPosition,
+    /// Where the legend goes.
+    pub legend: Legend,
+}
+
+impl Panel {
+    /// The series with a legend entry (a [`Style::Band`] or an empty label has none).
+    fn labelled(&self) -> impl Iterator<Item = &Series> {
+        self.series
+            .iter()
+            .filter(|s| !s.label.is_empty() && !matches!(s.style, Style::Band(_)))
+    }
+
+    /// Height a [`Legend::Right`] column needs, px (a row of room below the last entry).
+    fn legend_column_height(&self) -> u32 {
+        LEGEND_TOP + LEGEND_ROW * (self.labelled().count() as u32 + 1)
+    }
+}
+
+/// Where a panel's legend goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Legend {
+    /// In the upper right corner of the chart (over the data).
+    UpperRight,
+    /// In a column right of the chart, as wide as the longest label (for many series).
+    Right,
+}
+
+/// Width of a legend column right of the chart for `labels`, px: the 14 px Hack font is
+/// about 8.5 px a character, plus the line sample and margins.
+fn legend_width<'a>(labels: impl Iterator<Item = &'a str>) -> u32 {
+    let chars = labels.map(|l| l.chars().count()).max().unwrap_or(0);
+    (chars as f64 * 8.5) as u32 + 60
 }
 
 fn register_font() -> anyhow::Result<()> {
@@ -158,9 +193,16 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
 /// Draws `panels` stacked into `path`; returns the image size.
 pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> anyhow::Result<(u32, u32)> {
     register_font()?;
+    // Panels grow to fit a legend column of many series.
+    let column = panels
+        .iter()
+        .filter(|p| p.legend == Legend::Right)
+        .map(Panel::legend_column_height)
+        .max()
+        .unwrap_or(0);
     let size = (
         WIDTH,
-        TITLE_HEIGHT + PANEL_HEIGHT * panels.len().max(1) as u32,
+        TITLE_HEIGHT + PANEL_HEIGHT.max(column) * panels.len().max(1) as u32,
     );
     let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("drawing {}: {e}", path.display());
     let root = BitMapBackend::new(path, size).into_drawing_area();
@@ -205,13 +247,49 @@ fn draw_panel<'a>(area: &Area<'a>, panel: &Panel) -> DrawResult<'a> {
         .margin(8)
         .x_label_area_size(40)
         .y_label_area_size(90);
+    if panel.legend == Legend::Right {
+        let labels = panel.labelled().map(|s| s.label.as_str());
+        builder.margin_right(8 + legend_width(labels));
+    }
     if panel.log_y {
         let chart = builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-        fill(chart, panel, &series)
+        fill(chart, panel, &series)?;
     } else {
         let chart = builder.build_cartesian_2d(x0..x1, y0..y1)?;
-        fill(chart, panel, &series)
+        fill(chart, panel, &series)?;
     }
+    if panel.legend == Legend::Right {
+        legend_column(area, panel)?;
+    }
+    Ok(())
+}
+
+/// Colour and line width of a style.
+fn color_of(style: Style) -> (RGBColor, u32) {
+    match style {
+        Style::Line(i) | Style::Dots(i) | Style::Band(i) => (COLORS[i % COLORS.len()], 1),
+        Style::Marked(i) => (COLORS[i % COLORS.len()], 2),
+        Style::Reference => (BLACK, 2),
+    }
+}
+
+/// The [`Legend::Right`] column: a line sample and the label of every labelled series,
+/// top down, in the margin right of the chart (drawn on the panel's area: the chart's
+/// own legend is clipped to the plotting area).
+fn legend_column<'a>(area: &Area<'a>, panel: &Panel) -> DrawResult<'a> {
+    let width = legend_width(panel.labelled().map(|s| s.label.as_str()));
+    let x = area.dim_in_pixel().0 as i32 - width as i32;
+    let style = TextStyle::from((FONT, 14).into_font()).color(&BLACK);
+    for (k, s) in panel.labelled().enumerate() {
+        let y = (LEGEND_TOP + LEGEND_ROW * k as u32) as i32;
+        let (color, _) = color_of(s.style);
+        area.draw(&PathElement::new(
+            vec![(x, y), (x + 20, y)],
+            color.stroke_width(3),
+        ))?;
+        area.draw_text(&s.label, &style, (x + 28, y - 7))?;
+    }
+    Ok(())
 }
 
 /// Axes, series and legend of one panel, whatever the y scale.
@@ -250,7 +328,10 @@ where
     for (s, points) in series {
         add_series(&mut chart, s.label.clone(), s.style, points.clone())?;
     }
-    legend(&mut chart, panel.legend.clone())
+    if panel.legend == Legend::UpperRight {
+        legend(&mut chart)?;
+    }
+    Ok(())
 }
 
 fn add_series<'a, Y>(
@@ -266,11 +347,7 @@ fn add_series<'a, Y>(
 where
     Y: Ranged<ValueType = f64>,
 {
-    let (color, width) = match style {
-        Style::Line(i) | Style::Dots(i) | Style::Band(i) => (COLORS[i % COLORS.len()], 1),
-        Style::Marked(i) => (COLORS[i % COLORS.len()], 2),
-        Style::Reference => (BLACK, 2),
-    };
+    let (color, width) = color_of(style);
     let legend_color = color;
     let ann = match style {
         Style::Dots(_) => chart.draw_series(
@@ -302,14 +379,13 @@ fn legend<'a, Y>(
         BitMapBackend<'a>,
         Cartesian2d<plotters::coord::types::RangedCoordf64, Y>,
     >,
-    position: SeriesLabelPosition,
 ) -> DrawResult<'a>
 where
     Y: Ranged<ValueType = f64>,
 {
     chart
         .configure_series_labels()
-        .position(position)
+        .position(SeriesLabelPosition::UpperRight)
         .label_font((FONT, 14))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
@@ -344,7 +420,7 @@ fn per_component(
                 })
                 .collect(),
             empty_text: "no data",
-            legend: SeriesLabelPosition::UpperRight,
+            legend: Legend::UpperRight,
         })
         .collect()
 }
@@ -426,7 +502,7 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
                 })
                 .collect(),
             empty_text: "no data",
-            legend: SeriesLabelPosition::UpperRight,
+            legend: Legend::UpperRight,
         };
         figure(
             "indicator.png",
@@ -494,7 +570,7 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
             log_y: false,
             series: latency,
             empty_text: empty,
-            legend: SeriesLabelPosition::UpperRight,
+            legend: Legend::UpperRight,
         },
         Panel {
             title: "age of the sample when a step used it".into(),
@@ -504,7 +580,7 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
             log_y: false,
             series: age,
             empty_text: empty,
-            legend: SeriesLabelPosition::UpperRight,
+            legend: Legend::UpperRight,
         },
     ]
 }
@@ -536,7 +612,7 @@ pub fn write_compare(a: &Analysis, b: &Analysis, out: &Path) -> anyhow::Result<(
                 log_y: true,
                 series,
                 empty_text: "no data",
-                legend: SeriesLabelPosition::UpperRight,
+                legend: Legend::UpperRight,
             }
         })
         .collect::<Vec<_>>();

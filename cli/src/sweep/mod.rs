@@ -173,12 +173,14 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
     write("sweep.json", report::json(&info, &points)?)?;
     let figures = plots::write_all(&first.spec.name, &grid, &points, args.reps, &args.out)?;
     emit(&format!(
-        "swept {} points x {} rep(s) = {} runs in {wall:.2} s wall with {jobs} job(s): {:.1} points/min\n\
+        "swept {} points x {} rep(s) = {} runs, in {wall:.2} s wall for the runs with {jobs} job(s): \
+         {:.1} points/min, {:.1} runs/min\n\
          wrote into {}: sweep.csv, sweep.json and {} plots ({})\n",
         points.len(),
         args.reps,
         runs.len(),
         points.len() as f64 * 60.0 / wall.max(1e-9),
+        runs.len() as f64 * 60.0 / wall.max(1e-9),
         args.out.display(),
         figures.len(),
         figures

@@ -6,8 +6,7 @@
 use super::grid::Grid;
 use super::metrics::Metric;
 use super::report::{json_value, present_metrics, PointResult};
-use crate::analyze::plots::{draw, Panel, Series, Style};
-use plotters::prelude::SeriesLabelPosition;
+use crate::analyze::plots::{draw, Legend, Panel, Series, Style};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -120,7 +119,6 @@ fn panel(grid: &Grid, points: &[PointResult], reps: u32, metric: Metric, axis: u
             points: spreads.iter().map(|(x, s)| (*x, s.mean)).collect(),
         });
     }
-    let legend = legend_corner(&lines);
     let mut series = bands;
     series.append(&mut lines);
     if metric == Metric::TrackingRmsTail {
@@ -138,34 +136,19 @@ fn panel(grid: &Grid, points: &[PointResult], reps: u32, metric: Metric, axis: u
         }
     }
     let spread = if reps > 1 {
-        format!("line: mean over {reps} reps, band: min-max over the reps")
+        format!("line: mean over {reps} reps, band: min-max")
     } else {
         "one rep per point".to_owned()
     };
     Panel {
-        title: format!("{}, {spread}", metric.description()),
-        x_desc: grid.axes[axis].key.clone(),
+        title: metric.description().to_owned(),
+        x_desc: format!("{}   ({spread})", grid.axes[axis].key),
         x_categories: numeric.is_none().then(|| values.clone()),
         y_desc: metric.name().to_owned(),
         log_y: false,
         series,
         empty_text: "no data",
-        legend,
-    }
-}
-
-/// Upper left when the curves end higher than they start on average (a figure rising
-/// with the parameter leaves that corner free), else upper right.
-fn legend_corner(lines: &[Series]) -> SeriesLabelPosition {
-    let rise: f64 = lines
-        .iter()
-        .filter_map(|s| Some(s.points.last()?.1 - s.points.first()?.1))
-        .filter(|d| d.is_finite())
-        .sum();
-    if rise > 0.0 {
-        SeriesLabelPosition::UpperLeft
-    } else {
-        SeriesLabelPosition::UpperRight
+        legend: Legend::Right,
     }
 }
 
