@@ -89,7 +89,10 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
     }
     let status = cmd
         .stdin(Stdio::null())
-        .stdout(log.try_clone()?)
+        .stdout(
+            log.try_clone()
+                .with_context(|| format!("cannot share {}", log_path.display()))?,
+        )
         .stderr(log)
         .status()
         .with_context(|| format!("cannot start {} launch", exe.display()))?;
