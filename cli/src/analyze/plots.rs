@@ -2,10 +2,16 @@
 //! the leader, tracking errors, synchronisation errors, control inputs, the chapter-3
 //! indicator, and a network panel (latency and data age per edge).
 //!
+//! The drawing part ([`draw`] of [`Panel`]s of [`Series`]) knows nothing about runs: any
+//! x axis (time, a numeric parameter, or named categories), lines, dots, lines with
+//! markers and filled bands. `coop sweep` draws its metric-against-parameter figures
+//! with it.
+//!
 //! Text is drawn with a font compiled into the binary (Hack, from `epaint_default_fonts`,
 //! through plotters' `ab_glyph` feature), so figures look the same on any machine and
 //! need no system fonts. Every figure is [`WIDTH`] pixels wide and [`PANEL_HEIGHT`] per
-//! panel plus [`TITLE_HEIGHT`] high.
+//! panel plus [`TITLE_HEIGHT`] high (panels with a [`Legend::Right`] column of many series
+//! grow to fit it).
 
 use super::report::Analysis;
 use super::series::norm;
@@ -17,8 +23,14 @@ use std::sync::OnceLock;
 pub const WIDTH: u32 = 1200;
 /// Height of one panel, px.
 pub const PANEL_HEIGHT: u32 = 320;
+/// Where a legend column starts below the panel's top, px.
+const LEGEND_TOP: u32 = 40;
+/// Height of one entry of a legend column, px.
+const LEGEND_ROW: u32 = 20;
 /// Height of the figure title band, px.
 pub const TITLE_HEIGHT: u32 = 40;
+/// x axis description of the time plots.
+const TIME_DESC: &str = "t [s]";
 /// Most points drawn per line: longer series are thinned to every n-th step.
 const MAX_POINTS: usize = 4000;
 /// Font family name the embedded font is registered under.
@@ -47,6 +59,12 @@ pub enum Style {
     Reference,
     /// Dots in palette colour `i` (network samples).
     Dots(usize),
+    /// A line with a marker at every point, in palette colour `i` (few points, such as
+    /// one per swept parameter value).
+    Marked(usize),
+    /// A translucent filled polygon in palette colour `i` whose vertices are the points
+    /// (a spread: the upper edge left to right, then the lower edge back); no legend entry.
+    Band(usize),
 }
 
 /// One named series of a panel.
@@ -63,6 +81,11 @@ pub struct Series {
 pub struct Panel {
     /// Panel caption.
     pub title: String,
+    /// x axis description.
+    pub x_desc: String,
+    /// Names of the x positions 0, 1, 2, ... for an axis of categories (`None`: numeric
+    /// ticks).
+    pub x_categories: Option<Vec<String>>,
     /// y axis description.
     pub y_desc: String,
     /// Logarithmic y axis (non-positive values skipped).
@@ -71,6 +94,38 @@ pub struct Panel {
     pub series: Vec<Series>,
     /// Text shown instead when there is no data.
     pub empty_text: &'static str,
+    /// Where the legend goes.
+    pub legend: Legend,
+}
+
+impl Panel {
+    /// The series with a legend entry (a [`Style::Band`] or an empty label has none).
+    fn labelled(&self) -> impl Iterator<Item = &Series> {
+        self.series
+            .iter()
+            .filter(|s| !s.label.is_empty() && !matches!(s.style, Style::Band(_)))
+    }
+
+    /// Height a [`Legend::Right`] column needs, px (a row of room below the last entry).
+    fn legend_column_height(&self) -> u32 {
+        LEGEND_TOP + LEGEND_ROW * (self.labelled().count() as u32 + 1)
+    }
+}
+
+/// Where a panel's legend goes.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Legend {
+    /// In the upper right corner of the chart (over the data).
+    UpperRight,
+    /// In a column right of the chart, as wide as the longest label (for many series).
+    Right,
+}
+
+/// Width of a legend column right of the chart for `labels`, px: the 14 px Hack font is
+/// about 8.5 px a character, plus the line sample and margins.
+fn legend_width<'a>(labels: impl Iterator<Item = &'a str>) -> u32 {
+    let chars = labels.map(|l| l.chars().count()).max().unwrap_or(0);
+    (chars as f64 * 8.5) as u32 + 60
 }
 
 fn register_font() -> anyhow::Result<()> {
@@ -138,9 +193,16 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
 /// Draws `panels` stacked into `path`; returns the image size.
 pub fn draw(path: &Path, title: &str, panels: &[Panel]) -> anyhow::Result<(u32, u32)> {
     register_font()?;
+    // Panels grow to fit a legend column of many series.
+    let column = panels
+        .iter()
+        .filter(|p| p.legend == Legend::Right)
+        .map(Panel::legend_column_height)
+        .max()
+        .unwrap_or(0);
     let size = (
         WIDTH,
-        TITLE_HEIGHT + PANEL_HEIGHT * panels.len().max(1) as u32,
+        TITLE_HEIGHT + PANEL_HEIGHT.max(column) * panels.len().max(1) as u32,
     );
     let fail = |e: &dyn std::fmt::Display| anyhow::anyhow!("drawing {}: {e}", path.display());
     let root = BitMapBackend::new(path, size).into_drawing_area();
@@ -185,13 +247,49 @@ fn draw_panel<'a>(area: &Area<'a>, panel: &Panel) -> DrawResult<'a> {
         .margin(8)
         .x_label_area_size(40)
         .y_label_area_size(90);
+    if panel.legend == Legend::Right {
+        let labels = panel.labelled().map(|s| s.label.as_str());
+        builder.margin_right(8 + legend_width(labels));
+    }
     if panel.log_y {
         let chart = builder.build_cartesian_2d(x0..x1, (y0..y1).log_scale())?;
-        fill(chart, panel, &series)
+        fill(chart, panel, &series)?;
     } else {
         let chart = builder.build_cartesian_2d(x0..x1, y0..y1)?;
-        fill(chart, panel, &series)
+        fill(chart, panel, &series)?;
     }
+    if panel.legend == Legend::Right {
+        legend_column(area, panel)?;
+    }
+    Ok(())
+}
+
+/// Colour and line width of a style.
+fn color_of(style: Style) -> (RGBColor, u32) {
+    match style {
+        Style::Line(i) | Style::Dots(i) | Style::Band(i) => (COLORS[i % COLORS.len()], 1),
+        Style::Marked(i) => (COLORS[i % COLORS.len()], 2),
+        Style::Reference => (BLACK, 2),
+    }
+}
+
+/// The [`Legend::Right`] column: a line sample and the label of every labelled series,
+/// top down, in the margin right of the chart (drawn on the panel's area: the chart's
+/// own legend is clipped to the plotting area).
+fn legend_column<'a>(area: &Area<'a>, panel: &Panel) -> DrawResult<'a> {
+    let width = legend_width(panel.labelled().map(|s| s.label.as_str()));
+    let x = area.dim_in_pixel().0 as i32 - width as i32;
+    let style = TextStyle::from((FONT, 14).into_font()).color(&BLACK);
+    for (k, s) in panel.labelled().enumerate() {
+        let y = (LEGEND_TOP + LEGEND_ROW * k as u32) as i32;
+        let (color, _) = color_of(s.style);
+        area.draw(&PathElement::new(
+            vec![(x, y), (x + 20, y)],
+            color.stroke_width(3),
+        ))?;
+        area.draw_text(&s.label, &style, (x + 28, y - 7))?;
+    }
+    Ok(())
 }
 
 /// Axes, series and legend of one panel, whatever the y scale.
@@ -207,17 +305,33 @@ fn fill<'a, Y>(
 where
     Y: Ranged<ValueType = f64> + plotters::coord::ranged1d::ValueFormatter<f64>,
 {
-    chart
-        .configure_mesh()
-        .x_desc("t [s]")
+    let category = |v: &f64| -> String {
+        let names = panel.x_categories.as_deref().unwrap_or_default();
+        let i = v.round();
+        match names.get(i as usize) {
+            Some(name) if (v - i).abs() < 1e-6 && i >= 0.0 => name.clone(),
+            _ => String::new(),
+        }
+    };
+    let mut mesh = chart.configure_mesh();
+    mesh.x_desc(&panel.x_desc)
         .y_desc(&panel.y_desc)
         .y_label_formatter(&tick)
-        .label_style((FONT, 14))
-        .draw()?;
+        .label_style((FONT, 14));
+    match &panel.x_categories {
+        Some(names) => mesh
+            .x_label_formatter(&category)
+            .x_labels(names.len().max(2)),
+        None => mesh.x_label_formatter(&tick),
+    };
+    mesh.draw()?;
     for (s, points) in series {
         add_series(&mut chart, s.label.clone(), s.style, points.clone())?;
     }
-    legend(&mut chart)
+    if panel.legend == Legend::UpperRight {
+        legend(&mut chart)?;
+    }
+    Ok(())
 }
 
 fn add_series<'a, Y>(
@@ -233,10 +347,7 @@ fn add_series<'a, Y>(
 where
     Y: Ranged<ValueType = f64>,
 {
-    let (color, width) = match style {
-        Style::Line(i) | Style::Dots(i) => (COLORS[i % COLORS.len()], 1),
-        Style::Reference => (BLACK, 2),
-    };
+    let (color, width) = color_of(style);
     let legend_color = color;
     let ann = match style {
         Style::Dots(_) => chart.draw_series(
@@ -244,6 +355,16 @@ where
                 .into_iter()
                 .map(move |p| Circle::new(p, 2, color.filled())),
         )?,
+        Style::Marked(_) => {
+            chart.draw_series(LineSeries::new(points, color.stroke_width(width)).point_size(4))?
+        }
+        Style::Band(_) => {
+            chart.draw_series(std::iter::once(Polygon::new(
+                points,
+                color.mix(0.15).filled(),
+            )))?;
+            return Ok(());
+        }
         _ => chart.draw_series(LineSeries::new(points, color.stroke_width(width)))?,
     };
     ann.label(label).legend(move |(x, y)| {
@@ -282,6 +403,8 @@ fn per_component(
     (0..dim.max(1))
         .map(|c| Panel {
             title: format!("{what}, component {}", c + 1),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: y_desc.to_owned(),
             log_y: false,
             series: a
@@ -297,6 +420,7 @@ fn per_component(
                 })
                 .collect(),
             empty_text: "no data",
+            legend: Legend::UpperRight,
         })
         .collect()
 }
@@ -358,6 +482,8 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
     {
         let panel = Panel {
             title: "indicator I_i, Eq. (3.26)".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "I_i".into(),
             log_y: false,
             series: a
@@ -376,6 +502,7 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
                 })
                 .collect(),
             empty_text: "no data",
+            legend: Legend::UpperRight,
         };
         figure(
             "indicator.png",
@@ -437,17 +564,23 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
     vec![
         Panel {
             title: "end-to-end latency per edge (receiver log time - sender stamp)".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "latency [ms]".into(),
             log_y: false,
             series: latency,
             empty_text: empty,
+            legend: Legend::UpperRight,
         },
         Panel {
             title: "age of the sample when a step used it".into(),
+            x_desc: TIME_DESC.into(),
+            x_categories: None,
             y_desc: "age [ms]".into(),
             log_y: false,
             series: age,
             empty_text: empty,
+            legend: Legend::UpperRight,
         },
     ]
 }
@@ -473,10 +606,13 @@ pub fn write_compare(a: &Analysis, b: &Analysis, out: &Path) -> anyhow::Result<(
                 .collect();
             Panel {
                 title: format!("agent {node}: |x_i - x_0|"),
+                x_desc: TIME_DESC.into(),
+                x_categories: None,
                 y_desc: "|x_i - x_0|".into(),
                 log_y: true,
                 series,
                 empty_text: "no data",
+                legend: Legend::UpperRight,
             }
         })
         .collect::<Vec<_>>();
