@@ -122,10 +122,8 @@ fn sweep(args: SweepArgs) -> anyhow::Result<()> {
         .map_err(|e| BadInput(format!("{source}: cannot read the scenario: {e}")))?;
     let grid = Grid::new(args.grid.clone(), &args.set).map_err(BadInput)?;
     let (runs, thresholds, first) = plan(&args, &text, &source, &grid)?;
-    if args.runtime {
-        if let Some(w) = first.sim_only_warning() {
-            eprintln!("coop sweep: WARNING: {w}");
-        }
+    for w in first.warnings() {
+        eprintln!("coop sweep: WARNING: {w}");
     }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create the output directory {}", args.out.display()))?;

@@ -61,7 +61,10 @@ pub fn in_process(text: &str, source: &str, run: &Run) -> anyhow::Result<Outcome
             &r.summary,
             Some(&r.network),
         ))),
-        Err(SimError::Diverged { node, t }) => Ok(Outcome::Diverged { node, t_s: t }),
+        Err(SimError::Diverged(d)) => Ok(Outcome::Diverged {
+            node: d.node,
+            t_s: d.t,
+        }),
         Err(SimError::Scenario(e)) => Err(BadInput(format!("point {}: {e}", run.point)).into()),
     }
 }
