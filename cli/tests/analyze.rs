@@ -2,6 +2,7 @@
 //! `coop sim --summary-json`), on a truncated file, with `--compare`, and on a synthetic
 //! two-process wall-clock run whose network figures are known by construction.
 
+use crate::support::{coop, json, ok, scenario, tmp_dir};
 use common::sample::Sample;
 use common::scenario::Scenario;
 use common::telemetry::StepTelemetry;
@@ -12,38 +13,13 @@ use runtime::record::{
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn coop() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coop"))
-}
 
 fn ch5() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml")
+    scenario("ch5_manipulators.toml")
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("coop-analyze-{}", std::process::id()))
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn ok(out: Output) -> String {
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout:\n{stdout}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
-}
-
-fn json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+    tmp_dir("analyze", name)
 }
 
 /// `coop sim ch5 --set time.duration_s=4 [extra] --record DIR --summary-json DIR/sim.json`.

@@ -3,4 +3,5 @@
 
 mod analyze;
 mod sim_cli;
+mod support;
 mod sweep;

@@ -1,20 +1,14 @@
 //! `coop sim` as a user runs it: exit codes, error messages, the JSON contract.
 
+use crate::support::{coop, scenario, tmp_dir};
 use std::path::PathBuf;
-use std::process::Command;
-
-fn coop() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coop"))
-}
 
 fn scenarios() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios")
+    scenario("")
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("coop-sim-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    dir.join(name)
+    tmp_dir("sim-cli", "").join(name)
 }
 
 /// Runs `coop sim` on ch5 with one override and returns (exit code, stderr).

@@ -2,36 +2,17 @@
 //! (points x reps, derived seeds, verdicts by the stated rule), the PNG plots, byte-for-byte
 //! repeatability whatever `--jobs`, a simulator divergence, and bad input (exit 2).
 
+use crate::support::{coop, json, ok, scenario, tmp_dir};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
-
-fn coop() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_coop"))
-}
+use std::process::Output;
 
 fn ch5() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml")
+    scenario("ch5_manipulators.toml")
 }
 
 fn tmp(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("coop-sweep-{}", std::process::id()))
-        .join(name);
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
-
-fn stdout_of(out: &Output) -> String {
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    assert!(
-        out.status.success(),
-        "exit {:?}\nstdout:\n{stdout}\nstderr:\n{}",
-        out.status.code(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    stdout
+    tmp_dir("sweep", name)
 }
 
 /// The 2 delays x 2 losses grid of ch5 over 2 s, 2 reps, into `out`, with `extra` flags.
@@ -49,10 +30,6 @@ fn sweep(out: &Path, extra: &[&str]) -> Output {
         .arg(out)
         .output()
         .unwrap()
-}
-
-fn read_json(path: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
 }
 
 /// Width and height from a PNG's IHDR chunk, after checking the signature.
@@ -104,7 +81,7 @@ fn point_rule(p: &Value) -> &'static str {
 #[test]
 fn a_small_grid_gives_table_csv_json_and_plots_that_repeat_byte_for_byte() {
     let a = tmp("a");
-    let stdout = stdout_of(&sweep(&a, &["--jobs", "2"]));
+    let stdout = ok(sweep(&a, &["--jobs", "2"]));
 
     // The table: a header, then one row per point with its grid values and a verdict.
     let lines: Vec<&str> = stdout.lines().collect();
@@ -158,7 +135,7 @@ fn a_small_grid_gives_table_csv_json_and_plots_that_repeat_byte_for_byte() {
     assert!((dropped(1) - 0.3).abs() < 0.03, "{}", dropped(1));
 
     // sweep.json: 4 points x 2 reps, seeds, the rule's verdicts.
-    let v = read_json(&a.join("sweep.json"));
+    let v = json(&a.join("sweep.json"));
     assert_eq!(v["scenario"], "ch5_manipulators");
     assert_eq!(v["reps"], 2);
     assert_eq!(v["grid"][0]["key"], "netem.default.delay_ms");
@@ -209,9 +186,9 @@ fn a_small_grid_gives_table_csv_json_and_plots_that_repeat_byte_for_byte() {
 
     // Byte for byte: again with 2 jobs, and with 1.
     let b = tmp("b");
-    stdout_of(&sweep(&b, &["--jobs", "2"]));
+    ok(sweep(&b, &["--jobs", "2"]));
     let c = tmp("c");
-    stdout_of(&sweep(&c, &["--jobs", "1"]));
+    ok(sweep(&c, &["--jobs", "1"]));
     let json = |d: &Path| std::fs::read(d.join("sweep.json")).unwrap();
     assert!(json(&a) == json(&b), "the same sweep twice differs");
     assert!(json(&a) == json(&c), "--jobs 1 and --jobs 2 differ");
@@ -223,23 +200,21 @@ fn a_small_grid_gives_table_csv_json_and_plots_that_repeat_byte_for_byte() {
 #[test]
 fn rep_zero_is_the_coop_sim_run_of_the_point() {
     let out = tmp("sim");
-    stdout_of(&sweep(&out, &[]));
-    let v = read_json(&out.join("sweep.json"));
-    let json = out.join("sim.json");
-    stdout_of(
-        &coop()
-            .arg("sim")
-            .arg(ch5())
-            .args(["--set", "time.duration_s=2"])
-            .args(["--set", "netem.default.loss.model=bernoulli"])
-            .args(["--set", "netem.default.delay_ms=20"])
-            .args(["--set", "netem.default.loss.p=0.3"])
-            .arg("--summary-json")
-            .arg(&json)
-            .output()
-            .unwrap(),
-    );
-    let sim = read_json(&json);
+    ok(sweep(&out, &[]));
+    let v = json(&out.join("sweep.json"));
+    let sim_json = out.join("sim.json");
+    ok(coop()
+        .arg("sim")
+        .arg(ch5())
+        .args(["--set", "time.duration_s=2"])
+        .args(["--set", "netem.default.loss.model=bernoulli"])
+        .args(["--set", "netem.default.delay_ms=20"])
+        .args(["--set", "netem.default.loss.p=0.3"])
+        .arg("--summary-json")
+        .arg(&sim_json)
+        .output()
+        .unwrap());
+    let sim = json(&sim_json);
     let worst = sim["agents"]
         .as_array()
         .unwrap()
@@ -255,20 +230,18 @@ fn rep_zero_is_the_coop_sim_run_of_the_point() {
 #[test]
 fn verdicts_follow_the_thresholds_and_a_divergence_is_reported() {
     let out = tmp("verdicts");
-    let stdout = stdout_of(
-        &coop()
-            .arg("sweep")
-            .arg(ch5())
-            .args(["--set", "time.duration_s=2"])
-            .args(["--grid", "controller.ip_filter=true,false"])
-            .args(["--grid", "time.control_dt_s=0.001,0.05"])
-            .args(["--converged-below", "0.3", "--diverged-above", "5"])
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap(),
-    );
-    let v = read_json(&out.join("sweep.json"));
+    let stdout = ok(coop()
+        .arg("sweep")
+        .arg(ch5())
+        .args(["--set", "time.duration_s=2"])
+        .args(["--grid", "controller.ip_filter=true,false"])
+        .args(["--grid", "time.control_dt_s=0.001,0.05"])
+        .args(["--converged-below", "0.3", "--diverged-above", "5"])
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap());
+    let v = json(&out.join("sweep.json"));
     let p = v["points"].as_array().unwrap();
     assert_eq!(p.len(), 4);
     for q in p {

@@ -10,6 +10,7 @@
 
 use runtime::process::ProcessReport;
 use runtime::record::{Decoded, ProcessRole, Recording};
+use std::ffi::OsStr;
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
@@ -237,6 +238,45 @@ pub fn coop_launch(scenario: &str, duration_s: f64, dir: &RunDir, extra: &[&str]
         .args(["--duration", &duration_s.to_string(), "--out", &dir.arg()])
         .args(extra);
     spawn(cmd, Some(dir))
+}
+
+/// `coop sim scenarios/<scenario> --set time.duration_s=<duration_s>` plus `extra`, from
+/// the workspace root, which must succeed.
+pub fn coop_sim(scenario: &str, duration_s: f64, extra: &[&OsStr]) {
+    let out = Command::new(bin("coop"))
+        .current_dir(repo_root())
+        .arg("sim")
+        .arg(scenario_path(scenario))
+        .args(["--set", &format!("time.duration_s={duration_s}")])
+        .args(extra)
+        .output()
+        .expect("run coop sim");
+    assert!(
+        out.status.success(),
+        "coop sim failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// `coop analyze <run> --out <run>/analysis --no-plots`, which must succeed: its stdout
+/// and stderr together, and the analysis directory.
+pub fn coop_analyze(run: &RunDir) -> (String, PathBuf) {
+    let analysis = run.join("analysis");
+    let out = Command::new(bin("coop"))
+        .arg("analyze")
+        .arg(run.path())
+        .arg("--out")
+        .arg(&analysis)
+        .arg("--no-plots")
+        .output()
+        .expect("run coop analyze");
+    let text = format!(
+        "{}{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(out.status.success(), "coop analyze failed:\n{text}");
+    (text, analysis)
 }
 
 /// Polls `f` every 50 ms until it returns `Some`, at most `timeout`; panics naming `what`

@@ -4,12 +4,9 @@
 //! processes on loopback Zenoh, against the in-process simulator on the same scenario and
 //! horizon.
 
-use coop_tests::{
-    bin, control_steps, coop_launch, read_json, repo_root, scenario_path, serial, RunDir,
-};
+use coop_tests::{control_steps, coop_analyze, coop_launch, coop_sim, read_json, serial, RunDir};
 use runtime::record::ProcessRole;
 use std::collections::HashMap;
-use std::process::Command;
 use std::time::Duration;
 
 const SCENARIO: &str = "ch5_manipulators.toml";
@@ -64,21 +61,15 @@ fn launch_tracks_like_the_simulator() {
     let sim_dir = RunDir::new("launch-sim");
     let sim_json = sim_dir.join("sim.json");
     let sim_csv = sim_dir.join("sim.csv");
-    let sim = Command::new(bin("coop"))
-        .current_dir(repo_root())
-        .arg("sim")
-        .arg(scenario_path(SCENARIO))
-        .args(["--set", &format!("time.duration_s={DURATION_S}")])
-        .arg("--summary-json")
-        .arg(&sim_json)
-        .arg("--csv")
-        .arg(&sim_csv)
-        .output()
-        .expect("run coop sim");
-    assert!(
-        sim.status.success(),
-        "coop sim failed: {}",
-        String::from_utf8_lossy(&sim.stderr)
+    coop_sim(
+        SCENARIO,
+        DURATION_S,
+        &[
+            "--summary-json".as_ref(),
+            sim_json.as_os_str(),
+            "--csv".as_ref(),
+            sim_csv.as_os_str(),
+        ],
     );
 
     let dir = RunDir::new("launch");
@@ -162,20 +153,7 @@ fn launch_tracks_like_the_simulator() {
     // `coop analyze`, from the MCAP files alone, finds the launcher's figures: equal to
     // 1e-6 relative when no loop skipped a tick; with skipped ticks (a loaded machine,
     // 30-44 skipped per agent) they differed by 2.5e-5 relative, so the bound is 1e-3.
-    let analysis = dir.join("analysis");
-    let an = Command::new(bin("coop"))
-        .arg("analyze")
-        .arg(dir.path())
-        .arg("--out")
-        .arg(&analysis)
-        .arg("--no-plots")
-        .output()
-        .expect("run coop analyze");
-    assert!(
-        an.status.success(),
-        "coop analyze failed: {}",
-        String::from_utf8_lossy(&an.stderr)
-    );
+    let (_, analysis) = coop_analyze(&dir);
     let analysed = tail_rms(&read_json(&analysis.join("summary.json")));
     for (node, real) in &rt {
         let a = analysed[node];

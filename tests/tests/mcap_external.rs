@@ -3,8 +3,8 @@
 
 use common::scenario::Scenario;
 use coop_tests::{
-    agent_pid, bin, control_steps, coop_launch, python, repo_root, scenario_path, send_signal,
-    serial, wait_for_scenario_time, RunDir,
+    agent_pid, control_steps, coop_analyze, coop_launch, python, repo_root, scenario_path,
+    send_signal, serial, wait_for_scenario_time, RunDir,
 };
 use runtime::record::{Decoded, Direction, ProcessRole, Recording};
 use std::collections::{BTreeMap, HashMap};
@@ -256,23 +256,7 @@ fn a_sigkilled_agent_keeps_what_it_had_flushed() {
     check_with_external_reader(&mcap_files(dir.path()));
 
     // `coop analyze` reads the run, says the file is incomplete, and analyses the rest.
-    let an = Command::new(bin("coop"))
-        .arg("analyze")
-        .arg(dir.path())
-        .arg("--out")
-        .arg(dir.join("analysis"))
-        .arg("--no-plots")
-        .output()
-        .expect("run coop analyze");
-    let text = format!(
-        "{}{}",
-        String::from_utf8_lossy(&an.stdout),
-        String::from_utf8_lossy(&an.stderr)
-    );
-    assert!(
-        an.status.success(),
-        "coop analyze failed on a run with a killed agent:\n{text}"
-    );
+    let (text, _) = coop_analyze(&dir);
     let line = text
         .lines()
         .find(|l| l.contains("agent-2.mcap"))

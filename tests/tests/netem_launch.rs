@@ -3,11 +3,10 @@
 //! link draws the same verdicts as in `coop sim --record` (one inbox, one seeding, both
 //! clocks).
 
-use coop_tests::{bin, coop_launch, read_json, repo_root, scenario_path, serial, RunDir};
+use coop_tests::{coop_analyze, coop_launch, coop_sim, read_json, serial, RunDir};
 use runtime::record::{topics, Decoded, Fate, Recording};
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::Command;
 use std::time::Duration;
 
 const SCENARIO: &str = "ch5_manipulators.toml";
@@ -43,21 +42,7 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
     assert!(out.status.success(), "coop launch failed:\n{}", out.text());
 
     // `coop analyze` from the files alone: the configured impairment next to the measured.
-    let analysis = dir.join("analysis");
-    let an = Command::new(bin("coop"))
-        .arg("analyze")
-        .arg(dir.path())
-        .arg("--out")
-        .arg(&analysis)
-        .arg("--no-plots")
-        .output()
-        .expect("run coop analyze");
-    assert!(
-        an.status.success(),
-        "coop analyze failed: {}",
-        String::from_utf8_lossy(&an.stderr)
-    );
-    let text = String::from_utf8_lossy(&an.stdout);
+    let (text, analysis) = coop_analyze(&dir);
     assert!(text.contains("netem: configured | measured"), "{text}");
     let summary = read_json(&analysis.join("summary.json"));
     let edges = summary["edges"].as_array().expect("edges[]");
@@ -83,20 +68,15 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
 
     // The same draws in both clocks: `coop sim --record` of the same scenario and seed.
     let sim_dir = RunDir::new("netem-sim");
-    let sim = Command::new(bin("coop"))
-        .current_dir(repo_root())
-        .arg("sim")
-        .arg(scenario_path(SCENARIO))
-        .args(["--set", &format!("time.duration_s={DURATION_S}")])
-        .args(["--set", IMPAIRMENT])
-        .arg("--record")
-        .arg(sim_dir.path())
-        .output()
-        .expect("run coop sim");
-    assert!(
-        sim.status.success(),
-        "coop sim failed: {}",
-        String::from_utf8_lossy(&sim.stderr)
+    coop_sim(
+        SCENARIO,
+        DURATION_S,
+        &[
+            "--set".as_ref(),
+            IMPAIRMENT.as_ref(),
+            "--record".as_ref(),
+            sim_dir.path().as_os_str(),
+        ],
     );
     let simulated = fates(&sim_dir.join("sim.mcap"), 3, 2);
     let launched = fates(&dir.join("agent-3.mcap"), 3, 2);
