@@ -1,6 +1,6 @@
 //! `coop sim` as a user runs it: exit codes, error messages, the JSON contract.
 
-use crate::support::{coop, scenario, tmp_dir};
+use crate::support::{coop, scenario, tmp_file};
 use std::path::PathBuf;
 
 fn scenarios() -> PathBuf {
@@ -8,7 +8,7 @@ fn scenarios() -> PathBuf {
 }
 
 fn tmp(name: &str) -> PathBuf {
-    tmp_dir("sim-cli", "").join(name)
+    tmp_file("sim-cli", name)
 }
 
 /// Runs `coop sim` on ch5 with one override and returns (exit code, stderr).

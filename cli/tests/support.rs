@@ -17,14 +17,24 @@ pub fn scenario(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// The suite's scratch directory `<tmp>/coop-<suite>-<pid>`, created if missing.
+fn suite_dir(suite: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("coop-{suite}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
 /// A fresh, empty scratch directory `<tmp>/coop-<suite>-<pid>/<name>`.
 pub fn tmp_dir(suite: &str, name: &str) -> PathBuf {
-    let dir = std::env::temp_dir()
-        .join(format!("coop-{suite}-{}", std::process::id()))
-        .join(name);
+    let dir = suite_dir(suite).join(name);
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     dir
+}
+
+/// A path `<tmp>/coop-<suite>-<pid>/<name>` for a scratch file.
+pub fn tmp_file(suite: &str, name: &str) -> PathBuf {
+    suite_dir(suite).join(name)
 }
 
 /// The stdout of a command that must have succeeded (else a panic with both streams).
