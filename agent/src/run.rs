@@ -12,28 +12,24 @@
 use anyhow::{bail, Context};
 use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
-use common::sample::Sample;
 use common::scenario::Scenario;
-use runtime::process::signals::{wait_unless_stopped, StopFlag};
-use runtime::process::{EdgeReport, Ended, ProcessArgs, ProcessReport};
+use runtime::process::signals::wait_unless_stopped;
+use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RecordHandle, RxReport};
 use runtime::rt::handoff::Handoff;
 use runtime::rt::histogram::Histogram;
 use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
-use runtime::transport::publisher::StatePublisher;
 use runtime::transport::stage::{Arrival, QueueStage};
 use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
 
-/// Samples the loop may hand to the publisher before it has to drop (and count) one.
-const PUBLISH_QUEUE: usize = 256;
-
 /// Samples per incoming edge the arrival queue holds between two ticks before it drops
-/// (and records) one: a tick normally finds one per edge.
-const ARRIVALS_PER_EDGE: usize = 64;
+/// (and records) one: a tick normally finds one per edge; 256 cover a loop stalled for
+/// 256 periods.
+const ARRIVALS_PER_EDGE: usize = 256;
 
 /// What the loop hands back when it ends.
 struct LoopOutcome {
@@ -53,7 +49,10 @@ pub fn run(
     scenario: &Scenario,
     id: u32,
 ) -> anyhow::Result<Option<ProcessReport>> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
+    let process = Process::open(args, scenario, ProcessRole::Agent, id)?;
+    let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
+    let record = process.record.clone();
+    let steps_sink = process.step_sink();
     // The graph and its switches: the inbox holds the union of the in-edges, the step
     // gets the current graph's p_i after a switch (before one, the node's own).
     let topology = scenario.topology();
@@ -61,17 +60,6 @@ pub fn run(
     // tracking error in the logs); the controller sees x_0 only through the leader's
     // messages, and only when pinned.
     let mut reference = scenario.build_leader();
-    let key_scn = keys::Scenario::new(&scenario.spec.name)?;
-
-    let session = runtime::transport::session::open(&args.transport())?;
-    let recorder = args.recorder(
-        scenario,
-        ProcessRole::Agent,
-        id,
-        &format!("agent-{id}.mcap"),
-    )?;
-    let record = recorder.as_ref().map(|r| r.handle());
-    let steps_sink = recorder.as_ref().map(|r| r.step_sink());
 
     // The follower's receive side: in-edges (and the leader if pinned), netem links.
     let mut follower = Follower::new(scenario, id)?;
@@ -121,24 +109,24 @@ pub fn run(
             }
         }) as Observer
     });
-    let inbox = Inbox::declare(&session, &key_scn, edges, observer)?;
-    let watch = NeighbourWatch::declare(&session, &key_scn, &sources)?;
+    let inbox = Inbox::declare(session, key_scn, edges, observer)?;
+    let watch = NeighbourWatch::declare(session, key_scn, &sources)?;
     // Announce only now that the subscriptions are declared: Zenoh sends a session's
     // declarations to a peer in order, so a node that sees this token also knows where to
     // route its samples to us, and its first one (sent before t = 0) is not lost.
-    let _token = liveliness::announce(&session, &key_scn, id)?;
+    let _token = liveliness::announce(session, key_scn, id)?;
     // Wait for the out-neighbours too: once their tokens are here their subscriptions are
     // known, so our first sample reaches them.
     let mut peers = sources.clone();
     peers.extend(topology.out_neighbours(id));
 
     let timeout = args.wait_timeout();
-    let waited = wait_unless_stopped(&stop, timeout, |t| {
-        liveliness::wait_for_nodes(&session, &key_scn, &peers, t)
+    let waited = wait_unless_stopped(stop, timeout, |t| {
+        liveliness::wait_for_nodes(session, key_scn, &peers, t)
     })?;
     let announcement = match waited {
-        Some(()) => wait_unless_stopped(&stop, timeout, |t| {
-            start::wait_for_start(&session, &key_scn, t)
+        Some(()) => wait_unless_stopped(stop, timeout, |t| {
+            start::wait_for_start(session, key_scn, t)
         })?,
         None => None,
     };
@@ -149,7 +137,7 @@ pub fn run(
         let now = wall_clock_ns().max(0) as u64;
         rec.message(
             Direction::Rx,
-            keys::start(&key_scn),
+            keys::start(key_scn),
             MessageSchema::START_ANNOUNCEMENT,
             now,
             announcement.stamp.as_ns().max(0) as u64,
@@ -166,25 +154,14 @@ pub fn run(
     }
 
     // Publish path, with every sent message recorded by the publisher thread.
-    let queue = Arc::new(Handoff::<Sample>::new(PUBLISH_QUEUE)?);
-    let tx_record = runtime::process::tx_log::tx_logger(record.clone(), keys::state(&key_scn, id));
-    let publisher = StatePublisher::spawn(
-        &session,
-        &key_scn,
-        id,
-        Arc::clone(&queue),
-        args.publish_options(),
-        tx_record,
-    )?;
-    let mut first = *follower.published();
-    first.stamp_ns = wall_clock_ns();
-    queue.push(first);
+    let first = *follower.published();
+    let state_out = process.publish(args, first)?;
+    let tx = state_out.tx();
 
     let dt = scenario.spec.time.control_dt_s;
     let steps = scenario.steps();
     let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
     let outcome_w = Arc::clone(&outcome);
-    let out_queue = Arc::clone(&queue);
     let loop_arrivals = Arc::clone(&arrivals);
     let mut last_index = 0u64;
     let loop_stop = stop.clone();
@@ -269,9 +246,7 @@ pub fn run(
                 }
             };
             // Phase "publish": hand off, never touch Zenoh here.
-            let mut s = *follower.published();
-            s.stamp_ns = wall_clock_ns();
-            out_queue.push(s);
+            tx.publish(*follower.published());
             // Phase "log".
             if let Some(sink) = &steps_sink {
                 sink.push(log_ns, &tel);
@@ -283,8 +258,7 @@ pub fn run(
         .join()
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
     let (steal, cpu_latency) = host.finish();
-    queue.close();
-    let pub_stats = publisher.shutdown();
+    let (published, publish_dropped) = state_out.shutdown();
     let outcome = outcome
         .lock()
         .expect("outcome lock")
@@ -327,30 +301,15 @@ pub fn run(
         t_end_s: outcome.t_end_s,
         summary: Some(outcome.summary),
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
-        published: pub_stats.published(),
-        publish_dropped: queue.dropped(),
+        published,
+        publish_dropped,
         rx_queue_dropped: arrivals.dropped(),
         edges,
         steal,
         cpu_latency,
     };
-    if let Some(rec) = &record {
-        let t_ns = wall_clock_ns().max(0) as u64;
-        let mut loop_stats = runtime::record::LoopStats::from_loop(
-            id,
-            outcome.t_end_s,
-            true,
-            &stats,
-            &report_rx(&report),
-            &report.steal,
-        );
-        loop_stats.neighbour_age_ns = outcome.age;
-        rec.loop_stats(t_ns, &loop_stats);
-    }
-    if let Some(r) = recorder {
-        r.close().context("closing the MCAP log")?;
-    }
-    report.write(args.out.as_deref())?;
+    let rx = report_rx(&report);
+    process.close(args, &report, (&stats, &rx, outcome.age))?;
     Ok(Some(report))
 }
 

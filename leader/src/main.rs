@@ -2,18 +2,15 @@
 //! follower is alive, announces the common start time (scenario t = 0), then publishes
 //! the reference state and its derivatives once per control period.
 
-use anyhow::Context;
 use clap::Parser;
-use common::sample::Sample;
 use common::scenario::Scenario;
-use runtime::process::signals::{wait_unless_stopped, StopFlag};
-use runtime::process::{Ended, ProcessArgs, ProcessReport};
-use runtime::record::ProcessRole;
-use runtime::rt::handoff::Handoff;
+use runtime::process::signals::wait_unless_stopped;
+use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
+use runtime::record::{ProcessRole, RxTotals};
+use runtime::rt::histogram::HistogramSummary;
 use runtime::rt::{spawn_loop, Flow};
-use runtime::transport::publisher::StatePublisher;
 use runtime::transport::start::StartBeacon;
-use runtime::transport::{keys, liveliness, wall_clock_ns};
+use runtime::transport::{liveliness, wall_clock_ns};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -66,16 +63,13 @@ fn main() -> ExitCode {
 
 /// `Ok(None)`: stopped by a signal before the run started.
 fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessReport>> {
-    let stop = StopFlag::install().context("installing signal handlers")?;
     let common = &args.common;
-    let key_scn = keys::Scenario::new(&scenario.spec.name)?;
-    let session = runtime::transport::session::open(&common.transport())?;
-    let recorder = common.recorder(scenario, ProcessRole::Leader, 0, "leader-0.mcap")?;
-    let record = recorder.as_ref().map(|r| r.handle());
-    let _token = liveliness::announce(&session, &key_scn, 0)?;
+    let process = Process::open(common, scenario, ProcessRole::Leader, 0)?;
+    let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
+    let _token = liveliness::announce(session, key_scn, 0)?;
     let followers: Vec<u32> = (1..=scenario.spec.graph.nodes as u32).collect();
-    let all_alive = wait_unless_stopped(&stop, common.wait_timeout(), |t| {
-        liveliness::wait_for_nodes(&session, &key_scn, &followers, t)
+    let all_alive = wait_unless_stopped(stop, common.wait_timeout(), |t| {
+        liveliness::wait_for_nodes(session, key_scn, &followers, t)
     })?;
     if all_alive.is_none() {
         return Ok(None);
@@ -83,30 +77,18 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
 
     let start_ns = wall_clock_ns() + (args.start_delay_ms as i64) * 1_000_000;
     let beacon = StartBeacon::spawn(
-        &session,
-        &key_scn,
+        session,
+        key_scn,
         start_ns,
         scenario.spec.time.duration_s,
         Duration::from_millis(50),
     )?;
-    let queue = Arc::new(Handoff::<Sample>::new(256)?);
-    let tx_record = runtime::process::tx_log::tx_logger(record.clone(), keys::state(&key_scn, 0));
-    let publisher = StatePublisher::spawn(
-        &session,
-        &key_scn,
-        0,
-        Arc::clone(&queue),
-        common.publish_options(),
-        tx_record,
-    )?;
     let mut leader = scenario.build_leader();
-    let mut first = leader.sample();
-    first.stamp_ns = wall_clock_ns();
-    queue.push(first);
+    let state_out = process.publish(common, leader.sample())?;
+    let tx = state_out.tx();
 
     let dt = scenario.spec.time.control_dt_s;
     let steps = scenario.steps();
-    let out = Arc::clone(&queue);
     let t_end = Arc::new(AtomicU64::new(0));
     let t_end_w = Arc::clone(&t_end);
     let loop_stop = stop.clone();
@@ -123,9 +105,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
             // their next tick, as they read each other's states.
             leader.advance((tick.index + 1 - last_index) as f64 * dt);
             last_index = tick.index + 1;
-            let mut s = leader.sample();
-            s.stamp_ns = wall_clock_ns();
-            out.push(s);
+            tx.publish(leader.sample());
             Flow::Continue
         },
     )?;
@@ -134,25 +114,8 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
     let (steal, cpu_latency) = host.finish();
     beacon.stop();
-    queue.close();
-    let pub_stats = publisher.shutdown();
+    let (published, publish_dropped) = state_out.shutdown();
     let t_end_s = f64::from_bits(t_end.load(Ordering::Relaxed));
-    if let Some(rec) = &record {
-        rec.loop_stats(
-            wall_clock_ns().max(0) as u64,
-            &runtime::record::LoopStats::from_loop(
-                0,
-                t_end_s,
-                true,
-                &stats,
-                &runtime::record::RxTotals::default(),
-                &steal,
-            ),
-        );
-    }
-    if let Some(r) = recorder {
-        r.close().context("closing the MCAP log")?;
-    }
     let report = ProcessReport {
         role: ProcessRole::Leader,
         node: 0,
@@ -165,13 +128,15 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         t_end_s,
         summary: None,
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
-        published: pub_stats.published(),
-        publish_dropped: queue.dropped(),
+        published,
+        publish_dropped,
         rx_queue_dropped: 0,
         edges: Vec::new(),
         steal,
         cpu_latency,
     };
-    report.write(common.out.as_deref())?;
+    // The leader receives nothing.
+    let rx = RxTotals::default();
+    process.close(common, &report, (&stats, &rx, HistogramSummary::default()))?;
     Ok(Some(report))
 }

@@ -318,6 +318,11 @@ impl InEdge {
     }
 }
 
+/// Periods of messages a link holds beyond its worst delay: a real-time loop that wakes
+/// late offers what arrived meanwhile in one burst (a full link drops with `QueueFull`,
+/// counted).
+pub const LINK_SLACK_PERIODS: usize = 64;
+
 /// How far back the own-state history of [`RxPolicy::processing_delay`] reaches beyond
 /// the worst link delay when there is no link timeout, s. Older requests get the oldest
 /// sample held and are counted ([`Inbox::own_history_short`]).
@@ -436,8 +441,9 @@ impl Inbox {
                     let cfg = net.netem.edge_config(id);
                     let delay_s = worst_delay_s(cfg);
                     worst_s = worst_s.max(delay_s);
-                    // Two messages per period at most (duplicates), plus slack.
-                    let capacity = 2 * ((delay_s / period_s).ceil() as usize + 4);
+                    // Two messages per period at most (duplicates), plus slack for a
+                    // burst of offers after a loop that woke late (`LINK_SLACK_PERIODS`).
+                    let capacity = 2 * ((delay_s / period_s).ceil() as usize + LINK_SLACK_PERIODS);
                     Some(
                         Link::new(cfg, netem::edge_seed(net.seed, id), capacity)
                             .map_err(|e| e.within(format!("link {id}")))?,

@@ -3,11 +3,13 @@
 //! report that `coop launch` collects.
 
 pub mod args;
+pub mod lifecycle;
 pub mod report;
 pub mod signals;
 pub mod tx_log;
 
 pub use args::ProcessArgs;
+pub use lifecycle::{Process, StateOut, StateTx};
 pub use report::{EdgeReport, Ended, ProcessReport};
 
 /// Process logs on stderr, filtered by `RUST_LOG` (default `info`).

@@ -1,0 +1,137 @@
+//! The life of an `agent` or `leader` process around its loop, shared by both: open
+//! ([`Process::open`]: signal handlers, the Zenoh session, the MCAP recorder), publish
+//! ([`Process::publish`]: the state publisher thread, fed through a bounded queue the loop
+//! pushes into without blocking), and close ([`Process::close`]: the final loop statistics
+//! on the record, the recorder closed, the report written). What differs (waiting for the
+//! peers or announcing the start, the loop body, the report's contents) stays in the
+//! binaries.
+
+use crate::process::signals::StopFlag;
+use crate::process::{tx_log, ProcessArgs, ProcessReport};
+use crate::record::{LoopStats, ProcessRole, RecordHandle, Recorder, RxTotals, StepSink};
+use crate::rt::handoff::Handoff;
+use crate::rt::histogram::HistogramSummary;
+use crate::transport::publisher::StatePublisher;
+use crate::transport::{keys, wall_clock_ns};
+use anyhow::Context;
+use common::sample::Sample;
+use common::scenario::Scenario;
+use std::sync::Arc;
+use zenoh::Session;
+
+/// Samples the loop may hand to the publisher before it has to drop (and count) one.
+const PUBLISH_QUEUE: usize = 256;
+
+/// An open process: its stop flag, session and recorder.
+pub struct Process {
+    /// Raised by SIGINT / SIGTERM.
+    pub stop: StopFlag,
+    /// The scenario's key prefix.
+    pub key: keys::Scenario,
+    /// The Zenoh session.
+    pub session: Session,
+    /// Where other threads record (None without `--out`).
+    pub record: Option<RecordHandle>,
+    recorder: Option<Recorder>,
+    node: u32,
+}
+
+impl Process {
+    /// Installs the signal handlers, opens the session and, with `--out`, the recorder
+    /// `<out>/<role>-<node>.mcap`.
+    pub fn open(
+        args: &ProcessArgs,
+        scenario: &Scenario,
+        role: ProcessRole,
+        node: u32,
+    ) -> anyhow::Result<Process> {
+        let stop = StopFlag::install().context("installing signal handlers")?;
+        let key = keys::Scenario::new(&scenario.spec.name)?;
+        let session = crate::transport::session::open(&args.transport())?;
+        let file = format!("{}-{node}.mcap", role.name());
+        let recorder = args.recorder(scenario, role, node, &file)?;
+        Ok(Process {
+            stop,
+            key,
+            session,
+            record: recorder.as_ref().map(Recorder::handle),
+            recorder,
+            node,
+        })
+    }
+
+    /// The loop thread's recording handle (None without `--out`).
+    pub fn step_sink(&self) -> Option<StepSink> {
+        self.recorder.as_ref().map(Recorder::step_sink)
+    }
+
+    /// Starts the publisher of this node's state, every sent message recorded, and
+    /// publishes `first` (stamped now).
+    pub fn publish(&self, args: &ProcessArgs, first: Sample) -> anyhow::Result<StateOut> {
+        let queue = Arc::new(Handoff::<Sample>::new(PUBLISH_QUEUE)?);
+        let publisher = StatePublisher::spawn(
+            &self.session,
+            &self.key,
+            self.node,
+            Arc::clone(&queue),
+            args.publish_options(),
+            tx_log::tx_logger(self.record.clone(), keys::state(&self.key, self.node)),
+        )?;
+        let out = StateOut { queue, publisher };
+        out.tx().publish(first);
+        Ok(out)
+    }
+
+    /// The end of the run: the final loop statistics on the record (with `rx` and the
+    /// neighbour ages for an agent), the recorder closed, `report` written into `--out`.
+    pub fn close(
+        self,
+        args: &ProcessArgs,
+        report: &ProcessReport,
+        (stats, rx, neighbour_age): (&crate::rt::LoopStats, &RxTotals, HistogramSummary),
+    ) -> anyhow::Result<()> {
+        if let Some(rec) = &self.record {
+            let mut ls =
+                LoopStats::from_loop(self.node, report.t_end_s, true, stats, rx, &report.steal);
+            ls.neighbour_age_ns = neighbour_age;
+            rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
+        }
+        if let Some(r) = self.recorder {
+            r.close().context("closing the MCAP log")?;
+        }
+        report.write(args.out.as_deref())
+    }
+}
+
+/// The publish path: the queue and the publisher thread draining it.
+pub struct StateOut {
+    queue: Arc<Handoff<Sample>>,
+    publisher: StatePublisher,
+}
+
+/// The loop thread's end of the publish path.
+pub struct StateTx(Arc<Handoff<Sample>>);
+
+impl StateTx {
+    /// Stamps `s` with the wall clock and hands it to the publisher: never blocks, never
+    /// allocates; a full queue drops it (counted).
+    pub fn publish(&self, mut s: Sample) {
+        s.stamp_ns = wall_clock_ns();
+        self.0.push(s);
+    }
+}
+
+impl StateOut {
+    /// A handle for the loop thread.
+    pub fn tx(&self) -> StateTx {
+        StateTx(Arc::clone(&self.queue))
+    }
+
+    /// Stops the publisher after it sent what is queued: `(published, dropped)`, the
+    /// samples sent and those the queue refused.
+    pub fn shutdown(self) -> (u64, u64) {
+        self.queue.close();
+        let published = self.publisher.shutdown().published();
+        (published, self.queue.dropped())
+    }
+}
