@@ -231,8 +231,14 @@ pub fn run(
             let p_i = (topology.phase_at(t).at_s > 0.0)
                 .then(|| topology.p_at(t, id))
                 .flatten();
-            let tel = match follower.step((t, step_dt), now_s, &reference.sample(), p_i) {
-                Ok(tel) => tel,
+            // Phase "log" inside: the step record goes to the recorder as it is made.
+            let log = |tel: &common::telemetry::StepTelemetry| {
+                if let Some(sink) = &steps_sink {
+                    sink.push(log_ns, tel);
+                }
+            };
+            match follower.step((t, step_dt), (now_s, p_i), &reference.sample(), log) {
+                Ok(()) => {}
                 Err(_) => {
                     // Reported as the run's end; the state it reached is in the log.
                     finish(
@@ -244,13 +250,9 @@ pub fn run(
                     );
                     return Flow::Stop;
                 }
-            };
+            }
             // Phase "publish": hand off, never touch Zenoh here.
             tx.publish(*follower.published());
-            // Phase "log".
-            if let Some(sink) = &steps_sink {
-                sink.push(log_ns, &tel);
-            }
             Flow::Continue
         },
     )?;

@@ -77,28 +77,30 @@ struct Driven {
     reached_before: bool,
 }
 
-/// Offers every follower the samples its in-edges' sources published at `now_s`
-/// (`published[j - 1]` for follower j, `leader` for the pin), `bytes[j]` long on the wire.
+/// Offers every follower the samples its in-edges' sources published at `now_s` (the
+/// latest sample of follower j, `leader` for the pin), `bytes[j]` long on the wire.
 fn offer_all(
     followers: &mut [Driven],
-    (published, leader): (&[Sample], &Sample),
+    leader: &Sample,
     bytes: &[usize],
     now_s: f64,
     observer: &mut dyn SimObserver,
 ) {
-    for d in followers {
-        for &j in &d.sources {
+    for i in 0..followers.len() {
+        for k in 0..followers[i].sources.len() {
+            let j = followers[i].sources[k];
             let s = if j == 0 {
                 *leader
             } else {
-                published[j as usize - 1]
+                *followers[j as usize - 1].follower.published()
             };
-            let _ = d
-                .follower
-                .inbox_mut()
-                .offer(j, s, bytes[j as usize], now_s, &mut |ev| {
-                    observer.on_fate(ev)
-                });
+            let _ = followers[i].follower.inbox_mut().offer(
+                j,
+                s,
+                bytes[j as usize],
+                now_s,
+                &mut |ev| observer.on_fate(ev),
+            );
         }
     }
 }
@@ -138,26 +140,19 @@ pub fn run_report(
             })
         })
         .collect::<Result<Vec<_>, SimError>>()?;
-    let mut published: Vec<Sample> = followers.iter().map(|d| *d.follower.published()).collect();
     let mut leader_sample = leader.sample();
     observer.on_sample(&leader_sample);
-    for s in &published {
-        observer.on_sample(s);
+    for d in &followers {
+        observer.on_sample(d.follower.published());
     }
     // Wire sizes (netem's byte rate and corruption), by node id: shapes never change.
     let bytes: Vec<usize> = std::iter::once(&leader_sample)
-        .chain(&published)
+        .chain(followers.iter().map(|d| d.follower.published()))
         .map(|s| NodeState::from_sample(s).encode().len())
         .collect();
     let mut live = LiveGraph::new(graph.n());
     let topology = scenario.topology();
-    offer_all(
-        &mut followers,
-        (&published, &leader_sample),
-        &bytes,
-        0.0,
-        observer,
-    );
+    offer_all(&mut followers, &leader_sample, &bytes, 0.0, observer);
 
     for k in 0..scenario.steps() {
         let t = k as f64 * dt;
@@ -194,12 +189,13 @@ pub fn run_report(
             } else {
                 live.p(idx as u32 + 1)
             };
-            let tel = d.follower.step((t, dt), now_s, &leader_sample, p_i)?;
-            observer.on_step(&tel);
+            d.follower
+                .step((t, dt), (now_s, p_i), &leader_sample, |tel| {
+                    observer.on_step(tel)
+                })?;
         }
-        for (slot, d) in published.iter_mut().zip(&followers) {
-            *slot = *d.follower.published();
-            observer.on_sample(slot);
+        for d in &followers {
+            observer.on_sample(d.follower.published());
         }
         leader.advance(dt);
         leader_sample = leader.sample();
@@ -207,7 +203,7 @@ pub fn run_report(
         let published_s = (k + 1) as f64 * dt;
         offer_all(
             &mut followers,
-            (&published, &leader_sample),
+            &leader_sample,
             &bytes,
             published_s,
             observer,

@@ -39,7 +39,7 @@ impl Follower {
         let node = scenario.build_node(id)?;
         let mut inbox = scenario.build_inbox(id)?;
         let published = node.sample();
-        inbox.record_own(published);
+        inbox.record_own(&published);
         let spec = &scenario.spec;
         Ok(Follower {
             node,
@@ -84,15 +84,16 @@ impl Follower {
     /// Phase "step" of the period starting at `t` (s), `dt` long: the control step on the
     /// neighbourhood of the last read (with the own state delayed as the policy says and
     /// `p_i` on the live links if given), the tracking error against `reference` (the
-    /// leader's sample at `t`), the summary, then the new published sample, checked finite
-    /// and kept for processing delay. Allocation-free.
+    /// leader's sample at `t`), the summary, the telemetry handed to `on_step` (borrowed:
+    /// a step record is a few hundred bytes, not copied), then the new published sample,
+    /// checked finite and kept for processing delay. Allocation-free.
     pub fn step(
         &mut self,
         (t, dt): (f64, f64),
-        now_s: f64,
+        (now_s, p_i): (f64, Option<f64>),
         reference: &Sample,
-        p_i: Option<f64>,
-    ) -> Result<StepTelemetry, Diverged> {
+        on_step: impl FnOnce(&StepTelemetry),
+    ) -> Result<(), Diverged> {
         let own = self.inbox.own_delayed(now_s).copied();
         let rx = RxContext {
             own: own.as_ref(),
@@ -105,6 +106,7 @@ impl Follower {
         }
         self.acc
             .record(t, &tel.tracking[..dim], &tel.e[..dim], &tel.u[..dim]);
+        on_step(&tel);
         self.published = self.node.sample();
         if !self.published.is_finite() {
             return Err(Diverged {
@@ -112,8 +114,8 @@ impl Follower {
                 t: t + dt,
             });
         }
-        self.inbox.record_own(self.published);
-        Ok(tel)
+        self.inbox.record_own(&self.published);
+        Ok(())
     }
 
     /// The run's summary so far.

@@ -389,6 +389,8 @@ pub struct Inbox {
     /// `next_weight` is the first not yet applied.
     weights: Vec<WeightSwitch>,
     next_weight: usize,
+    /// The time of the next switch of either kind, s (infinity when none is left).
+    next_due_s: f64,
     /// What the last refresh handed to the law, one per entry of `edges`.
     neighbours: Vec<Neighbour>,
     leader_out: Neighbour,
@@ -491,6 +493,7 @@ impl Inbox {
             next_switch: 0,
             weights: Vec::new(),
             next_weight: 0,
+            next_due_s: f64::NEG_INFINITY,
             neighbours,
             leader_out: Neighbour {
                 weight: 0.0,
@@ -506,6 +509,7 @@ impl Inbox {
     pub fn with_weight_switches(mut self, mut weights: Vec<WeightSwitch>) -> Inbox {
         weights.sort_by(|a, b| a.0.total_cmp(&b.0));
         self.weights = weights;
+        self.next_due_s = f64::NEG_INFINITY;
         self
     }
 
@@ -535,7 +539,15 @@ impl Inbox {
     }
 
     /// Applies the topology switches due at `now_s` to the links and the edge weights.
+    #[inline]
     fn apply_switches(&mut self, now_s: f64) {
+        if now_s >= self.next_due_s {
+            self.apply_due_switches(now_s);
+        }
+    }
+
+    /// [`Inbox::apply_switches`] once one is due; sets the next due time.
+    fn apply_due_switches(&mut self, now_s: f64) {
         while let Some(&(at_s, source, weight)) = self.weights.get(self.next_weight) {
             if at_s > now_s {
                 break;
@@ -554,6 +566,20 @@ impl Inbox {
             }
             self.next_switch += 1;
         }
+        self.next_due_s = self.next_due();
+    }
+
+    /// When the next weight or link switch is due, s (infinity when none is left).
+    fn next_due(&self) -> f64 {
+        let w = self
+            .weights
+            .get(self.next_weight)
+            .map_or(f64::INFINITY, |w| w.0);
+        let l = self
+            .switches
+            .get(self.next_switch)
+            .map_or(f64::INFINITY, |s| s.at_s);
+        w.min(l)
     }
 
     /// A sample `source` published at `now_s` (s), `bytes` long on the wire (for netem's
@@ -577,7 +603,9 @@ impl Inbox {
         // What the link holds that is due by now leaves it first, so that a burst of
         // offers between two reads (a loop that woke late) cannot fill a link sized for
         // its delay.
-        drain(edge, now_s, (node, dim, orders), &mut *sink);
+        if edge.link.is_some() {
+            drain(edge, now_s, (node, dim, orders), &mut *sink);
+        }
         Some(match &mut edge.link {
             Some(link) => {
                 let verdict = link.offer(now_s, bytes, sample);
@@ -603,9 +631,9 @@ impl Inbox {
 
     /// Records the node's own published sample (for [`RxPolicy::processing_delay`]; a
     /// no-op without it).
-    pub fn record_own(&mut self, sample: Sample) {
+    pub fn record_own(&mut self, sample: &Sample) {
         if let Some(own) = &mut self.own {
-            own.push(sample);
+            own.push(*sample);
         }
     }
 
@@ -874,7 +902,7 @@ mod tests {
             for j in [0, 1, 2] {
                 let _ = ib.offer(j, sample(j, t, t), bytes, t, &mut sink);
             }
-            ib.record_own(sample(3, t, t));
+            ib.record_own(&sample(3, t, t));
             let _ = ib.refresh(t, |_| true, &mut sink);
             each(&mut ib, t);
         }
