@@ -310,8 +310,7 @@ pub fn run(
         steal,
         cpu_latency,
     };
-    let rx = report_rx(&report);
-    process.close(args, &report, (&stats, &rx, outcome.age))?;
+    process.close(args, &report, (&stats, outcome.age))?;
     Ok(Some(report))
 }
 
@@ -370,23 +369,4 @@ fn record_late_arrival(record: Option<&RecordHandle>, id: u32, a: &Arrival) {
             "arrived after the last step".into(),
         );
     }
-}
-
-/// Totals over the edges for the loop-stats record.
-fn report_rx(r: &ProcessReport) -> runtime::record::RxTotals {
-    let mut totals = runtime::record::RxTotals {
-        invalid: r
-            .edges
-            .iter()
-            .map(|e| e.rejected.values().sum::<u64>())
-            .sum(),
-        ..Default::default()
-    };
-    for f in r.edges.iter().map(|e| &e.fates) {
-        totals.delivered += f.used;
-        totals.netem += f.dropped.values().sum::<u64>();
-        totals.invalid += f.rejected.values().sum::<u64>();
-        totals.stale += f.stale;
-    }
-    totals
 }

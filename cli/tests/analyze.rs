@@ -408,8 +408,9 @@ fn write_two_process_run(dir: &Path) {
         neighbour_age_ns: h0,
         steal_ns: 30_000_000,
         steal_max_per_s_ns: 20_000_000,
+        ..LoopStats::default()
     };
-    sink.push_loop_stats(BASE_NS + STEPS * DT_NS, &stats);
+    agent.handle().loop_stats(BASE_NS + STEPS * DT_NS, &stats);
     agent.close().unwrap();
 }
 

@@ -6,7 +6,7 @@ use clap::Parser;
 use common::scenario::Scenario;
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
-use runtime::record::{ProcessRole, RxTotals};
+use runtime::record::ProcessRole;
 use runtime::rt::histogram::HistogramSummary;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::start::StartBeacon;
@@ -135,8 +135,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         steal,
         cpu_latency,
     };
-    // The leader receives nothing.
-    let rx = RxTotals::default();
-    process.close(common, &report, (&stats, &rx, HistogramSummary::default()))?;
+    // The leader receives nothing: no neighbour ages.
+    process.close(common, &report, (&stats, HistogramSummary::default()))?;
     Ok(Some(report))
 }

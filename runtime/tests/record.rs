@@ -116,6 +116,7 @@ fn loop_stats(node: u32, is_final: bool) -> LoopStats {
         neighbour_age_ns: h,
         steal_ns: 10_000_000,
         steal_max_per_s_ns: 10_000_000,
+        ..LoopStats::default()
     }
 }
 
@@ -179,7 +180,7 @@ fn write_all_kinds(path: &Path, steps: u64) -> Written {
         t0 - 5,
         StartAnnouncement::new(t0 as i64 - 5, t0 as i64 + 1_000_000_000, "rt", 10.0).encode(),
     ) as u64;
-    accepted += sink.push_loop_stats(t0 + steps * 1_000_000, &loop_stats(1, false)) as u64;
+    accepted += handle.loop_stats(t0 + steps * 1_000_000, &loop_stats(1, false)) as u64;
     accepted += handle.loop_stats(t0 + steps * 1_000_000 + 1, &loop_stats(1, true)) as u64;
     assert_eq!(
         accepted,
@@ -215,8 +216,8 @@ fn every_record_kind_round_trips() {
     let invalid = (0..3000usize)
         .filter(|i| Fate::ALL[i % Fate::ALL.len()] == Fate::DroppedInvalid)
         .count() as u64;
-    assert_eq!(w.stats.loop_records_written, 3000 + (3000 - invalid) + 1);
-    assert_eq!(w.stats.messages_written, 2 * 3000 + invalid + 2);
+    assert_eq!(w.stats.loop_records_written, 3000 + (3000 - invalid));
+    assert_eq!(w.stats.messages_written, 2 * 3000 + invalid + 3);
 
     let r = Recording::read(&path).unwrap();
     assert!(r.is_complete(), "{:?}", r.end);

@@ -3,8 +3,8 @@
 //! link draws the same verdicts as in `coop sim --record` (one inbox, one seeding, both
 //! clocks).
 
-use coop_tests::{coop_analyze, coop_launch, coop_sim, read_json, serial, RunDir};
-use runtime::record::{topics, Decoded, Fate, Recording};
+use coop_tests::{coop_analyze, coop_launch, coop_sim, read_json, read_report, serial, RunDir};
+use runtime::record::{topics, Decoded, Fate, ProcessRole, Recording};
 use std::collections::BTreeMap;
 use std::path::Path;
 use std::time::Duration;
@@ -71,6 +71,25 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
             assert!(e["fates"].get("dropped_netem").is_none(), "{e}");
         }
     }
+
+    // The agent's final LoopStats carries the same per-edge counts as its report.
+    let rec = Recording::read(dir.join("agent-3.mcap")).expect("read agent-3.mcap");
+    let stats = rec
+        .messages_on(&topics::loop_stats(NAME, 3))
+        .filter_map(|m| match m.decode() {
+            Ok(Decoded::LoopStats(l)) if l.is_final => Some(l),
+            _ => None,
+        })
+        .last()
+        .expect("a final LoopStats");
+    let report = read_report(dir.path(), ProcessRole::Agent, 3);
+    assert_eq!(stats.edge_count, 1, "node 3 hears node 2 only");
+    let edge = &stats.edges[0];
+    let counts = &report.edges[0].fates;
+    assert_eq!((edge.source, edge.used), (2, counts.used));
+    assert_eq!(edge.dropped_netem, counts.dropped.values().sum::<u64>());
+    assert_eq!(stats.rx_dropped_netem, edge.dropped_netem);
+    assert!(edge.stale > 0 && edge.offered >= 9000, "{edge:?}");
 
     // The same draws in both clocks: `coop sim --record` of the same scenario and seed.
     let sim_dir = RunDir::new("netem-sim");

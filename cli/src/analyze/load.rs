@@ -265,7 +265,7 @@ impl RunDataBuilder {
                         .get(&l.node)
                         .is_none_or(|old| !old.is_final && (l.is_final || l.t >= old.t));
                     if keep {
-                        self.loop_stats.insert(l.node, l);
+                        self.loop_stats.insert(l.node, *l);
                     }
                 }
                 Decoded::StartAnnouncement(_) | Decoded::RecorderStats(_) => {}

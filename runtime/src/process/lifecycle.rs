@@ -8,7 +8,9 @@
 
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
-use crate::record::{LoopStats, ProcessRole, RecordHandle, Recorder, RxTotals, StepSink};
+use crate::record::{
+    EdgeRxStats, LoopStats, ProcessRole, RecordHandle, Recorder, RxTotals, StepSink,
+};
 use crate::rt::handoff::Handoff;
 use crate::rt::histogram::HistogramSummary;
 use crate::transport::publisher::StatePublisher;
@@ -82,18 +84,31 @@ impl Process {
         Ok(out)
     }
 
-    /// The end of the run: the final loop statistics on the record (with `rx` and the
-    /// neighbour ages for an agent), the recorder closed, `report` written into `--out`.
+    /// The end of the run: the final loop statistics on the record (with the receive
+    /// totals and per-edge counts of `report`'s edges, and the neighbour ages of an
+    /// agent), the recorder closed, `report` written into `--out`.
     pub fn close(
         self,
         args: &ProcessArgs,
         report: &ProcessReport,
-        (stats, rx, neighbour_age): (&crate::rt::LoopStats, &RxTotals, HistogramSummary),
+        (stats, neighbour_age): (&crate::rt::LoopStats, HistogramSummary),
     ) -> anyhow::Result<()> {
         if let Some(rec) = &self.record {
-            let mut ls =
-                LoopStats::from_loop(self.node, report.t_end_s, true, stats, rx, &report.steal);
+            let mut ls = LoopStats::from_loop(
+                self.node,
+                report.t_end_s,
+                true,
+                stats,
+                &rx_totals(report),
+                &report.steal,
+            );
             ls.neighbour_age_ns = neighbour_age;
+            ls.set_edges(
+                report
+                    .edges
+                    .iter()
+                    .map(|e| EdgeRxStats::of(e.source, &e.fates)),
+            );
             rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
         }
         if let Some(r) = self.recorder {
@@ -101,6 +116,20 @@ impl Process {
         }
         report.write(args.out.as_deref())
     }
+}
+
+/// Totals over a report's edges: samples used, dropped by netem, refused by validation
+/// (on arrival or after corruption), stale.
+fn rx_totals(r: &ProcessReport) -> RxTotals {
+    let mut totals = RxTotals::default();
+    for e in &r.edges {
+        let f = &e.fates;
+        totals.delivered += f.used;
+        totals.netem += f.dropped.values().sum::<u64>();
+        totals.invalid += e.rejected.values().sum::<u64>() + f.rejected.values().sum::<u64>();
+        totals.stale += f.stale;
+    }
+    totals
 }
 
 /// The publish path: the queue and the publisher thread draining it.

@@ -73,8 +73,8 @@ mod writer;
 
 pub use config::{Clock, Compression, Overflow, ProcessRole, RecorderConfig, RecorderMeta};
 pub use messages::{
-    ControlStep, DecodeError, Fate, HistogramSummary, LoopStats, RecorderStats, RxEvent, RxReport,
-    RxTotals, RECORD_VERSION,
+    ControlStep, DecodeError, EdgeRxStats, Fate, HistogramSummary, LoopStats, RecorderStats,
+    RxEvent, RxReport, RxTotals, MAX_EDGES, RECORD_VERSION,
 };
 pub use reader::{Decoded, FileEnd, McapReader, RecordEvent, RecordedMessage, Recording};
 pub use recorder::{Direction, MessageSchema, RecordHandle, Recorder, StepSink};

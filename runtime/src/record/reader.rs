@@ -443,7 +443,7 @@ pub enum Decoded {
     /// A reception event.
     RxEvent(RxEvent),
     /// Loop statistics.
-    LoopStats(LoopStats),
+    LoopStats(Box<LoopStats>),
     /// Recorder statistics.
     RecorderStats(RecorderStats),
 }
@@ -480,9 +480,9 @@ impl RecordedMessage {
             RxEvent::SCHEMA_NAME => {
                 Decoded::RxEvent(RxEvent::decode(d).map_err(|e| bad(e.to_string()))?)
             }
-            LoopStats::SCHEMA_NAME => {
-                Decoded::LoopStats(LoopStats::decode(d).map_err(|e| bad(e.to_string()))?)
-            }
+            LoopStats::SCHEMA_NAME => Decoded::LoopStats(Box::new(
+                LoopStats::decode(d).map_err(|e| bad(e.to_string()))?,
+            )),
             RecorderStats::SCHEMA_NAME => {
                 Decoded::RecorderStats(RecorderStats::decode(d).map_err(|e| bad(e.to_string()))?)
             }

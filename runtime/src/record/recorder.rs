@@ -60,12 +60,14 @@ impl MessageSchema {
     };
 }
 
-/// A record from the loop thread: fixed size, `Copy`, so a push never allocates.
+/// A record from the loop thread: fixed size, `Copy`, so a push never allocates. The step
+/// record is the big variant and the common one (one per step); boxing it would allocate
+/// on the loop thread, so the size difference is the point.
+#[allow(clippy::large_enum_variant)]
 #[derive(Clone, Copy, Debug)]
 pub(super) enum LoopRecord {
     Step(StepTelemetry),
     Rx(RxReport, &'static str),
-    Stats(LoopStats),
 }
 
 /// A record from any other thread.
@@ -82,7 +84,9 @@ pub(super) enum MessageRecord {
         report: RxReport,
         reason: String,
     },
-    Stats(LoopStats),
+    /// Boxed: with its per-edge counts a LoopStats is 1.5 kB, which would size every
+    /// record of the queue.
+    Stats(Box<LoopStats>),
 }
 
 /// State shared by the producers and the writer thread.
@@ -180,13 +184,6 @@ impl StepSink {
             .push_loop(log_time_ns, LoopRecord::Rx(*report, reason))
     }
 
-    /// Records loop statistics on `coop/<scenario>/<stats.node>/loop_stats`.
-    #[inline]
-    pub fn push_loop_stats(&self, log_time_ns: u64, stats: &LoopStats) -> bool {
-        self.shared
-            .push_loop(log_time_ns, LoopRecord::Stats(*stats))
-    }
-
     /// Records lost on this queue so far (full queue, or pushed after close).
     pub fn dropped(&self) -> u64 {
         self.shared.loop_dropped.load(Ordering::Relaxed)
@@ -243,7 +240,7 @@ impl RecordHandle {
     /// Records loop statistics on `coop/<scenario>/<stats.node>/loop_stats`.
     pub fn loop_stats(&self, log_time_ns: u64, stats: &LoopStats) -> bool {
         self.shared
-            .push_message(log_time_ns, MessageRecord::Stats(*stats))
+            .push_message(log_time_ns, MessageRecord::Stats(Box::new(*stats)))
     }
 
     /// Records lost on this queue so far.

@@ -266,7 +266,6 @@ impl FileWriter {
                 self.write_buf(ch, log, log)
             }
             LoopRecord::Rx(r, reason) => self.write_rx(log, r, reason),
-            LoopRecord::Stats(s) => self.write_loop_stats(log, s),
         }
     }
 

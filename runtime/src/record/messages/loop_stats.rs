@@ -16,6 +16,72 @@ pub struct RxTotals {
     pub stale: u64,
 }
 
+/// Most incoming edges whose counts a [`LoopStats`] carries (the graphs of the experiments
+/// have a handful per node; a fixed size keeps the record `Copy`).
+pub const MAX_EDGES: usize = 16;
+
+/// What one incoming edge's samples became over the run (the inbox's counts,
+/// `common::node::inbox::EdgeCounts`): netem's verdicts and the controller's use.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct EdgeRxStats {
+    /// Sending node (0 = leader).
+    pub source: u32,
+    /// Samples offered to the edge's netem link (or, without one, handed over).
+    pub offered: u64,
+    /// Dropped by netem (every reason).
+    pub dropped_netem: u64,
+    /// Released by the link.
+    pub delivered: u64,
+    /// Released with a flipped bit (netem corruption).
+    pub corrupted: u64,
+    /// Released, then refused by validation.
+    pub rejected: u64,
+    /// Released after a newer sample of the same sender.
+    pub stale: u64,
+    /// Read by a control step.
+    pub used: u64,
+    /// Replaced before any step read them.
+    pub superseded: u64,
+    /// Never read: in the slot or on the link when the run ended.
+    pub unused: u64,
+}
+
+impl EdgeRxStats {
+    /// Name of this nested type as a field type and on its `MSG:` line.
+    pub const TYPE_NAME: &'static str = "coop_msgs/EdgeRxStats";
+
+    /// `ros2msg` definition of this type (for inclusion after a `MSG:` line).
+    pub const SCHEMA: &'static str = "\
+# What one incoming edge's samples became (entries past edge_count are all 0).
+uint32 source          # sending node (0 = leader)
+uint64 offered         # offered to the edge's netem link
+uint64 dropped_netem   # dropped by netem, every reason
+uint64 delivered       # released by the link
+uint64 corrupted       # released with a flipped bit
+uint64 rejected        # released, then refused by validation
+uint64 stale           # released after a newer sample of the same sender
+uint64 used            # read by a control step
+uint64 superseded      # replaced before any step read them
+uint64 unused          # never read: in the slot or on the link at the end
+";
+
+    /// The record of an edge's counts as a report gives them.
+    pub fn of(source: u32, f: &common::network_report::EdgeReport) -> EdgeRxStats {
+        EdgeRxStats {
+            source,
+            offered: f.offered + f.duplicated,
+            dropped_netem: f.dropped.values().sum(),
+            delivered: f.delivered,
+            corrupted: f.corrupted,
+            rejected: f.rejected.values().sum(),
+            stale: f.stale,
+            used: f.used,
+            superseded: f.superseded,
+            unused: f.unused + f.flushed,
+        }
+    }
+}
+
 /// Loop statistics since the start of the run, reported periodically and once at the end.
 ///
 /// All-`Copy`, so the loop thread can hand it to the recorder without allocating.
@@ -55,6 +121,10 @@ pub struct LoopStats {
     pub steal_ns: u64,
     /// The largest steal time within one second of the run, ns.
     pub steal_max_per_s_ns: u64,
+    /// Incoming edges counted in `edges` (at most [`MAX_EDGES`]).
+    pub edge_count: u32,
+    /// Per incoming edge, what its samples became (first `edge_count` entries).
+    pub edges: [EdgeRxStats; MAX_EDGES],
 }
 
 impl LoopStats {
@@ -85,7 +155,20 @@ impl LoopStats {
             neighbour_age_ns: HistogramSummary::default(),
             steal_ns: steal.total_ns,
             steal_max_per_s_ns: steal.max_per_s_ns,
+            edge_count: 0,
+            edges: [EdgeRxStats::default(); MAX_EDGES],
         }
+    }
+
+    /// Sets the per-edge counts (the first [`MAX_EDGES`]; more is a configuration no
+    /// experiment has, and the totals still count every edge).
+    pub fn set_edges(&mut self, edges: impl IntoIterator<Item = EdgeRxStats>) {
+        let mut n = 0;
+        for (slot, e) in self.edges.iter_mut().zip(edges) {
+            *slot = e;
+            n += 1;
+        }
+        self.edge_count = n;
     }
 
     /// Schema name in MCAP and Foxglove.
@@ -111,10 +194,16 @@ impl LoopStats {
              {h} neighbour_age_ns\n\
              uint64 steal_ns          # host steal time (all CPUs) during the run, ns\n\
              uint64 steal_max_per_s_ns # largest steal within one second, ns\n\
+             uint32 edge_count        # incoming edges counted in edges\n\
+             {e}[{MAX_EDGES}] edges\n\
              {SCHEMA_SEPARATOR}\n\
-             MSG: {h}\n{}",
+             MSG: {h}\n{}\
+             {SCHEMA_SEPARATOR}\n\
+             MSG: {e}\n{}",
             HistogramSummary::SCHEMA,
+            EdgeRxStats::SCHEMA,
             h = HistogramSummary::TYPE_NAME,
+            e = EdgeRxStats::TYPE_NAME,
         )
     }
 
@@ -161,6 +250,25 @@ mod tests {
             neighbour_age_ns: h,
             steal_ns: 30_000_000,
             steal_max_per_s_ns: 20_000_000,
+            edge_count: 0,
+            edges: [EdgeRxStats::default(); MAX_EDGES],
+        }
+        .with_edge(EdgeRxStats {
+            source: 2,
+            offered: 2000,
+            dropped_netem: 200,
+            delivered: 1800,
+            used: 1700,
+            superseded: 99,
+            unused: 1,
+            ..EdgeRxStats::default()
+        })
+    }
+
+    impl LoopStats {
+        fn with_edge(mut self, e: EdgeRxStats) -> LoopStats {
+            self.set_edges([e]);
+            self
         }
     }
 
@@ -170,6 +278,7 @@ mod tests {
         let schema = schema_check::parse(LoopStats::SCHEMA_NAME, &text);
         schema_check::assert_fields::<LoopStats>(&schema, LoopStats::SCHEMA_NAME);
         schema_check::assert_fields::<HistogramSummary>(&schema, HistogramSummary::TYPE_NAME);
+        schema_check::assert_fields::<EdgeRxStats>(&schema, EdgeRxStats::TYPE_NAME);
         let mut buf = Vec::new();
         stats().encode_into(&mut buf).unwrap();
         assert_eq!(schema_check::walk(&schema, &buf), buf.len());

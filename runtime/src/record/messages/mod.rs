@@ -18,7 +18,7 @@ mod rx_event;
 
 pub use control_step::ControlStep;
 pub use histogram::HistogramSummary;
-pub use loop_stats::{LoopStats, RxTotals};
+pub use loop_stats::{EdgeRxStats, LoopStats, RxTotals, MAX_EDGES};
 pub use recorder_stats::RecorderStats;
 pub use rx_event::{Fate, RxEvent, RxReport};
 
