@@ -15,13 +15,13 @@ use common::node::inbox::FateEvent;
 use common::scenario::Scenario;
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
-use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RecordHandle, RxReport};
+use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
 use runtime::rt::handoff::Handoff;
 use runtime::rt::histogram::Histogram;
 use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
-use runtime::transport::stage::{Arrival, QueueStage};
+use runtime::transport::stage::{Arrival, QueueStage, RxStage};
 use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
@@ -73,11 +73,12 @@ pub fn run(
     let arrivals = Arc::new(Handoff::<Arrival>::new(
         ARRIVALS_PER_EDGE * sources.len().max(1),
     )?);
+    let stage = Arc::new(QueueStage::new(Arc::clone(&arrivals), id, record.clone()));
     let edges = sources
         .iter()
         .map(|&source| Edge {
             source,
-            stage: Arc::new(QueueStage::new(Arc::clone(&arrivals), id, record.clone())),
+            stage: Arc::clone(&stage) as Arc<dyn RxStage>,
         })
         .collect();
     let observer: Option<Observer> = record.clone().map(|rec| {
@@ -237,19 +238,14 @@ pub fn run(
                     sink.push(log_ns, tel);
                 }
             };
-            match follower.step((t, step_dt), (now_s, p_i), &reference.sample(), log) {
-                Ok(()) => {}
-                Err(_) => {
-                    // Reported as the run's end; the state it reached is in the log.
-                    finish(
-                        &mut follower,
-                        &ages,
-                        &outcome_w,
-                        (t, now_s, Ended::Diverged),
-                        &mut sink,
-                    );
-                    return Flow::Stop;
-                }
+            if follower
+                .step((t, step_dt), (now_s, p_i), &reference.sample(), log)
+                .is_err()
+            {
+                // Reported as the run's end; the state it reached is in the log.
+                let end = (t, now_s, Ended::Diverged);
+                finish(&mut follower, &ages, &outcome_w, end, &mut sink);
+                return Flow::Stop;
             }
             // Phase "publish": hand off, never touch Zenoh here.
             tx.publish(*follower.published());
@@ -272,7 +268,7 @@ pub fn run(
     // (and recorded by the stage).
     arrivals.close();
     while let Some(a) = arrivals.pop() {
-        record_late_arrival(record.as_ref(), id, &a);
+        stage.record_drop(&a, wall_clock_ns(), "arrived after the last step");
     }
     let edges: Vec<EdgeReport> = inbox
         .stats()
@@ -348,25 +344,4 @@ fn finish(
         fates,
         age: age.summary(),
     });
-}
-
-/// Records a sample the loop never took from the arrival queue (it arrived after the
-/// last step) as [`Fate::DroppedQueue`].
-fn record_late_arrival(record: Option<&RecordHandle>, id: u32, a: &Arrival) {
-    if let Some(rec) = record {
-        let report = RxReport {
-            node: id,
-            source: a.sample.node,
-            seq: a.sample.seq,
-            fate: Fate::DroppedQueue,
-            netem_delay_ns: 0,
-            age_used_ns: -1,
-            payload_size: a.bytes,
-        };
-        rec.rx_event(
-            wall_clock_ns().max(0) as u64,
-            &report,
-            "arrived after the last step".into(),
-        );
-    }
 }

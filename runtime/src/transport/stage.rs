@@ -74,32 +74,37 @@ impl QueueStage {
     }
 }
 
-impl RxStage for QueueStage {
-    fn deliver(&self, source: u32, sample: Sample, rx_wall_ns: i64, payload: &[u8]) {
-        let bytes = payload.len() as u32;
-        let seq = sample.seq;
-        let arrival = Arrival {
-            sample,
-            rx_wall_ns,
-            bytes,
-        };
-        if self.queue.push(arrival) {
-            return;
-        }
+impl QueueStage {
+    /// Records `arrival` as lost on the queue ([`Fate::DroppedQueue`]) with `why`, at
+    /// `log_ns` (wall clock, ns); nothing without a recorder.
+    pub fn record_drop(&self, arrival: &Arrival, log_ns: i64, why: &str) {
         if let Some(rec) = &self.record {
             let report = RxReport {
                 node: self.node,
-                source,
-                seq,
+                source: arrival.sample.node,
+                seq: arrival.sample.seq,
                 fate: Fate::DroppedQueue,
                 netem_delay_ns: 0,
                 age_used_ns: -1,
-                payload_size: bytes,
+                payload_size: arrival.bytes,
             };
-            rec.rx_event(
-                rx_wall_ns.max(0) as u64,
-                &report,
-                "receive queue to the loop full or closed".into(),
+            rec.rx_event(log_ns.max(0) as u64, &report, why.into());
+        }
+    }
+}
+
+impl RxStage for QueueStage {
+    fn deliver(&self, _source: u32, sample: Sample, rx_wall_ns: i64, payload: &[u8]) {
+        let arrival = Arrival {
+            sample,
+            rx_wall_ns,
+            bytes: payload.len() as u32,
+        };
+        if !self.queue.push(arrival) {
+            self.record_drop(
+                &arrival,
+                rx_wall_ns,
+                "receive queue to the loop full or closed",
             );
         }
     }
