@@ -34,6 +34,7 @@ const ARRIVALS_PER_EDGE: usize = 256;
 /// What the loop hands back when it ends.
 struct LoopOutcome {
     summary: common::metrics::AgentSummary,
+    leader_path: common::network_report::NodeReport,
     t_end_s: f64,
     ended: Ended,
     /// The inbox's counts per edge, by source.
@@ -303,9 +304,17 @@ pub fn run(
         publish_dropped,
         rx_queue_dropped: arrivals.dropped(),
         edges,
+        leader_path: Some(outcome.leader_path),
         steal,
         cpu_latency,
     };
+    let path = outcome.leader_path;
+    if path.leader_path_lost > 0 {
+        eprintln!(
+            "agent {id}: warning: lost its last live path to the leader {} time(s), {} control steps without one (leader_hops = 255 in its ControlStep records)",
+            path.leader_path_lost, path.steps_without_leader_path
+        );
+    }
     process.close(args, &report, (&stats, outcome.age))?;
     Ok(Some(report))
 }
@@ -339,6 +348,7 @@ fn finish(
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(LoopOutcome {
         summary: follower.summary(),
+        leader_path: follower.leader_path(),
         t_end_s: t,
         ended,
         fates,

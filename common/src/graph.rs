@@ -196,25 +196,35 @@ impl Digraph {
         self.laplacian() + DMatrix::from_diagonal(&self.pins)
     }
 
-    /// Assumption 3.1/5.1: every follower is reachable from the leader along directed
-    /// edges. The error names the followers that are not.
-    pub fn check_spanning_tree(&self) -> Result<(), GraphError> {
-        let mut reached = vec![false; self.n];
-        let mut frontier: Vec<usize> = (0..self.n).filter(|&i| self.pins[i] > 0.0).collect();
-        for &i in &frontier {
-            reached[i] = true;
+    /// Per follower (index i - 1), the length of its shortest directed path from the
+    /// leader, in links (1 for a pinned follower); `None` where there is none.
+    pub fn leader_hops(&self) -> Vec<Option<u32>> {
+        let mut hops = vec![None; self.n];
+        let mut queue: std::collections::VecDeque<usize> =
+            (0..self.n).filter(|&i| self.pins[i] > 0.0).collect();
+        for &i in &queue {
+            hops[i] = Some(1);
         }
-        while let Some(j) = frontier.pop() {
-            for (i, seen) in reached.iter_mut().enumerate() {
-                if !*seen && self.adjacency[(i, j)] > 0.0 {
-                    *seen = true;
-                    frontier.push(i);
+        // Breadth first, so each follower is first reached along a shortest path.
+        while let Some(j) = queue.pop_front() {
+            let next = hops[j].map(|h| h + 1);
+            for (i, h) in hops.iter_mut().enumerate() {
+                if h.is_none() && self.adjacency[(i, j)] > 0.0 {
+                    *h = next;
+                    queue.push_back(i);
                 }
             }
         }
-        let unreachable: Vec<u32> = (0..self.n)
-            .filter(|&i| !reached[i])
-            .map(|i| i as u32 + 1)
+        hops
+    }
+
+    /// Assumption 3.1/5.1: every follower is reachable from the leader along directed
+    /// edges. The error names the followers that are not.
+    pub fn check_spanning_tree(&self) -> Result<(), GraphError> {
+        let unreachable: Vec<u32> = (1..=self.n as u32)
+            .zip(self.leader_hops())
+            .filter(|(_, h)| h.is_none())
+            .map(|(i, _)| i)
             .collect();
         if unreachable.is_empty() {
             Ok(())
@@ -305,6 +315,22 @@ mod tests {
         assert_eq!(g.l_plus_b(), expected);
         assert_eq!(g.in_degree(5), 2.0);
         assert_eq!(g.in_neighbours(5), &[(3, 1.0), (4, 1.0)]);
+    }
+
+    #[test]
+    fn leader_hops_are_shortest_paths_from_the_pins() {
+        // Pins 1 and 4; 1 -> 2 -> 3 -> 1, 2 -> 4, 3 -> 5, 4 -> 5: 5 is two links from the
+        // leader through 4, not four through 3.
+        assert_eq!(
+            default_graph().leader_hops(),
+            vec![Some(1), Some(2), Some(3), Some(1), Some(2)]
+        );
+        let g = Digraph::new(3, &[e(1, 2)], &[pin(1)]).unwrap();
+        assert_eq!(
+            g.leader_hops(),
+            vec![Some(1), Some(2), None],
+            "3 is unreachable"
+        );
     }
 
     #[test]

@@ -88,7 +88,7 @@ impl EdgeReport {
 }
 
 /// Per follower: the "no live path to the leader" warning, counted.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, serde::Deserialize)]
 pub struct NodeReport {
     /// Follower id.
     pub node: u32,

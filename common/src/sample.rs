@@ -7,6 +7,8 @@
 pub const MAX_DIM: usize = 6;
 /// Largest number of derivative orders carried (x, x', x'', x''' ).
 pub const MAX_ORDER: usize = 4;
+/// [`Sample::hops`] of a node that knows no live path from the leader.
+pub const NO_LEADER_PATH: u8 = u8::MAX;
 
 /// What node `node` knows of itself at scenario time `t`.
 ///
@@ -28,12 +30,19 @@ pub struct Sample {
     pub dim: u8,
     /// Derivative orders carried (<= [`MAX_ORDER`]).
     pub orders: u8,
+    /// Length of the sender's shortest live path from the leader, in links, as the
+    /// sender knows it (THEORY.md 5, "no live path to the leader"): 0 for the leader,
+    /// `1 +` the least `hops` of a follower's live in-neighbours, [`NO_LEADER_PATH`] when
+    /// it has none. A distance-vector estimate, so every node learns the warning from its
+    /// in-neighbours alone; see [`crate::node::follower::Follower::step`].
+    pub hops: u8,
     /// Derivative stack, see the type's doc.
     pub x: [[f64; MAX_DIM]; MAX_ORDER],
 }
 
 impl Sample {
-    /// An all-zero sample of the given shape.
+    /// An all-zero sample of the given shape; `hops` 0 for the leader (node 0), else
+    /// [`NO_LEADER_PATH`] until the node has heard of one.
     pub fn zeros(node: u32, dim: usize, orders: usize) -> Self {
         debug_assert!(dim <= MAX_DIM && orders <= MAX_ORDER);
         Sample {
@@ -43,6 +52,7 @@ impl Sample {
             stamp_ns: 0,
             dim: dim as u8,
             orders: orders as u8,
+            hops: if node == 0 { 0 } else { NO_LEADER_PATH },
             x: [[0.0; MAX_DIM]; MAX_ORDER],
         }
     }

@@ -12,14 +12,15 @@
 //! offered at its publish time to the inbox of every out-edge (through a netem link when
 //! the scenario has a `[netem]` section), and before each step every inbox is refreshed at
 //! the step's time, giving the [`crate::controllers::Neighbourhood`] over the live links.
-//! The live links also give, per follower, whether it still has a live path to the leader
-//! (counted in the [`NetworkReport`]) and `p_i` of Lemma 3.1 on the live links
-//! ([`LiveGraph`]). On perfect links with the default `[robustness]` the inbox hands over
+//! The live links also give `p_i` of Lemma 3.1 on the live links ([`LiveGraph`]: the
+//! simulator sees the whole live digraph, an agent does not). Whether a follower still has
+//! a live path to the leader is each follower's own estimate, as in the runtime
+//! ([`Follower::step`]), counted in the [`NetworkReport`]. On perfect links with the default `[robustness]` the inbox hands over
 //! exactly what was published, so a run is bit-identical to one without the receive side.
 
 use crate::live_graph::LiveGraph;
 use crate::metrics::RunSummary;
-use crate::network_report::{EdgeReport, NetworkReport, NodeReport};
+use crate::network_report::{EdgeReport, NetworkReport};
 use crate::node::follower::{Diverged, Follower};
 use crate::node::inbox::FateEvent;
 use crate::sample::Sample;
@@ -72,9 +73,6 @@ struct Driven {
     follower: Follower,
     /// Sources of the in-edges (0: the leader's pin), to offer them what they publish.
     sources: Vec<u32>,
-    /// The "no live path to the leader" warning, counted (THEORY.md 5).
-    report: NodeReport,
-    reached_before: bool,
 }
 
 /// Offers every follower the samples its in-edges' sources published at `now_s` (the
@@ -129,15 +127,7 @@ pub fn run_report(
                 .chain(inbox.edges())
                 .map(|e| e.source())
                 .collect();
-            Ok(Driven {
-                follower,
-                sources,
-                report: NodeReport {
-                    node: i,
-                    ..NodeReport::default()
-                },
-                reached_before: false,
-            })
+            Ok(Driven { follower, sources })
         })
         .collect::<Result<Vec<_>, SimError>>()?;
     let mut leader_sample = leader.sample();
@@ -178,9 +168,6 @@ pub fn run_report(
         let phase = topology.phase_at(now_s);
         let all_live = phase.at_s == 0.0 && live_links == phase.links;
         for (idx, d) in followers.iter_mut().enumerate() {
-            let reached = live.reaches(idx as u32 + 1);
-            d.report.record_path(reached, d.reached_before);
-            d.reached_before = reached;
             // Lemma 3.1 on the live links of the graph in force while some link is down or
             // after a switch: with all of the base graph live it is the static p_i, which
             // the node already holds.
@@ -228,13 +215,7 @@ pub fn run_report(
                     .map(move |e| EdgeReport::of(to, e))
             })
             .collect(),
-        nodes: followers
-            .iter()
-            .map(|d| NodeReport {
-                own_history_short: d.follower.inbox().own_history_short(),
-                ..d.report
-            })
-            .collect(),
+        nodes: followers.iter().map(|d| d.follower.leader_path()).collect(),
     };
     Ok(SimReport {
         summary: RunSummary {

@@ -3,7 +3,7 @@
 //! A [`StepTelemetry`] is `Copy` and fixed-size so that the loop thread can hand it to the
 //! recorder through a bounded queue without allocating.
 
-use crate::sample::MAX_DIM;
+use crate::sample::{MAX_DIM, NO_LEADER_PATH};
 
 /// Largest plant state carried in telemetry (q and p of a 6-DOF system).
 pub const MAX_STATE: usize = 2 * MAX_DIM;
@@ -32,6 +32,9 @@ pub struct StepTelemetry {
     pub nn_norms: [f64; 2],
     /// Chapter-3 indicator `I_i` of Eq. (3.26) (1 or 0); NaN for other controllers.
     pub indicator: f64,
+    /// The node's live path from the leader at this step, in links
+    /// ([`crate::sample::Sample::hops`]; [`NO_LEADER_PATH`]: none, the warning).
+    pub leader_hops: u8,
     /// Number of plant state values in `state`.
     pub state_len: u8,
     /// Plant state at the start of the step (model coordinates, see the model's doc).
@@ -51,6 +54,7 @@ impl StepTelemetry {
             tracking: [f64::NAN; MAX_DIM],
             nn_norms: [0.0; 2],
             indicator: f64::NAN,
+            leader_hops: NO_LEADER_PATH,
             state_len: state_len as u8,
             state: [0.0; MAX_STATE],
         }

@@ -2,8 +2,10 @@
 //! down from 10 s to 13 s (a netem outage) and a 0.1 s link timeout makes the held sample
 //! count as absent. Nodes 1, 2 and 3 (the cycle the pin feeds) then have no live path to
 //! the leader (node 5, fed by 3, keeps one through 4): the run reports it and the arms stay
-//! bounded. Measured (seed of the scenario, 1 kHz): 2901 steps without a leader path for
-//! each of 1, 2, 3; peak `|q_i - q_0|` 4.26 rad (node 1). The tail error (last 25 %,
+//! bounded. Measured (seed of the scenario, 1 kHz): 2898, 2898 and 2901 steps without a
+//! leader path for 1, 2 and 3 (each node's own distance-vector estimate: the cycle counts
+//! its hops up past N = 5 for 3 periods before it knows, and 3 hears the pin's return 2
+//! periods after 1); peak `|q_i - q_0|` 4.26 rad (node 1). The tail error (last 25 %,
 //! 30-40 s) does NOT come back within 2x of the run without the cut with this policy: node
 //! 1 0.250 vs 0.033 rad, node 4 0.197 vs 0.037 (the NN weights learned on the leaderless
 //! cycle recover slowly at Gamma_i = 10); with the leader's last sample extrapolated
@@ -75,7 +77,7 @@ fn a_three_second_cut_of_the_pin_of_node_1_is_survived_and_reported() {
         );
         if LOST.contains(&i) {
             assert!(
-                (2900..=3200).contains(&node.steps_without_leader_path)
+                (2850..=3200).contains(&node.steps_without_leader_path)
                     && node.leader_path_lost == 1,
                 "node {i}: the cut (3 s + timeout) is reported once: {node:?}"
             );

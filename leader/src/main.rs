@@ -132,6 +132,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         publish_dropped,
         rx_queue_dropped: 0,
         edges: Vec::new(),
+        leader_path: None,
         steal,
         cpu_latency,
     };

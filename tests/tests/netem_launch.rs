@@ -3,7 +3,12 @@
 //! link draws the same verdicts as in `coop sim --record` (one inbox, one seeding, both
 //! clocks).
 
-use coop_tests::{coop_analyze, coop_launch, coop_sim, read_json, read_report, serial, RunDir};
+use common::sample::NO_LEADER_PATH;
+use common::scenario::Scenario;
+use common::sim::{run_report, NoObserver};
+use coop_tests::{
+    coop_analyze, coop_launch, coop_sim, read_json, read_report, scenario_path, serial, RunDir,
+};
 use runtime::record::{topics, Decoded, Fate, ProcessRole, Recording};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -133,4 +138,80 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
     // The delay draws are the same numbers; they differ only where the link's clock
     // (never backwards) held an offer a little later in real time.
     assert!(worst_ns < 1_000_000, "delay draws differ by {worst_ns} ns");
+}
+
+/// THEORY.md 5, "no live path to the leader", in real processes: the leader's pin of node 1
+/// is cut from 1 s to 2.5 s with a 0.1 s link timeout, so the cycle 1 -> 2 -> 3 loses its
+/// path (nodes 4 and 5 keep theirs through the pin of 4). Each agent learns it from its
+/// in-neighbours' published hop counts alone: its report counts one loss and the steps
+/// without a path, as `coop sim` counts them for the same scenario, its ControlStep
+/// records mark them (`leader_hops` 255), and its stderr says so.
+#[test]
+fn agents_that_lose_their_path_to_the_leader_report_it_as_the_simulator_does() {
+    let _serial = serial();
+    let cut = "netem.edges=[{from=0,to=1,outages=[{start_s=1.0,end_s=2.5}]}]";
+    let timeout = "robustness.link_timeout_s=0.1";
+    let duration_s = 4.0;
+    let dir = RunDir::new("leader-path");
+    let out = coop_launch(
+        SCENARIO,
+        duration_s,
+        &dir,
+        &["--set", cut, "--set", timeout],
+    )
+    .wait(Duration::from_secs(120));
+    assert!(out.status.success(), "coop launch failed:\n{}", out.text());
+
+    let overrides = [
+        format!("time.duration_s={duration_s}"),
+        cut.into(),
+        timeout.into(),
+    ];
+    let scenario = Scenario::load(&scenario_path(SCENARIO), &overrides).expect("scenario");
+    let sim = run_report(&scenario, &mut NoObserver).expect("sim");
+    for i in 1..=5u32 {
+        let real = read_report(dir.path(), ProcessRole::Agent, i)
+            .leader_path
+            .expect("an agent reports its leader path");
+        let virt = sim.network.node(i).expect("node in the sim report");
+        eprintln!("node {i}: launch {real:?}, sim {virt:?}");
+        let (steps, lost) = (real.steps_without_leader_path, real.leader_path_lost);
+        if i <= 3 {
+            // 1.5 s of cut less the 0.1 s timeout: ~1400 steps at 1 kHz (measured: 1398,
+            // 1398, 1401, equal to the sim's); the clocks may differ by the network's
+            // latency and by periods a loaded machine skips.
+            assert_eq!(lost, 1, "node {i}: one loss");
+            assert!(
+                steps.abs_diff(virt.steps_without_leader_path) <= 20,
+                "node {i}: {steps} steps without a path, sim {}",
+                virt.steps_without_leader_path
+            );
+        } else {
+            assert_eq!((steps, lost), (0, 0), "node {i} keeps its path");
+        }
+        let hops: Vec<(f64, u8)> = Recording::read(dir.join(&format!("agent-{i}.mcap")))
+            .expect("read the agent's MCAP")
+            .messages_on(&topics::control(NAME, i))
+            .filter_map(|m| match m.decode() {
+                Ok(Decoded::ControlStep(c)) => Some((c.t, c.leader_hops)),
+                _ => None,
+            })
+            .collect();
+        let without = hops.iter().filter(|(_, h)| *h == NO_LEADER_PATH).count() as u64;
+        assert_eq!(
+            without, steps,
+            "node {i}: ControlStep records mark the same steps"
+        );
+        let at = |t_s: f64| hops.iter().find(|(t, _)| *t >= t_s).map(|(_, h)| *h);
+        // Before and after the cut: the static graph's shortest paths (1 pinned, 1 -> 2
+        // -> 3, 4 pinned, 4 -> 5).
+        let static_hops = [1, 2, 3, 1, 2][i as usize - 1];
+        assert_eq!(at(0.5), Some(static_hops), "node {i} before the cut");
+        assert_eq!(at(3.5), Some(static_hops), "node {i} after the cut");
+    }
+    let text = out.text();
+    assert!(
+        text.contains("no live path to the leader"),
+        "the agents warn on stderr:\n{text}"
+    );
 }

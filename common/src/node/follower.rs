@@ -7,9 +7,10 @@
 
 use crate::controllers::Neighbourhood;
 use crate::metrics::{AgentSummary, SummaryAccumulator};
+use crate::network_report::NodeReport;
 use crate::node::inbox::{FateSink, Inbox};
 use crate::node::{Node, RxContext};
-use crate::sample::Sample;
+use crate::sample::{Sample, NO_LEADER_PATH};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::telemetry::StepTelemetry;
 
@@ -30,6 +31,11 @@ pub struct Follower {
     acc: SummaryAccumulator,
     /// What the node published last: its state at the time the next step starts.
     published: Sample,
+    /// Longest live path from the leader a graph of this size has, in links (N): a
+    /// larger estimate is a cycle counting up after its path was lost.
+    hop_limit: u8,
+    /// The "no live path to the leader" warning, counted.
+    path: NodeReport,
 }
 
 impl Follower {
@@ -38,7 +44,12 @@ impl Follower {
     pub fn new(scenario: &Scenario, id: u32) -> Result<Follower, ScenarioError> {
         let node = scenario.build_node(id)?;
         let mut inbox = scenario.build_inbox(id)?;
-        let published = node.sample();
+        let mut published = node.sample();
+        // Before the first step a node believes the graph of the scenario's start, every
+        // link live: its shortest path there (so a start-up is not a lost path).
+        let graph = scenario.graph();
+        published.hops = graph.leader_hops()[id as usize - 1]
+            .map_or(NO_LEADER_PATH, |h| h.min(NO_LEADER_PATH as u32 - 1) as u8);
         inbox.record_own(&published);
         let spec = &scenario.spec;
         Ok(Follower {
@@ -46,6 +57,11 @@ impl Follower {
             inbox,
             acc: SummaryAccumulator::for_horizon(spec.time.duration_s, spec.metrics.tail_fraction),
             published,
+            hop_limit: graph.n().min(NO_LEADER_PATH as usize - 1) as u8,
+            path: NodeReport {
+                node: id,
+                ..NodeReport::default()
+            },
         })
     }
 
@@ -87,6 +103,14 @@ impl Follower {
     /// leader's sample at `t`), the summary, the telemetry handed to `on_step` (borrowed:
     /// a step record is a few hundred bytes, not copied), then the new published sample,
     /// checked finite and kept for processing delay. Allocation-free.
+    ///
+    /// The step also settles the node's live path from the leader (THEORY.md 5), from its
+    /// in-neighbours alone, as a bounded distance vector: `hops` is `1 +` the least hops
+    /// its live in-neighbours published ([`Inbox::leader_hops`]); an estimate beyond N
+    /// links means none (nodes on a cycle that lost its path count up by one per period
+    /// and hop until they pass N). It is published in the sample, in the telemetry, and
+    /// counted in [`Follower::leader_path`]: steps without a path, and each loss (the
+    /// warning).
     pub fn step(
         &mut self,
         (t, dt): (f64, f64),
@@ -99,7 +123,14 @@ impl Follower {
             own: own.as_ref(),
             p_i,
         };
+        let hops = match self.inbox.leader_hops() {
+            h if h > self.hop_limit => NO_LEADER_PATH,
+            h => h,
+        };
+        let before = self.published.hops != NO_LEADER_PATH;
+        self.path.record_path(hops != NO_LEADER_PATH, before);
         let mut tel = self.node.step_rx(t, dt, &self.inbox.neighbourhood(), &rx);
+        tel.leader_hops = hops;
         let dim = tel.dim as usize;
         for c in 0..dim {
             tel.tracking[c] = self.published.x[0][c] - reference.x[0][c];
@@ -108,6 +139,7 @@ impl Follower {
             .record(t, &tel.tracking[..dim], &tel.e[..dim], &tel.u[..dim]);
         on_step(&tel);
         self.published = self.node.sample();
+        self.published.hops = hops;
         if !self.published.is_finite() {
             return Err(Diverged {
                 node: self.published.node,
@@ -121,5 +153,14 @@ impl Follower {
     /// The run's summary so far.
     pub fn summary(&self) -> AgentSummary {
         self.acc.finish(self.node.id())
+    }
+
+    /// The "no live path to the leader" record so far (steps without one, losses), with
+    /// the inbox's own-history count.
+    pub fn leader_path(&self) -> NodeReport {
+        NodeReport {
+            own_history_short: self.inbox.own_history_short(),
+            ..self.path
+        }
     }
 }

@@ -18,7 +18,7 @@
 //! delayed by the age of its neighbours' (processing delay).
 
 use crate::controllers::{Neighbour, Neighbourhood};
-use crate::sample::{Sample, MAX_ORDER};
+use crate::sample::{Sample, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
 use crate::wire::{check_state, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
@@ -396,6 +396,9 @@ pub struct Inbox {
     leader_out: Neighbour,
     /// Weighted mean age of the live links at the last refresh, s.
     mean_age_s: f64,
+    /// `1 +` the least [`Sample::hops`] over the live links at the last refresh
+    /// (saturating; [`NO_LEADER_PATH`] with none).
+    leader_hops: u8,
     own: Option<OwnHistory>,
 }
 
@@ -500,6 +503,7 @@ impl Inbox {
                 sample: Sample::zeros(0, dim, orders),
             },
             mean_age_s: 0.0,
+            leader_hops: NO_LEADER_PATH,
             own,
         })
     }
@@ -674,6 +678,7 @@ impl Inbox {
         let (node, dim, orders) = (self.node, self.dim, self.orders);
         let policy = self.policy;
         let (mut weight_sum, mut age_sum) = (0.0, 0.0);
+        let mut hops = NO_LEADER_PATH;
         let mut read = |e: &mut InEdge, out: &mut Neighbour| {
             drain(e, now_s, (node, dim, orders), &mut *sink);
             let age = e.age(now_s).unwrap_or(f64::INFINITY);
@@ -693,6 +698,9 @@ impl Inbox {
             if e.live {
                 weight_sum += e.weight;
                 age_sum += e.weight * age;
+                if e.weight > 0.0 {
+                    hops = hops.min(e.latest.hops.saturating_add(1));
+                }
             }
         };
         for (e, out) in self.edges.iter_mut().zip(&mut self.neighbours) {
@@ -706,7 +714,16 @@ impl Inbox {
         } else {
             0.0
         };
+        self.leader_hops = hops;
         self.neighbourhood()
+    }
+
+    /// The node's distance from the leader over the links live at the last refresh, in
+    /// links: `1 +` the least [`Sample::hops`] its live in-neighbours (weight > 0)
+    /// published, [`NO_LEADER_PATH`] when none is live. Not clamped: a cycle that lost
+    /// its path counts up (see [`crate::node::follower::Follower::step`]).
+    pub fn leader_hops(&self) -> u8 {
+        self.leader_hops
     }
 
     /// The end of the run at `now_s`: reports every sample no refresh read, still in a

@@ -16,7 +16,7 @@ pub use start::StartAnnouncement;
 pub use time::Time;
 
 /// Version of the message layouts in this module. Bump it on any layout change.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 
 /// Why a payload could not be turned into a message.
 #[derive(Debug, thiserror::Error, PartialEq)]

@@ -15,6 +15,8 @@ pub struct NodeState {
     pub node: u32,
     /// Sender's sequence number.
     pub seq: u64,
+    /// Sender's live path from the leader, in links ([`Sample::hops`]; 255: none).
+    pub hops: u8,
     /// Scenario time of the sample, s.
     pub t: f64,
     /// Components per derivative order.
@@ -30,7 +32,7 @@ impl NodeState {
     /// `ros2msg` schema text: own fields, then each dependency after a `=` line.
     pub fn schema() -> String {
         format!(
-            "uint16 version\nbuiltin_interfaces/Time stamp\nuint32 node\nuint64 seq\nfloat64 t\nuint32 dim\nfloat64[] x\n\
+            "uint16 version\nbuiltin_interfaces/Time stamp\nuint32 node\nuint64 seq\nuint8 hops\nfloat64 t\nuint32 dim\nfloat64[] x\n\
              ================================================================================\n\
              MSG: builtin_interfaces/Time\n{}",
             Time::SCHEMA
@@ -44,6 +46,7 @@ impl NodeState {
             stamp: Time::from_ns(s.stamp_ns),
             node: s.node,
             seq: s.seq,
+            hops: s.hops,
             t: s.t,
             dim: s.dim as u32,
             x: s.flat().collect(),
@@ -82,6 +85,7 @@ impl NodeState {
         }
         let mut s = Sample::zeros(m.node, dim, m.x.len() / dim);
         s.seq = m.seq;
+        s.hops = m.hops;
         s.t = m.t;
         s.stamp_ns = m.stamp.as_ns();
         for (i, v) in m.x.iter().enumerate() {
@@ -98,6 +102,7 @@ mod tests {
     fn sample() -> Sample {
         let mut s = Sample::zeros(3, 2, 3);
         s.seq = 42;
+        s.hops = 2;
         s.t = 1.25;
         s.stamp_ns = 1_700_000_000_123_456_789;
         s.x[0] = [0.1, 0.2, 0.0, 0.0, 0.0, 0.0];

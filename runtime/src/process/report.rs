@@ -75,6 +75,9 @@ pub struct ProcessReport {
     pub rx_queue_dropped: u64,
     /// Incoming edges (agents only).
     pub edges: Vec<EdgeReport>,
+    /// The "no live path to the leader" warning, counted (agents only): steps without a
+    /// path and losses, as the node learnt them from its in-neighbours (THEORY.md 5).
+    pub leader_path: Option<common::network_report::NodeReport>,
     /// The host's steal time during the run (machine-wide), to tell a stalled VM from a
     /// slow step when reading `loop_stats.overruns`.
     pub steal: StealStats,

@@ -21,7 +21,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-use common::sample::Sample;
+use common::sample::{Sample, NO_LEADER_PATH};
 use common::wire::NodeState;
 use zenoh::bytes::ZBytes;
 use zenoh::qos::{CongestionControl, Priority};
@@ -126,10 +126,31 @@ impl StatePublisher {
                             tracing::warn!("state publisher: SCHED_FIFO {p} refused ({error})");
                         }
                     }
+                    // The sample's leader path as last published, to warn (beside the
+                    // loop, which must not block on the log) when it is lost or regained.
+                    let mut had_path = true;
                     while !(queue.is_closed() && queue.is_empty()) {
                         let Some(s) = queue.pop_wait(IDLE_WAIT) else {
                             continue;
                         };
+                        let has_path = s.hops != NO_LEADER_PATH;
+                        if has_path != had_path {
+                            had_path = has_path;
+                            if has_path {
+                                tracing::info!(
+                                    node,
+                                    t = s.t,
+                                    hops = s.hops,
+                                    "live path to the leader again"
+                                );
+                            } else {
+                                tracing::warn!(
+                                    node,
+                                    t = s.t,
+                                    "no live path to the leader (THEORY.md 5)"
+                                );
+                            }
+                        }
                         let payload = ZBytes::from(NodeState::from_sample(&s).encode());
                         let put = publisher
                             .put(payload.clone())

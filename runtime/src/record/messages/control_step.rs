@@ -27,6 +27,8 @@ pub struct ControlStep {
     pub nn_norms: [f64; 2],
     /// Chapter-3 indicator `I_i` of Eq. (3.26); NaN for other controllers.
     pub indicator: f64,
+    /// The node's live path from the leader, in links; 255: none (the warning).
+    pub leader_hops: u8,
     /// Plant state at the start of the step (model coordinates).
     pub state: Vec<f64>,
 }
@@ -47,6 +49,7 @@ float64[] r        # sliding / IP-filtered error
 float64[] tracking # position part of x_i - x_0, NaN when the leader is unknown
 float64[2] nn_norms
 float64 indicator  # chapter-3 indicator I_i, NaN for other controllers
+uint8 leader_hops  # live path from the leader, in links; 255: none (the warning)
 float64[] state    # plant state at the start of the step
 ";
 
@@ -69,6 +72,7 @@ float64[] state    # plant state at the start of the step
         }
         self.nn_norms = s.nn_norms;
         self.indicator = s.indicator;
+        self.leader_hops = s.leader_hops;
         self.state.clear();
         self.state.extend_from_slice(&s.state[..state_len]);
     }
@@ -123,6 +127,7 @@ float64[] state    # plant state at the start of the step
         s.tracking[..dim].copy_from_slice(&self.tracking[..dim]);
         s.nn_norms = self.nn_norms;
         s.indicator = self.indicator;
+        s.leader_hops = self.leader_hops;
         s.state[..state_len].copy_from_slice(&self.state[..state_len]);
         s
     }
@@ -142,6 +147,7 @@ mod tests {
         s.tracking[0] = 0.01;
         s.nn_norms = [3.0, 0.0];
         s.indicator = 1.0;
+        s.leader_hops = 3;
         s.state[..4].copy_from_slice(&[1.0, 2.0, 3.0, 4.0]);
         s
     }
