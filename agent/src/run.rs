@@ -54,8 +54,7 @@ pub fn run(
     let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
     let record = process.record.clone();
     let steps_sink = process.step_sink();
-    // The graph and its switches: the inbox holds the union of the in-edges, the step
-    // gets the current graph's p_i after a switch (before one, the node's own).
+    // The graph and its switches: the inbox holds the union of the in-edges.
     let topology = scenario.topology();
     // The scenario's reference trajectory, regenerated here for telemetry only (the
     // tracking error in the logs); the controller sees x_0 only through the leader's
@@ -230,9 +229,6 @@ pub fn run(
             }
             last_index = tick.index;
             // Phase "step".
-            let p_i = (topology.phase_at(t).at_s > 0.0)
-                .then(|| topology.p_at(t, id))
-                .flatten();
             // Phase "log" inside: the step record goes to the recorder as it is made.
             let log = |tel: &common::telemetry::StepTelemetry| {
                 if let Some(sink) = &steps_sink {
@@ -240,7 +236,7 @@ pub fn run(
                 }
             };
             if follower
-                .step((t, step_dt), (now_s, p_i), &reference.sample(), log)
+                .step((t, step_dt), now_s, &reference.sample(), log)
                 .is_err()
             {
                 // Reported as the run's end; the state it reached is in the log.

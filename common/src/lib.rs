@@ -10,7 +10,6 @@ pub mod disturbance;
 pub mod graph;
 pub mod integration;
 pub mod linalg;
-pub mod live_graph;
 pub mod math;
 pub mod metrics;
 pub mod models;

@@ -36,6 +36,11 @@ pub struct Sample {
     /// it has none. A distance-vector estimate, so every node learns the warning from its
     /// in-neighbours alone; see [`crate::node::follower::Follower::step`].
     pub hops: u8,
+    /// The sender's entry `q_i` of the graph Lyapunov vector `q = (L+B)^-1 1` of Lemma 3.1
+    /// over the live links, as its Jacobi iteration has it (see
+    /// [`crate::node::follower::Follower::step`]); 0 for the leader and for a sender
+    /// without a live path (then unused). Dimensionless.
+    pub q: f64,
     /// Derivative stack, see the type's doc.
     pub x: [[f64; MAX_DIM]; MAX_ORDER],
 }
@@ -53,6 +58,7 @@ impl Sample {
             dim: dim as u8,
             orders: orders as u8,
             hops: if node == 0 { 0 } else { NO_LEADER_PATH },
+            q: 0.0,
             x: [[0.0; MAX_DIM]; MAX_ORDER],
         }
     }
@@ -75,8 +81,8 @@ impl Sample {
             .flat_map(move |row| row[..dim].iter().copied())
     }
 
-    /// True when every carried value is finite.
+    /// True when every carried value (and `q`) is finite.
     pub fn is_finite(&self) -> bool {
-        self.flat().all(f64::is_finite)
+        self.q.is_finite() && self.flat().all(f64::is_finite)
     }
 }

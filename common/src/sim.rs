@@ -12,13 +12,12 @@
 //! offered at its publish time to the inbox of every out-edge (through a netem link when
 //! the scenario has a `[netem]` section), and before each step every inbox is refreshed at
 //! the step's time, giving the [`crate::controllers::Neighbourhood`] over the live links.
-//! The live links also give `p_i` of Lemma 3.1 on the live links ([`LiveGraph`]: the
-//! simulator sees the whole live digraph, an agent does not). Whether a follower still has
-//! a live path to the leader is each follower's own estimate, as in the runtime
-//! ([`Follower::step`]), counted in the [`NetworkReport`]. On perfect links with the default `[robustness]` the inbox hands over
+//! Whether a follower still has a live path to the leader, and its `p_i` of Lemma 3.1 on
+//! the live links, are each follower's own estimates from what its in-neighbours publish,
+//! as in the runtime ([`Follower::step`]); the path is counted in the [`NetworkReport`].
+//! On perfect links with the default `[robustness]` the inbox hands over
 //! exactly what was published, so a run is bit-identical to one without the receive side.
 
-use crate::live_graph::LiveGraph;
 use crate::metrics::RunSummary;
 use crate::network_report::{EdgeReport, NetworkReport};
 use crate::node::follower::{Diverged, Follower};
@@ -140,46 +139,20 @@ pub fn run_report(
         .chain(followers.iter().map(|d| d.follower.published()))
         .map(|s| NodeState::from_sample(s).encode().len())
         .collect();
-    let mut live = LiveGraph::new(graph.n());
-    let topology = scenario.topology();
     offer_all(&mut followers, &leader_sample, &bytes, 0.0, observer);
 
     for k in 0..scenario.steps() {
         let t = k as f64 * dt;
         let now_s = t + READ_SLACK_S;
-        // Phase "read": every inbox at once, then the live digraph they leave.
-        let (mut changed, mut live_links) = (false, 0);
+        // Phase "read": every inbox at once, then every step.
         for d in followers.iter_mut() {
             let _ = d
                 .follower
                 .read(now_s, |_| true, &mut |ev| observer.on_fate(ev));
-            let inbox = d.follower.inbox();
-            let i = inbox.node();
-            for e in inbox.leader().into_iter().chain(inbox.edges()) {
-                let w = if e.is_live() { e.weight() } else { 0.0 };
-                live_links += usize::from(w > 0.0);
-                changed |= live.set_link(e.source(), i, w);
-            }
         }
-        if changed {
-            live.update();
-        }
-        // The graph of the base phase with every link live: the nodes' static p_i holds.
-        let phase = topology.phase_at(now_s);
-        let all_live = phase.at_s == 0.0 && live_links == phase.links;
-        for (idx, d) in followers.iter_mut().enumerate() {
-            // Lemma 3.1 on the live links of the graph in force while some link is down or
-            // after a switch: with all of the base graph live it is the static p_i, which
-            // the node already holds.
-            let p_i = if all_live {
-                None
-            } else {
-                live.p(idx as u32 + 1)
-            };
+        for d in followers.iter_mut() {
             d.follower
-                .step((t, dt), (now_s, p_i), &leader_sample, |tel| {
-                    observer.on_step(tel)
-                })?;
+                .step((t, dt), now_s, &leader_sample, |tel| observer.on_step(tel))?;
         }
         for d in &followers {
             observer.on_sample(d.follower.published());

@@ -2,8 +2,9 @@
 //! digraphs that replace it at given scenario times. Each follower's inbox subscribes to
 //! the union of its in-edges over the schedule and sets each edge's weight (`a_ij`, or
 //! `b_i` for the leader's pin; 0 while the edge is not in the current graph) at every
-//! switch, so `d_i + b_i` and the NLSR (5.8) are formed over the current graph; `p_i` of
-//! Lemma 3.1 is the current graph's ([`Topology::p_at`]).
+//! switch, so `d_i + b_i` and the NLSR (5.8) are formed over the current graph, and the
+//! followers' estimates of `p_i` (Lemma 3.1) follow it
+//! ([`crate::node::follower::Follower::step`]).
 
 use crate::graph::{Digraph, GraphError};
 
@@ -14,11 +15,6 @@ pub struct Phase {
     pub at_s: f64,
     /// The digraph.
     pub graph: Digraph,
-    /// Its number of links (edges and pins).
-    pub links: usize,
-    /// `p_i` of Lemma 3.1 per follower (index i - 1), when the graph has a spanning tree
-    /// rooted at the leader; `None` when it has none (Lemma 3.1 does not apply).
-    p: Option<Vec<f64>>,
 }
 
 /// The base digraph and its switches, in time order.
@@ -39,16 +35,7 @@ impl Topology {
 
     /// `base` from t = 0, then each `(at_s, graph)` of `switches` (ascending `at_s`).
     pub fn new(base: Digraph, switches: Vec<(f64, Digraph)>) -> Topology {
-        let phase = |at_s: f64, graph: Digraph| {
-            let p = graph.lyapunov().ok().map(|l| l.p.iter().copied().collect());
-            let links = graph.links().len();
-            Phase {
-                at_s,
-                graph,
-                links,
-                p,
-            }
-        };
+        let phase = |at_s: f64, graph: Digraph| Phase { at_s, graph };
         let mut phases = vec![phase(0.0, base)];
         phases.extend(switches.into_iter().map(|(t, g)| phase(t, g)));
         Topology { phases }
@@ -62,18 +49,6 @@ impl Topology {
     /// Whether the graph ever switches.
     pub fn switches(&self) -> bool {
         self.phases.len() > 1
-    }
-
-    /// The phase in force at `t_s`.
-    pub fn phase_at(&self, t_s: f64) -> &Phase {
-        let k = self.phases.partition_point(|p| p.at_s <= t_s);
-        &self.phases[k.saturating_sub(1)]
-    }
-
-    /// `p_i` of the graph in force at `t_s`, `None` when that graph lacks a spanning tree.
-    pub fn p_at(&self, t_s: f64, i: u32) -> Option<f64> {
-        let p = self.phase_at(t_s).p.as_ref()?;
-        p.get(i as usize - 1).copied()
     }
 
     /// Follower `i`'s in-edges over the whole schedule, ascending source, with their weight
@@ -164,14 +139,10 @@ mod tests {
         assert_eq!(t.in_edges(2), (vec![(1, 1.0)], None));
         assert!(t.weight_switches(2).is_empty());
         assert_eq!(t.out_neighbours(1), vec![2, 3]);
-        assert_eq!(t.phase_at(4.9).at_s, 0.0);
-        assert_eq!(t.phase_at(5.0).at_s, 5.0);
         // The last phase: 3 is pinned and 2 hears 1, so every node is reached; 1 -> 2 only
         // and no edge into 3 besides the pin.
-        assert!(t.p_at(10.0, 3).is_some());
         assert!(t.without_spanning_tree().is_empty());
         let broken = Topology::new(graph(&[(1, 2)], &[1]), Vec::new());
         assert_eq!(broken.without_spanning_tree().len(), 1);
-        assert_eq!(broken.p_at(0.0, 3), None);
     }
 }

@@ -95,3 +95,56 @@ fn an_isolated_arm_comes_to_rest_at_its_last_desired_position() {
         assert!(v.abs() < 0.1, "joint {c}: at rest, q' = {v}");
     }
 }
+
+/// The last sample each node published.
+#[derive(Default)]
+struct Last([Option<Sample>; 6]);
+
+impl SimObserver for Last {
+    fn on_sample(&mut self, s: &Sample) {
+        self.0[s.node as usize] = Some(*s);
+    }
+}
+
+/// What each follower knows of the live digraph from its in-neighbours alone (THEORY.md
+/// 5): with the pin of node 1 and the edge 2 -> 4 down from 2 s (0.05 s timeout), nodes
+/// 1-3 have no live path (hops none, q unused) and nodes 4, 5 keep theirs through the pin
+/// of 4. Their Jacobi estimates of Lemma 3.1 on the live links converge to the exact
+/// values: node 4 alone with `b_4 = 1` has `q_4 = 1`; node 5 has `d_5 = 2` (3 -> 5 is
+/// live, but 3 has no path, so its `q_3` does not count): `q_5 = (1 + q_4) / 2 = 1`.
+/// Before the cut they hold Lemma 3.1 on the whole graph, from the first step.
+#[test]
+fn followers_learn_their_leader_path_and_p_i_on_the_live_links() {
+    let cut = "netem.edges=[{from=0,to=1,outages=[{start_s=2.0,end_s=inf}]},{from=2,to=4,outages=[{start_s=2.0,end_s=inf}]}]";
+    let s = load(
+        "ch5_manipulators.toml",
+        &["time.duration_s=3", cut, "robustness.link_timeout_s=0.05"],
+    )
+    .unwrap();
+    let whole = s.graph().lyapunov().unwrap();
+    let before = load("ch5_manipulators.toml", &["time.duration_s=1.5"]).unwrap();
+    let mut obs = Last::default();
+    run_report(&before, &mut obs).unwrap();
+    for i in 1..=5usize {
+        let q = obs.0[i].unwrap().q;
+        assert!(
+            (q - whole.q[i - 1]).abs() < 1e-12 * q,
+            "node {i}: {q} vs {}",
+            whole.q[i - 1]
+        );
+    }
+    let mut obs = Last::default();
+    run_report(&s, &mut obs).unwrap();
+    let last: Vec<Sample> = (1..=5).map(|i| obs.0[i].unwrap()).collect();
+    for s in &last[..3] {
+        assert_eq!(
+            (s.hops, s.q),
+            (common::sample::NO_LEADER_PATH, 0.0),
+            "{s:?}"
+        );
+    }
+    assert_eq!((last[3].hops, last[4].hops), (1, 2));
+    for s in &last[3..] {
+        assert!((s.q - 1.0).abs() < 1e-12, "node {}: q {}", s.node, s.q);
+    }
+}

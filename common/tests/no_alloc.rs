@@ -305,7 +305,7 @@ fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
             }
             for f in &mut followers {
                 let _ = f.read(t, |_| true, &mut sink);
-                f.step((t, dt), (t, None), &reference, |tel| {
+                f.step((t, dt), t, &reference, |tel| {
                     black_box(tel);
                 })
                 .unwrap();

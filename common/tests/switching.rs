@@ -7,6 +7,7 @@
 //! every node to the leader by the end.
 
 use crate::support::load;
+use common::sample::{Sample, NO_LEADER_PATH};
 use common::sim::{run_report, SimObserver};
 use common::telemetry::StepTelemetry;
 
@@ -15,11 +16,14 @@ const SCHEDULE: &str = "graph.schedule=[\
     {at_s=10.0,edges=[{from=5,to=1},{from=1,to=2},{from=2,to=3},{from=3,to=4},{from=4,to=5}],\
      pins=[{node=5}]}]";
 
-/// Node 1's controls and states by step.
+/// Node 1's controls and states by step, and every node's published samples at 7 s
+/// (leaderless phase) and at the end.
 #[derive(Default)]
 struct Node1 {
     /// `(t, u, x)` of every step.
     steps: Vec<(f64, f64, f64)>,
+    at_7s: [Option<Sample>; 6],
+    last: [Option<Sample>; 6],
 }
 
 impl SimObserver for Node1 {
@@ -27,6 +31,13 @@ impl SimObserver for Node1 {
         if tel.node == 1 {
             self.steps.push((tel.t, tel.u[0], tel.state[0]));
         }
+    }
+    fn on_sample(&mut self, s: &Sample) {
+        let i = s.node as usize;
+        if s.t <= 7.0 {
+            self.at_7s[i] = Some(*s);
+        }
+        self.last[i] = Some(*s);
     }
 }
 
@@ -38,15 +49,32 @@ fn each_switch_changes_the_graph_the_laws_use() {
     assert!(warnings[0].contains("from 5 s"), "{warnings:?}");
     let topology = s.topology();
     assert_eq!(topology.phases().len(), 3);
-    assert_eq!(
-        topology.p_at(7.0, 1),
-        None,
-        "no Lemma 3.1 without a spanning tree"
-    );
-    assert!(topology.p_at(12.0, 1).is_some());
 
     let mut obs = Node1::default();
     let report = run_report(&s, &mut obs).unwrap();
+    // What the followers know of each graph from their in-neighbours alone: no path to
+    // the leader from 5 s (nor Lemma 3.1: q = 0, the law keeps its static p_i); on the
+    // ring pinned at 5, the distances along it and q of Lemma 3.1 on the ring, to which
+    // the Jacobi estimates converge.
+    let ring = topology.phases()[2]
+        .graph
+        .lyapunov()
+        .expect("the ring has a tree");
+    for i in 1..=5usize {
+        let (mid, end) = (obs.at_7s[i].unwrap(), obs.last[i].unwrap());
+        assert_eq!((mid.hops, mid.q), (NO_LEADER_PATH, 0.0), "node {i} at 7 s");
+        assert_eq!(
+            end.hops as usize,
+            [2, 3, 4, 5, 1][i - 1],
+            "node {i}: hops on the ring"
+        );
+        let q = ring.q[i - 1];
+        assert!(
+            (end.q - q).abs() < 1e-9 * q,
+            "node {i}: q {} vs Lemma 3.1 {q}",
+            end.q
+        );
+    }
     let during = |a: f64, b: f64| obs.steps.iter().filter(move |(t, _, _)| *t >= a && *t < b);
     assert!(
         during(0.0, 5.0).any(|&(_, u, _)| u != 0.0),

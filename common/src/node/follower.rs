@@ -46,10 +46,12 @@ impl Follower {
         let mut inbox = scenario.build_inbox(id)?;
         let mut published = node.sample();
         // Before the first step a node believes the graph of the scenario's start, every
-        // link live: its shortest path there (so a start-up is not a lost path).
+        // link live: its shortest path there (so a start-up is not a lost path) and its
+        // q_i of Lemma 3.1 (so the Jacobi iteration starts at its fixed point).
         let graph = scenario.graph();
         published.hops = graph.leader_hops()[id as usize - 1]
             .map_or(NO_LEADER_PATH, |h| h.min(NO_LEADER_PATH as u32 - 1) as u8);
+        published.q = graph.lyapunov().map_or(0.0, |l| l.q[id as usize - 1]);
         inbox.record_own(&published);
         let spec = &scenario.spec;
         Ok(Follower {
@@ -99,33 +101,45 @@ impl Follower {
 
     /// Phase "step" of the period starting at `t` (s), `dt` long: the control step on the
     /// neighbourhood of the last read (with the own state delayed as the policy says and
-    /// `p_i` on the live links if given), the tracking error against `reference` (the
-    /// leader's sample at `t`), the summary, the telemetry handed to `on_step` (borrowed:
-    /// a step record is a few hundred bytes, not copied), then the new published sample,
-    /// checked finite and kept for processing delay. Allocation-free.
+    /// `p_i` on the live links), the tracking error against `reference` (the leader's
+    /// sample at `t`), the summary, the telemetry handed to `on_step` (borrowed: a step
+    /// record is a few hundred bytes, not copied), then the new published sample, checked
+    /// finite and kept for processing delay. `now_s` is the read's time (s). Allocation-free.
     ///
-    /// The step also settles the node's live path from the leader (THEORY.md 5), from its
-    /// in-neighbours alone, as a bounded distance vector: `hops` is `1 +` the least hops
-    /// its live in-neighbours published ([`Inbox::leader_hops`]); an estimate beyond N
-    /// links means none (nodes on a cycle that lost its path count up by one per period
-    /// and hop until they pass N). It is published in the sample, in the telemetry, and
-    /// counted in [`Follower::leader_path`]: steps without a path, and each loss (the
-    /// warning).
+    /// The step also settles what the node knows of the live digraph from its
+    /// in-neighbours alone (THEORY.md 5), both carried in its published sample:
+    /// - its live path from the leader, as a bounded distance vector: `hops` is `1 +` the
+    ///   least hops its live in-neighbours published ([`Inbox::leader_hops`]); an estimate
+    ///   beyond N links means none (nodes on a cycle that lost its path count up by one
+    ///   per period and hop until they pass N). It is in the telemetry and counted in
+    ///   [`Follower::leader_path`]: steps without a path, and each loss (the warning);
+    /// - `p_i = 1 / q_i` of Lemma 3.1 on the live links, by one Jacobi step of
+    ///   `(L+B) q = 1` per period ([`Inbox::lyapunov_q`]) from the in-neighbours'
+    ///   published `q_j`. `L+B` over the reached nodes is a nonsingular M-matrix, so the
+    ///   (asynchronous, delayed) Jacobi iteration converges to Lemma 3.1's `q` (Chazan and
+    ///   Miranker's condition holds); it starts at the static graph's `q`. Without a path
+    ///   the law keeps its static `p_i` and the node publishes `q = 0` (unused).
     pub fn step(
         &mut self,
         (t, dt): (f64, f64),
-        (now_s, p_i): (f64, Option<f64>),
+        now_s: f64,
         reference: &Sample,
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
-        let own = self.inbox.own_delayed(now_s).copied();
-        let rx = RxContext {
-            own: own.as_ref(),
-            p_i,
-        };
         let hops = match self.inbox.leader_hops() {
             h if h > self.hop_limit => NO_LEADER_PATH,
             h => h,
+        };
+        let q = self.inbox.lyapunov_q();
+        let q = if hops != NO_LEADER_PATH && q.is_finite() && q > 0.0 {
+            q
+        } else {
+            0.0
+        };
+        let own = self.inbox.own_delayed(now_s).copied();
+        let rx = RxContext {
+            own: own.as_ref(),
+            p_i: (q > 0.0).then(|| 1.0 / q),
         };
         let before = self.published.hops != NO_LEADER_PATH;
         self.path.record_path(hops != NO_LEADER_PATH, before);
@@ -140,6 +154,7 @@ impl Follower {
         on_step(&tel);
         self.published = self.node.sample();
         self.published.hops = hops;
+        self.published.q = q;
         if !self.published.is_finite() {
             return Err(Diverged {
                 node: self.published.node,

@@ -1,8 +1,8 @@
 //! A follower's receive side: what arrived over each incoming edge, how old it is, and
 //! whether the edge counts as live, turned into the [`Neighbourhood`] a control step reads.
 //!
-//! One [`Inbox`] per follower, used by the simulator (virtual time) and meant for the
-//! agent loop unchanged: no threads, no clock (time is the caller's `now_s`, scenario
+//! One [`Inbox`] per follower, used by the simulator (virtual time) and by the agent
+//! loop (real time) alike: no threads, no clock (time is the caller's `now_s`, scenario
 //! seconds), and no allocation after [`Inbox::new`] except when a corrupted message is
 //! re-encoded to flip its bit (see [`Inbox::refresh`]). The data path it holds is
 //! `sender publishes -> offer -> netem link (optional) -> poll -> validation -> slot ->
@@ -399,6 +399,9 @@ pub struct Inbox {
     /// `1 +` the least [`Sample::hops`] over the live links at the last refresh
     /// (saturating; [`NO_LEADER_PATH`] with none).
     leader_hops: u8,
+    /// One Jacobi step of `(L+B) q = 1` over the live links at the last refresh (infinite
+    /// with none live), see [`Inbox::lyapunov_q`].
+    lyapunov_q: f64,
     own: Option<OwnHistory>,
 }
 
@@ -504,6 +507,7 @@ impl Inbox {
             },
             mean_age_s: 0.0,
             leader_hops: NO_LEADER_PATH,
+            lyapunov_q: f64::INFINITY,
             own,
         })
     }
@@ -679,6 +683,9 @@ impl Inbox {
         let policy = self.policy;
         let (mut weight_sum, mut age_sum) = (0.0, 0.0);
         let mut hops = NO_LEADER_PATH;
+        // Row i of (L+B) q = 1 over the live links: (d_i + b_i) q_i = 1 + sum a_ij q_j,
+        // q_j of the senders with a live path only (as (L+B)_RR over the reached set R).
+        let (mut q_den, mut q_num) = (0.0, 1.0);
         let mut read = |e: &mut InEdge, out: &mut Neighbour| {
             drain(e, now_s, (node, dim, orders), &mut *sink);
             let age = e.age(now_s).unwrap_or(f64::INFINITY);
@@ -700,6 +707,10 @@ impl Inbox {
                 age_sum += e.weight * age;
                 if e.weight > 0.0 {
                     hops = hops.min(e.latest.hops.saturating_add(1));
+                    q_den += e.weight;
+                    if e.source != 0 && e.latest.hops != NO_LEADER_PATH {
+                        q_num += e.weight * e.latest.q;
+                    }
                 }
             }
         };
@@ -715,6 +726,7 @@ impl Inbox {
             0.0
         };
         self.leader_hops = hops;
+        self.lyapunov_q = q_num / q_den;
         self.neighbourhood()
     }
 
@@ -724,6 +736,14 @@ impl Inbox {
     /// its path counts up (see [`crate::node::follower::Follower::step`]).
     pub fn leader_hops(&self) -> u8 {
         self.leader_hops
+    }
+
+    /// One Jacobi step of Lemma 3.1's `(L+B) q = 1` over the links live at the last
+    /// refresh: `q_i = (1 + sum_j a_ij q_j) / (d_i + b_i)`, with the `q_j` the live
+    /// in-neighbours that have a path published and `d_i + b_i` over every live link
+    /// (weight > 0); infinite when none is live.
+    pub fn lyapunov_q(&self) -> f64 {
+        self.lyapunov_q
     }
 
     /// The end of the run at `now_s`: reports every sample no refresh read, still in a

@@ -44,8 +44,8 @@ pub struct RxContext<'a> {
     /// current state, so that it forms `x_j(t - tau) - x_i(t - tau)` in (3.5) and (5.3).
     /// `None`: the current state.
     pub own: Option<&'a Sample>,
-    /// `p_i` of Lemma 3.1 formed over the live links ([`crate::live_graph::LiveGraph`]),
-    /// for the tuning laws (3.31-3.32), while some link is down and the node still has a
-    /// live path to the leader. `None`: the static value of the graph.
+    /// `p_i` of Lemma 3.1 formed over the live links (the follower's Jacobi estimate,
+    /// [`follower::Follower::step`]), for the tuning laws (3.31-3.32), while the node has
+    /// a live path to the leader. `None`: the static value of the graph.
     pub p_i: Option<f64>,
 }

@@ -76,5 +76,5 @@ pub fn check_state(bytes: &[u8], source: u32) -> Result<Sample, (StateReject, St
 /// Whether a payload `decode_sample` found invalid carries a NaN or infinite value.
 fn has_non_finite(bytes: &[u8]) -> bool {
     cdr::deserialize::<NodeState>(bytes)
-        .is_ok_and(|m| !m.t.is_finite() || m.x.iter().any(|v| !v.is_finite()))
+        .is_ok_and(|m| !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite()))
 }

@@ -17,6 +17,8 @@ pub struct NodeState {
     pub seq: u64,
     /// Sender's live path from the leader, in links ([`Sample::hops`]; 255: none).
     pub hops: u8,
+    /// Sender's `q_i` of Lemma 3.1 over the live links ([`Sample::q`]).
+    pub q: f64,
     /// Scenario time of the sample, s.
     pub t: f64,
     /// Components per derivative order.
@@ -32,7 +34,7 @@ impl NodeState {
     /// `ros2msg` schema text: own fields, then each dependency after a `=` line.
     pub fn schema() -> String {
         format!(
-            "uint16 version\nbuiltin_interfaces/Time stamp\nuint32 node\nuint64 seq\nuint8 hops\nfloat64 t\nuint32 dim\nfloat64[] x\n\
+            "uint16 version\nbuiltin_interfaces/Time stamp\nuint32 node\nuint64 seq\nuint8 hops\nfloat64 q\nfloat64 t\nuint32 dim\nfloat64[] x\n\
              ================================================================================\n\
              MSG: builtin_interfaces/Time\n{}",
             Time::SCHEMA
@@ -47,6 +49,7 @@ impl NodeState {
             node: s.node,
             seq: s.seq,
             hops: s.hops,
+            q: s.q,
             t: s.t,
             dim: s.dim as u32,
             x: s.flat().collect(),
@@ -80,12 +83,13 @@ impl NodeState {
                 m.x.len()
             )));
         }
-        if !m.t.is_finite() || m.x.iter().any(|v| !v.is_finite()) {
+        if !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite()) {
             return Err(invalid(format!("non-finite value from node {}", m.node)));
         }
         let mut s = Sample::zeros(m.node, dim, m.x.len() / dim);
         s.seq = m.seq;
         s.hops = m.hops;
+        s.q = m.q;
         s.t = m.t;
         s.stamp_ns = m.stamp.as_ns();
         for (i, v) in m.x.iter().enumerate() {
@@ -103,6 +107,7 @@ mod tests {
         let mut s = Sample::zeros(3, 2, 3);
         s.seq = 42;
         s.hops = 2;
+        s.q = 4.25;
         s.t = 1.25;
         s.stamp_ns = 1_700_000_000_123_456_789;
         s.x[0] = [0.1, 0.2, 0.0, 0.0, 0.0, 0.0];
