@@ -171,6 +171,7 @@ pub fn run(
     let sample_bytes = common::wire::NodeState::from_sample(&first).encode().len() as u32;
     let scenario_s = move |wall_ns: i64| (wall_ns - start_ns) as f64 * 1e-9;
     let mut ages = Box::new(AgeStats::new(sources.len())?);
+    let mut slow_step = args.faults.slow_step();
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -243,6 +244,9 @@ pub fn run(
                 let end = (t, now_s, Ended::Diverged);
                 finish(&mut follower, &ages, &outcome_w, end, &mut sink);
                 return Flow::Stop;
+            }
+            if let Some(slow) = &mut slow_step {
+                slow.step();
             }
             // Phase "publish": hand off, never touch Zenoh here.
             tx.publish(*follower.published());

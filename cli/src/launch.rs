@@ -12,7 +12,7 @@ use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -135,10 +135,21 @@ pub fn run(args: LaunchArgs) -> ExitCode {
     }
 }
 
+/// How long a child has after SIGTERM before the launcher kills it (SIGKILL).
+const GRACE: Duration = Duration::from_secs(5);
+
 fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Result<RunSummary> {
-    let stop = Arc::new(AtomicBool::new(false));
+    // Signals received: the first stops every child (SIGTERM, then SIGKILL after GRACE),
+    // a second one kills them at once.
+    let signals = Arc::new(AtomicUsize::new(0));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
-        signal_hook::flag::register(sig, Arc::clone(&stop))?;
+        let count = Arc::clone(&signals);
+        // SAFETY: the handler only increments an atomic, which is async-signal-safe.
+        unsafe {
+            signal_hook::low_level::register(sig, move || {
+                count.fetch_add(1, Ordering::SeqCst);
+            })
+        }?;
     }
     let bin_dir = match &args.bin_dir {
         Some(d) => d.clone(),
@@ -199,21 +210,24 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
         )?);
     }
 
-    let failure = supervise(&mut procs, &stop);
+    let failure = supervise(&mut procs, &signals);
     if let Some(msg) = failure {
         anyhow::bail!("{msg}");
     }
-    if stop.load(Ordering::Relaxed) {
+    if signals.load(Ordering::Relaxed) > 0 {
         println!("coop launch: stopped by signal; every process ended cleanly");
     }
     collect_summary(scenario, &out, args.summary_json.as_deref())
 }
 
-/// Waits for every process. A process that ends with a failure, or any signal to the
-/// launcher, stops the others (SIGTERM, then SIGKILL after 5 s). Returns what went wrong.
-fn supervise(procs: &mut [Proc], stop: &AtomicBool) -> Option<String> {
+/// Waits for every process. A process that ends with a failure, or a signal to the
+/// launcher, stops the others: SIGTERM, then SIGKILL after [`GRACE`] (or at once on a
+/// second signal). A child that had to be killed is a failure too. Returns what went
+/// wrong.
+fn supervise(procs: &mut [Proc], signals: &AtomicUsize) -> Option<String> {
     let mut failure: Option<String> = None;
     let mut terminating: Option<Instant> = None;
+    let mut killed = false;
     loop {
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             if let Ok(Some(st)) = p.child.try_wait() {
@@ -229,21 +243,29 @@ fn supervise(procs: &mut [Proc], stop: &AtomicBool) -> Option<String> {
         if procs.iter().all(|p| p.status.is_some()) {
             break;
         }
-        if (failure.is_some() || stop.load(Ordering::Relaxed)) && terminating.is_none() {
+        let received = signals.load(Ordering::Relaxed);
+        if (failure.is_some() || received > 0) && terminating.is_none() {
             for p in procs.iter().filter(|p| p.status.is_none()) {
                 signal(&p.child, libc::SIGTERM);
             }
             terminating = Some(Instant::now());
         }
-        if terminating.is_some_and(|t| t.elapsed() > Duration::from_secs(5)) {
+        let why = if received > 1 {
+            Some("a second signal came")
+        } else if terminating.is_some_and(|t| t.elapsed() > GRACE) {
+            Some("it did not stop within the grace period (5 s)")
+        } else {
+            None
+        };
+        if let (Some(why), false) = (why, killed) {
+            let mut labels = Vec::new();
             for p in procs.iter_mut().filter(|p| p.status.is_none()) {
-                eprintln!(
-                    "coop launch: {} did not stop within 5 s; killing it",
-                    p.label
-                );
+                eprintln!("coop launch: killing {} (SIGKILL): {why}", p.label);
                 signal(&p.child, libc::SIGKILL);
+                labels.push(p.label.clone());
             }
-            terminating = Some(Instant::now() + Duration::from_secs(3600));
+            failure.get_or_insert(format!("killed {} ({why})", labels.join(", ")));
+            killed = true;
         }
         std::thread::sleep(Duration::from_millis(20));
     }

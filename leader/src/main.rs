@@ -94,6 +94,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let loop_stop = stop.clone();
     let mut last_index = 0u64;
     let host = common.loop_host();
+    let mut slow_step = common.faults.slow_step();
     let handle = spawn_loop(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
@@ -105,6 +106,9 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
             // their next tick, as they read each other's states.
             leader.advance((tick.index + 1 - last_index) as f64 * dt);
             last_index = tick.index + 1;
+            if let Some(slow) = &mut slow_step {
+                slow.step();
+            }
             tx.publish(leader.sample());
             Flow::Continue
         },

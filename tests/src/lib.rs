@@ -10,6 +10,7 @@
 
 use runtime::process::ProcessReport;
 use runtime::record::{Decoded, ProcessRole, Recording};
+use std::collections::BTreeMap;
 use std::ffi::OsStr;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -418,4 +419,106 @@ pub fn python() -> Option<PathBuf> {
          COOP_PYTHON, or COOP_SKIP_PYTHON=1 to skip the external reader",
         venv.display()
     );
+}
+
+/// Every `*.mcap` in `dir`, sorted.
+pub fn mcap_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .expect("list the run directory")
+        .map(|e| e.expect("dir entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    files
+}
+
+/// Reads `files` with tests/py/read_mcap.py (every message decoded through its embedded
+/// schema) and checks that its per-channel counts and completeness equal coop's reader's.
+/// Returns the number of files checked (0 when the Python reader is skipped).
+pub fn check_with_external_reader(files: &[PathBuf]) -> usize {
+    let Some(py) = python() else {
+        return 0;
+    };
+    let out = Command::new(py)
+        .arg(repo_root().join("tests/py/read_mcap.py"))
+        .args(files)
+        .output()
+        .expect("run read_mcap.py");
+    assert!(
+        out.status.success(),
+        "read_mcap.py failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_slice(&out.stdout).expect("read_mcap.py prints JSON");
+    for f in files {
+        let ext = &report[f.to_str().expect("utf-8 path")];
+        let ours = Recording::read(f).expect("coop reads its own file");
+        let theirs: BTreeMap<String, u64> = ext["channels"]
+            .as_object()
+            .unwrap_or_else(|| panic!("no channels for {} in {report}", f.display()))
+            .iter()
+            .map(|(k, v)| (k.clone(), v.as_u64().expect("count")))
+            .collect();
+        assert_eq!(
+            theirs,
+            ours.counts_by_topic(),
+            "{}: external vs coop reader",
+            f.display()
+        );
+        assert_eq!(
+            ext["complete"].as_bool(),
+            Some(ours.is_complete()),
+            "{}: completeness",
+            f.display()
+        );
+    }
+    files.len()
+}
+
+/// The leader's `--listen` endpoint, read from its command line.
+pub fn leader_endpoint(dir: &RunDir) -> String {
+    wait_for(
+        "the leader process and its --listen endpoint",
+        Duration::from_secs(20),
+        || {
+            pids_of_run(&dir.arg()).into_iter().find_map(|pid| {
+                let args = cmdline(pid);
+                if !args.first()?.ends_with("/leader") {
+                    return None;
+                }
+                let i = args.iter().position(|a| a == "--listen")?;
+                args.get(i + 1).cloned()
+            })
+        },
+    )
+}
+
+/// No process of the run is left (the launcher has been reaped; its children must be gone
+/// too). They get a few seconds to disappear from /proc after the launcher returns.
+pub fn assert_nothing_left(dir: &RunDir) {
+    let gone = (0..100).any(|_| {
+        let empty = pids_of_run(&dir.arg()).is_empty();
+        if !empty {
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        empty
+    });
+    assert!(
+        gone,
+        "processes still running after the launcher returned: {:?}",
+        pids_of_run(&dir.arg())
+    );
+}
+
+/// Every MCAP file of the run in `dir` is complete (summary and footer written) for both
+/// the external reader and coop's.
+pub fn assert_files_complete(dir: &RunDir, expected: usize) {
+    let files = mcap_files(dir.path());
+    assert_eq!(files.len(), expected, "{files:?}");
+    for f in &files {
+        let rec = Recording::read(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert!(rec.is_complete(), "{} is complete", f.display());
+    }
+    check_with_external_reader(&files);
 }

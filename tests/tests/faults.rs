@@ -3,8 +3,8 @@
 //! it; a signal to the launcher stops every process cleanly. Nothing is left running.
 
 use coop_tests::{
-    agent_pid, bin, coop_launch, pids_of_run, read_report, repo_root, scenario_path, send_signal,
-    serial, spawn, wait_for_scenario_time, RunDir,
+    agent_pid, assert_files_complete, assert_nothing_left, bin, coop_launch, read_report,
+    repo_root, scenario_path, send_signal, serial, spawn, wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::ProcessRole;
@@ -13,23 +13,6 @@ use std::time::Duration;
 
 const SCENARIO: &str = "ch5_manipulators.toml";
 const NAME: &str = "ch5_manipulators";
-
-/// No process of the run is left (the launcher has been reaped; its children must be gone
-/// too). They get a few seconds to disappear from /proc after the launcher returns.
-fn assert_nothing_left(dir: &RunDir) {
-    let gone = (0..100).any(|_| {
-        let empty = pids_of_run(&dir.arg()).is_empty();
-        if !empty {
-            std::thread::sleep(Duration::from_millis(50));
-        }
-        empty
-    });
-    assert!(
-        gone,
-        "processes still running after the launcher returned: {:?}",
-        pids_of_run(&dir.arg())
-    );
-}
 
 #[test]
 fn a_killed_agent_stops_the_run_naming_it() {
@@ -150,5 +133,6 @@ fn sigterm_to_the_launcher_stops_every_process_cleanly() {
         read_report(dir.path(), ProcessRole::Leader, 0).ended,
         Ended::Signal
     );
+    assert_files_complete(&dir, 6);
     assert_nothing_left(&dir);
 }

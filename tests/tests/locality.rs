@@ -7,7 +7,7 @@ use common::sample::Sample;
 use common::scenario::Scenario;
 use common::wire::NodeState;
 use coop_tests::{
-    cmdline, coop_launch, pids_of_run, read_report, scenario_path, serial, wait_for,
+    coop_launch, leader_endpoint, read_report, scenario_path, serial, wait_for,
     wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
@@ -19,24 +19,6 @@ use zenoh::Wait;
 
 const SCENARIO: &str = "ch5_manipulators.toml";
 const NAME: &str = "ch5_manipulators";
-
-/// The leader's `--listen` endpoint, read from its command line.
-fn leader_endpoint(dir: &RunDir) -> String {
-    wait_for(
-        "the leader process and its --listen endpoint",
-        Duration::from_secs(20),
-        || {
-            pids_of_run(&dir.arg()).into_iter().find_map(|pid| {
-                let args = cmdline(pid);
-                if !args.first()?.ends_with("/leader") {
-                    return None;
-                }
-                let i = args.iter().position(|a| a == "--listen")?;
-                args.get(i + 1).cloned()
-            })
-        },
-    )
-}
 
 /// Rejections (reason text prefix -> count) recorded in agent `node`'s file for `source`.
 fn recorded_rejections(dir: &RunDir, node: u32, source: u32) -> BTreeMap<String, u64> {

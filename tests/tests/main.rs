@@ -6,3 +6,4 @@ mod launch;
 mod locality;
 mod mcap_external;
 mod netem_launch;
+mod reliability;

@@ -3,72 +3,15 @@
 
 use common::scenario::Scenario;
 use coop_tests::{
-    agent_pid, control_steps, coop_analyze, coop_launch, python, repo_root, scenario_path,
-    send_signal, serial, wait_for_scenario_time, RunDir,
+    agent_pid, check_with_external_reader, control_steps, coop_analyze, coop_launch, mcap_files,
+    scenario_path, send_signal, serial, wait_for_scenario_time, RunDir,
 };
 use runtime::record::{Decoded, Direction, ProcessRole, Recording};
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Duration;
 
 const SCENARIO: &str = "ch5_manipulators.toml";
 const NAME: &str = "ch5_manipulators";
-
-/// Every `*.mcap` in `dir`, sorted.
-fn mcap_files(dir: &Path) -> Vec<PathBuf> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .expect("list the run directory")
-        .map(|e| e.expect("dir entry").path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    files.sort();
-    files
-}
-
-/// Reads `files` with tests/py/read_mcap.py (every message decoded through its embedded
-/// schema) and checks that its per-channel counts and completeness equal coop's reader's.
-/// Returns the number of files checked (0 when the Python reader is skipped).
-fn check_with_external_reader(files: &[PathBuf]) -> usize {
-    let Some(py) = python() else {
-        return 0;
-    };
-    let out = Command::new(py)
-        .arg(repo_root().join("tests/py/read_mcap.py"))
-        .args(files)
-        .output()
-        .expect("run read_mcap.py");
-    assert!(
-        out.status.success(),
-        "read_mcap.py failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let report: serde_json::Value =
-        serde_json::from_slice(&out.stdout).expect("read_mcap.py prints JSON");
-    for f in files {
-        let ext = &report[f.to_str().expect("utf-8 path")];
-        let ours = Recording::read(f).expect("coop reads its own file");
-        let theirs: BTreeMap<String, u64> = ext["channels"]
-            .as_object()
-            .unwrap_or_else(|| panic!("no channels for {} in {report}", f.display()))
-            .iter()
-            .map(|(k, v)| (k.clone(), v.as_u64().expect("count")))
-            .collect();
-        assert_eq!(
-            theirs,
-            ours.counts_by_topic(),
-            "{}: external vs coop reader",
-            f.display()
-        );
-        assert_eq!(
-            ext["complete"].as_bool(),
-            Some(ours.is_complete()),
-            "{}: completeness",
-            f.display()
-        );
-    }
-    files.len()
-}
 
 /// The `NodeState` messages on `topic` with channel direction `dir` in `rec`, as
 /// `(seq, log_time ns)`.

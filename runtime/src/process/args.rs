@@ -53,6 +53,9 @@ pub struct ProcessArgs {
     /// How long to wait for neighbours and for the start, s.
     #[arg(long, default_value_t = 15.0)]
     pub wait_timeout_s: f64,
+    /// Fault-injection test hooks (off by default).
+    #[command(flatten)]
+    pub faults: crate::process::faults::FaultArgs,
 }
 
 /// The host conditions a process keeps while its loop runs ([`ProcessArgs::loop_host`]).

@@ -47,7 +47,8 @@ impl Process {
         role: ProcessRole,
         node: u32,
     ) -> anyhow::Result<Process> {
-        let stop = StopFlag::install().context("installing signal handlers")?;
+        let stop = StopFlag::install(args.faults.fault_ignore_sigterm)
+            .context("installing signal handlers")?;
         let key = keys::Scenario::new(&scenario.spec.name)?;
         let session = crate::transport::session::open(&args.transport())?;
         let file = format!("{}-{node}.mcap", role.name());

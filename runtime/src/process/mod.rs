@@ -3,6 +3,7 @@
 //! report that `coop launch` collects.
 
 pub mod args;
+pub mod faults;
 pub mod lifecycle;
 pub mod report;
 pub mod signals;

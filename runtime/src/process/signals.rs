@@ -1,5 +1,8 @@
 //! SIGINT/SIGTERM end a process cleanly: the handler only sets a flag that the loop
-//! checks at every tick and the waiting phases poll.
+//! checks at every tick and the waiting phases poll. A second signal while the first is
+//! being handled ends the process at once (exit status 128 + signal number), for a user
+//! who does not want to wait: its MCAP file then lacks its summary section (readers that
+//! recover chunks still get what was written).
 
 use crate::transport::TransportError;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -10,10 +13,19 @@ use std::sync::Arc;
 pub struct StopFlag(Arc<AtomicBool>);
 
 impl StopFlag {
-    /// Installs the handlers (async-signal-safe: they only store to the flag).
-    pub fn install() -> std::io::Result<StopFlag> {
+    /// Installs the handlers (async-signal-safe: they only store to the flag, or exit on
+    /// the second signal). With `ignore_sigterm` (a test hook) SIGTERM is ignored instead.
+    pub fn install(ignore_sigterm: bool) -> std::io::Result<StopFlag> {
+        use signal_hook::consts::{SIGINT, SIGTERM};
         let flag = Arc::new(AtomicBool::new(false));
-        for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        for sig in [SIGINT, SIGTERM] {
+            if sig == SIGTERM && ignore_sigterm {
+                // SAFETY: setting a signal's disposition to SIG_IGN installs no handler code.
+                unsafe { libc::signal(SIGTERM, libc::SIG_IGN) };
+                continue;
+            }
+            // Registered first, so that it sees the flag as the previous signal left it.
+            signal_hook::flag::register_conditional_shutdown(sig, 128 + sig, Arc::clone(&flag))?;
             signal_hook::flag::register(sig, Arc::clone(&flag))?;
         }
         Ok(StopFlag(flag))
