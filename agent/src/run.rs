@@ -111,7 +111,7 @@ pub fn run(
         }) as Observer
     });
     let inbox = Inbox::declare(session, key_scn, edges, observer)?;
-    let watch = NeighbourWatch::declare(session, key_scn, &sources)?;
+    let watch = Arc::new(NeighbourWatch::declare(session, key_scn, &sources)?);
     // Announce only now that the subscriptions are declared: Zenoh sends a session's
     // declarations to a peer in order, so a node that sees this token also knows where to
     // route its samples to us, and its first one (sent before t = 0) is not lost.
@@ -146,6 +146,8 @@ pub fn run(
         );
     }
     let start_ns = announcement.start.as_ns();
+    // Whoever knows the start serves it, so that a restarted leader finds it again.
+    let _serve_start = start::serve_start(session, key_scn, start_ns, announcement.duration_s)?;
     if (announcement.duration_s - scenario.spec.time.duration_s).abs() > 1e-9 {
         bail!(
             "the leader runs {} s but this scenario says {} s: give every process the same --set overrides",
@@ -164,7 +166,21 @@ pub fn run(
     let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
     let outcome_w = Arc::clone(&outcome);
     let loop_arrivals = Arc::clone(&arrivals);
-    let mut last_index = 0u64;
+    let loop_watch = Arc::clone(&watch);
+    // A run under way (this agent was restarted): enter at the current period, the
+    // reference replica advanced to it period by period.
+    let join = start::join_period(start_ns, dt);
+    if join > 0 {
+        follower.join_at(join);
+        for _ in 0..join {
+            reference.advance(dt);
+        }
+        println!(
+            "agent {id}: joining the run under way at t = {:.3} s",
+            join as f64 * dt
+        );
+    }
+    let mut last_index = join;
     let loop_stop = stop.clone();
     let host = args.loop_host();
     // Wire size of a state sample (the shape never changes), for the fate records.
@@ -213,9 +229,12 @@ pub fn run(
                 );
                 return Flow::Stop;
             }
+            // A follower that vanishes drops out at once; the leader's last sample is kept
+            // (held or extrapolated, until the link timeout if one is set), so that a
+            // leader loss leaves the reference as the policy says (THEORY.md 5).
             let _ = follower.read(
                 now_s,
-                |s| watch.neighbour(s).is_none_or(|l| l.is_alive()),
+                |s| s == 0 || loop_watch.neighbour(s).is_none_or(|l| l.is_alive()),
                 &mut sink,
             );
             let inbox = follower.inbox();
@@ -283,6 +302,7 @@ pub fn run(
                 .filter(|r| e.rejected(**r) > 0)
                 .map(|r| (r.name().to_string(), e.rejected(*r)))
                 .collect(),
+            left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
             fates: outcome
                 .fates
                 .iter()

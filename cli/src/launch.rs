@@ -42,13 +42,51 @@ pub struct LaunchArgs {
     /// Extra flags passed to every agent and the leader (e.g. `--rt-priority=0`).
     #[arg(long = "process-arg", value_name = "ARG", allow_hyphen_values = true)]
     process_args: Vec<String>,
+    /// `never`, or `on-failure[:N]`: start a child that dies (non-zero exit or a signal)
+    /// again, at most N times (default 3), after a back-off of 0.5 s doubling up to 8 s;
+    /// it rejoins the run under way and writes a new MCAP file with the same run id.
+    #[arg(long, default_value = "never", value_parser = parse_restart)]
+    restart: Restart,
 }
 
-/// A spawned process and its label.
+/// When the launcher starts a dead child again.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Restart {
+    /// A dead child stops the run.
+    Never,
+    /// A child that fails is started again, at most `max` times.
+    OnFailure { max: u32 },
+}
+
+fn parse_restart(s: &str) -> Result<Restart, String> {
+    match s.split_once(':') {
+        None if s == "never" => Ok(Restart::Never),
+        None if s == "on-failure" => Ok(Restart::OnFailure { max: 3 }),
+        Some(("on-failure", n)) => n
+            .parse()
+            .map(|max| Restart::OnFailure { max })
+            .map_err(|_| format!("on-failure:N wants a whole number N, got {n:?}")),
+        _ => Err(format!(
+            "expected never, on-failure or on-failure:N, got {s:?}"
+        )),
+    }
+}
+
+/// The back-off before restart number `k` (1, 2, ...): 0.5 s doubling, at most 8 s.
+fn backoff(k: u32) -> Duration {
+    Duration::from_millis(500 << (k.saturating_sub(1)).min(4))
+}
+
+/// A spawned process, its label, and how to start it again.
 struct Proc {
     label: String,
+    bin: PathBuf,
+    args: Vec<String>,
     child: Child,
     status: Option<ExitStatus>,
+    /// Restarts so far, and when the pending one is due.
+    restarts: u32,
+    restart_at: Option<Instant>,
 }
 
 /// "exit status 1", "signal 9 (SIGKILL)".
@@ -90,7 +128,7 @@ fn stream(label: String, pipe: impl std::io::Read + Send + 'static, to_stderr: b
     });
 }
 
-fn spawn(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Proc> {
+fn start_child(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Child> {
     let mut child = Command::new(bin)
         .args(args)
         .stdin(Stdio::null())
@@ -100,10 +138,18 @@ fn spawn(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Proc> {
         .with_context(|| format!("cannot start {label} ({})", bin.display()))?;
     stream(label.to_owned(), child.stdout.take().expect("piped"), false);
     stream(label.to_owned(), child.stderr.take().expect("piped"), true);
+    Ok(child)
+}
+
+fn spawn(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Proc> {
     Ok(Proc {
         label: label.to_owned(),
-        child,
+        bin: bin.to_path_buf(),
+        args: args.to_vec(),
+        child: start_child(label, bin, args)?,
         status: None,
+        restarts: 0,
+        restart_at: None,
     })
 }
 
@@ -171,6 +217,15 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
         common.extend(["--set".into(), s.clone()]);
     }
     common.extend(["--out".into(), out.display().to_string()]);
+    // One id for every process of the run and every restart of one, in their MCAP files.
+    let run_id = format!(
+        "{}-{:x}",
+        scenario.spec.name,
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos())
+    );
+    common.extend(["--run-id".into(), run_id]);
     common.extend(args.process_args.iter().cloned());
     let (leader_net, agent_net) = match &args.zenoh_config {
         Some(f) => {
@@ -210,7 +265,13 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
         )?);
     }
 
-    let failure = supervise(&mut procs, &signals);
+    let failure = supervise(&mut procs, &signals, args.restart);
+    for p in procs.iter().filter(|p| p.restarts > 0) {
+        println!(
+            "coop launch: {} was restarted {} time(s)",
+            p.label, p.restarts
+        );
+    }
     if let Some(msg) = failure {
         anyhow::bail!("{msg}");
     }
@@ -220,27 +281,65 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     collect_summary(scenario, &out, args.summary_json.as_deref())
 }
 
-/// Waits for every process. A process that ends with a failure, or a signal to the
-/// launcher, stops the others: SIGTERM, then SIGKILL after [`GRACE`] (or at once on a
-/// second signal). A child that had to be killed is a failure too. Returns what went
-/// wrong.
-fn supervise(procs: &mut [Proc], signals: &AtomicUsize) -> Option<String> {
+/// Waits for every process. A process that ends with a failure is started again if
+/// `restart` allows (after its back-off); otherwise it, or a signal to the launcher, stops
+/// the others: SIGTERM, then SIGKILL after [`GRACE`] (or at once on a second signal). A
+/// child that had to be killed is a failure too. Returns what went wrong.
+fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Option<String> {
     let mut failure: Option<String> = None;
     let mut terminating: Option<Instant> = None;
     let mut killed = false;
     loop {
+        for p in procs.iter_mut() {
+            if p.restart_at.is_some_and(|at| Instant::now() >= at) && terminating.is_none() {
+                p.restart_at = None;
+                match start_child(&p.label, &p.bin, &p.args) {
+                    Ok(child) => {
+                        p.child = child;
+                        p.status = None;
+                    }
+                    Err(e) => {
+                        failure.get_or_insert(format!("{e:#}"));
+                    }
+                }
+            }
+        }
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.status = Some(st);
                 // Once we are stopping everyone, an exit is expected, not a failure.
-                if !st.success() && failure.is_none() && terminating.is_none() {
-                    let msg = format!("{} died with {}", p.label, describe(&st));
-                    eprintln!("coop launch: {msg}; stopping the others");
-                    failure = Some(msg);
+                if st.success() || failure.is_some() || terminating.is_some() {
+                    continue;
+                }
+                let died = format!("{} died with {}", p.label, describe(&st));
+                match restart {
+                    Restart::OnFailure { max } if p.restarts < max => {
+                        p.restarts += 1;
+                        let wait = backoff(p.restarts);
+                        eprintln!(
+                            "coop launch: {died}; restarting it ({} of {max}) in {:.1} s",
+                            p.restarts,
+                            wait.as_secs_f64()
+                        );
+                        p.restart_at = Some(Instant::now() + wait);
+                    }
+                    _ => {
+                        eprintln!("coop launch: {died}; stopping the others");
+                        failure = Some(died);
+                    }
                 }
             }
         }
-        if procs.iter().all(|p| p.status.is_some()) {
+        // A pending restart is given up once the run is being stopped.
+        if failure.is_some() || terminating.is_some() {
+            for p in procs.iter_mut() {
+                p.restart_at = None;
+            }
+        }
+        if procs
+            .iter()
+            .all(|p| p.status.is_some() && p.restart_at.is_none())
+        {
             break;
         }
         let received = signals.load(Ordering::Relaxed);

@@ -9,7 +9,7 @@ use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::histogram::HistogramSummary;
 use runtime::rt::{spawn_loop, Flow};
-use runtime::transport::start::StartBeacon;
+use runtime::transport::start::{self, StartBeacon};
 use runtime::transport::{liveliness, wall_clock_ns};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicU64, Ordering};
@@ -75,7 +75,23 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         return Ok(None);
     }
 
-    let start_ns = wall_clock_ns() + (args.start_delay_ms as i64) * 1_000_000;
+    // A run under way (this leader was restarted): its followers serve the start.
+    let resumed = start::query_start(session, key_scn, Duration::from_millis(500))?;
+    let start_ns = match &resumed {
+        Some(a) => {
+            if (a.duration_s - scenario.spec.time.duration_s).abs() > 1e-9 {
+                anyhow::bail!(
+                    "the run under way lasts {} s but this scenario says {} s: give every process the same --set overrides",
+                    a.duration_s,
+                    scenario.spec.time.duration_s
+                );
+            }
+            a.start.as_ns()
+        }
+        None => wall_clock_ns() + (args.start_delay_ms as i64) * 1_000_000,
+    };
+    let _serve_start =
+        start::serve_start(session, key_scn, start_ns, scenario.spec.time.duration_s)?;
     let beacon = StartBeacon::spawn(
         session,
         key_scn,
@@ -84,6 +100,17 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         Duration::from_millis(50),
     )?;
     let mut leader = scenario.build_leader();
+    // Resuming: the reference advanced, period by period, to the period we join at.
+    let join = start::join_period(start_ns, scenario.spec.time.control_dt_s);
+    for _ in 0..join {
+        leader.advance(scenario.spec.time.control_dt_s);
+    }
+    if resumed.is_some() {
+        println!(
+            "leader: resuming the run under way at t = {:.3} s",
+            join as f64 * scenario.spec.time.control_dt_s
+        );
+    }
     let state_out = process.publish(common, leader.sample())?;
     let tx = state_out.tx();
 
@@ -92,7 +119,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let t_end = Arc::new(AtomicU64::new(0));
     let t_end_w = Arc::clone(&t_end);
     let loop_stop = stop.clone();
-    let mut last_index = 0u64;
+    let mut last_index = join;
     let host = common.loop_host();
     let mut slow_step = common.faults.slow_step();
     let handle = spawn_loop(

@@ -332,6 +332,13 @@ pub fn agent_pid(dir: &RunDir, node: u32) -> Option<u32> {
     })
 }
 
+/// The pid of the leader process of the run in `dir`, if it is running.
+pub fn leader_pid(dir: &RunDir) -> Option<u32> {
+    pids_of_run(&dir.arg())
+        .into_iter()
+        .find(|&pid| cmdline(pid).first().is_some_and(|a| a.ends_with("/leader")))
+}
+
 /// Sends signal `sig` to `pid`.
 pub fn send_signal(pid: u32, sig: i32) {
     // SAFETY: kill(2) has no memory-safety preconditions.

@@ -7,8 +7,9 @@
 use common::scenario::Scenario;
 use common::sim::{run_report, NoObserver};
 use coop_tests::{
-    assert_files_complete, assert_nothing_left, bin, coop_launch, leader_endpoint, read_report,
-    repo_root, scenario_path, send_signal, serial, spawn, wait_for, wait_for_scenario_time, RunDir,
+    agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
+    leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial, spawn,
+    wait_for, wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -232,4 +233,218 @@ fn children_that_do_not_stop_are_killed_after_the_grace_period_or_a_second_signa
         }
         assert_nothing_left(&dir);
     }
+}
+
+/// Node 3's `(t, |tracking|)` at every simulated step.
+struct Tracking(Vec<(f64, f64)>);
+
+impl common::sim::SimObserver for Tracking {
+    fn on_step(&mut self, tel: &common::telemetry::StepTelemetry) {
+        if tel.node == 3 {
+            let e = tel.tracking[..tel.dim as usize]
+                .iter()
+                .map(|x| x * x)
+                .sum::<f64>();
+            self.0.push((tel.t, e.sqrt()));
+        }
+    }
+}
+
+/// `|tracking|` per ControlStep of node `i` in `file`, as `(t, error norm)`.
+fn tracking(file: &std::path::Path, i: u32) -> Vec<(f64, f64)> {
+    Recording::read(file)
+        .unwrap_or_else(|e| panic!("{}: {e}", file.display()))
+        .messages_on(&topics::control(NAME, i))
+        .filter_map(|m| match m.decode() {
+            Ok(Decoded::ControlStep(c)) => {
+                Some((c.t, c.tracking.iter().map(|x| x * x).sum::<f64>().sqrt()))
+            }
+            _ => None,
+        })
+        .collect()
+}
+
+/// `coop launch --restart on-failure`: agent 3 is SIGKILLed at t = 3 s of a 12 s ch5 run.
+/// Its neighbours (1 and 5 hear it) see its liveliness vanish and run on their live links,
+/// bounded; the launcher starts it again after 0.5 s; it joins the run under way at the
+/// current period (its plant from the initial state, its sequence numbers from that
+/// period), resynchronises, and writes `agent-3.1.mcap` linked to `agent-3.mcap` by the
+/// run id. `coop analyze` reads the run with both files. Measured: last step before the
+/// kill 3.33 s, first after the restart 4.04 s (0.5 s back-off plus the start of a
+/// process); resynchronised (0.5 s RMS error within 1.5x + 0.02 rad of the unfaulted
+/// simulator run from then on) 3.5 s after rejoining, its NN weights and plant having
+/// started afresh; neighbours' peak error after the kill 0.65 (node 1) and 0.83 rad (5).
+#[test]
+fn a_killed_agent_is_restarted_rejoins_and_resynchronises() {
+    let _serial = serial();
+    let dir = RunDir::new("restart");
+    let launch = coop_launch(SCENARIO, 12.0, &dir, &["--restart", "on-failure"]);
+    wait_for_scenario_time(&dir, NAME, 3, 3.0, Duration::from_secs(30));
+    let pid = agent_pid(&dir, 3).expect("agent 3 is running");
+    send_signal(pid, libc::SIGKILL);
+    let out = launch.wait(Duration::from_secs(90));
+    assert!(out.status.success(), "{}", out.text());
+    assert!(
+        out.stderr.contains(
+            "coop launch: agent 3 died with signal 9 (SIGKILL); restarting it (1 of 3) in 0.5 s"
+        ),
+        "{}",
+        out.text()
+    );
+    assert!(out
+        .stdout
+        .contains("coop launch: agent 3 was restarted 1 time(s)"));
+
+    // Two files for node 3, linked by the run id.
+    let (old, new) = (dir.join("agent-3.mcap"), dir.join("agent-3.1.mcap"));
+    let meta = |f: &std::path::Path| {
+        Recording::read(f)
+            .unwrap_or_else(|e| panic!("{}: {e}", f.display()))
+            .metadata("coop.process")
+            .cloned()
+            .expect("coop.process metadata")
+    };
+    let (m_old, m_new) = (meta(&old), meta(&new));
+    assert!(m_old.contains_key("extra.run_id"), "{m_old:?}");
+    assert_eq!(m_old.get("extra.run_id"), m_new.get("extra.run_id"));
+    assert_eq!(
+        m_new.get("extra.incarnation").map(String::as_str),
+        Some("1")
+    );
+    assert_eq!(
+        m_new.get("extra.previous").map(String::as_str),
+        Some("agent-3.mcap")
+    );
+    assert!(
+        !Recording::read(&old).unwrap().is_complete(),
+        "the killed one stops early"
+    );
+    assert!(Recording::read(&new).unwrap().is_complete());
+
+    // Rejoin and resynchronisation.
+    let before = tracking(&old, 3);
+    let after = tracking(&new, 3);
+    let (killed_t, rejoin_t) = (before.last().unwrap().0, after[0].0);
+    // Resynchronised: from the first 0.5 s window after which the error's RMS in every
+    // window is within 1.5x (+ 0.02 rad) of the run without the fault (the simulator).
+    let sim =
+        Scenario::load(&scenario_path(SCENARIO), &["time.duration_s=12".into()]).expect("scenario");
+    let mut unfaulted = Tracking(Vec::new());
+    run_report(&sim, &mut unfaulted).expect("sim");
+    let window_rms = |e: &[(f64, f64)], k: usize| {
+        let (a, b) = (k as f64 * 0.5, (k + 1) as f64 * 0.5);
+        let w: Vec<f64> = e
+            .iter()
+            .filter(|(t, _)| (a..b).contains(t))
+            .map(|p| p.1)
+            .collect();
+        (w.iter().map(|x| x * x).sum::<f64>() / w.len().max(1) as f64).sqrt()
+    };
+    let first = (rejoin_t / 0.5).ceil() as usize;
+    let windows: Vec<(f64, f64)> = (first..24)
+        .map(|k| (window_rms(&after, k), window_rms(&unfaulted.0, k)))
+        .collect();
+    let ok_from = windows.len()
+        - windows
+            .iter()
+            .rev()
+            .take_while(|(real, virt)| *real <= 1.5 * virt + 0.02)
+            .count();
+    let resync_t = (first + ok_from) as f64 * 0.5;
+    eprintln!(
+        "agent 3: last step {killed_t:.3} s, first step after the restart {rejoin_t:.3} s, \
+         resynchronised (0.5 s RMS within 1.5x + 0.02 rad of the unfaulted run) from \
+         {resync_t:.1} s: {:.1} s after rejoining; windows (restarted, unfaulted): {windows:.3?}",
+        resync_t - rejoin_t
+    );
+    assert!(
+        rejoin_t - killed_t < 5.0,
+        "rejoined {} s after",
+        rejoin_t - killed_t
+    );
+    assert!(resync_t < 11.5, "resynchronised before the end: {resync_t}");
+    let report = read_report(dir.path(), ProcessRole::Agent, 3);
+    assert_eq!(report.ended, Ended::Completed);
+    // The neighbours ran on their live links meanwhile, bounded.
+    for i in [1u32, 5] {
+        let e = tracking(&dir.join(&format!("agent-{i}.mcap")), i);
+        let peak = e
+            .iter()
+            .filter(|(t, _)| *t >= killed_t)
+            .map(|(_, e)| *e)
+            .fold(0.0, f64::max);
+        eprintln!("agent {i}: peak tracking error {peak:.3} rad after the kill");
+        assert!(peak.is_finite() && peak < 5.0, "agent {i}: {peak}");
+        let r = read_report(dir.path(), ProcessRole::Agent, i);
+        assert_eq!(r.ended, Ended::Completed, "agent {i}");
+        let from_3 = r.edges.iter().find(|e| e.source == 3).expect("edge 3 ->");
+        assert!(from_3.fates.used > 0, "{from_3:?}");
+    }
+    let (text, _) = coop_analyze(&dir);
+    assert!(text.contains("agent-3.1.mcap"), "{text}");
+}
+
+/// Leader loss and return: the leader is SIGKILLed at t = 3 s of a 12 s ch5 run launched
+/// with `--restart on-failure`. The followers see its liveliness token vanish (warned and
+/// counted in their reports) and keep its last sample as the default policy says (hold:
+/// no link timeout), never producing NaN; the restarted leader asks them for the run's
+/// start, resumes at the current period with its reference advanced to it, and the
+/// pinned followers take its new samples as newer: tracking resumes, and the last
+/// seconds are as good as without the fault. Measured: resumed at t = 4.2 s; tail RMS
+/// error (9-12 s) 0.19 to 0.36 rad per node against 0.26 to 0.43 in the unfaulted
+/// simulator run.
+#[test]
+fn a_lost_leader_is_held_then_resumed_when_it_returns() {
+    let _serial = serial();
+    let dir = RunDir::new("leader-loss");
+    let launch = coop_launch(SCENARIO, 12.0, &dir, &["--restart", "on-failure"]);
+    wait_for_scenario_time(&dir, NAME, 1, 3.0, Duration::from_secs(30));
+    send_signal(leader_pid(&dir).expect("the leader runs"), libc::SIGKILL);
+    let out = launch.wait(Duration::from_secs(90));
+    assert!(out.status.success(), "{}", out.text());
+    assert!(out
+        .stdout
+        .contains("coop launch: leader was restarted 1 time(s)"));
+    assert!(
+        out.stdout
+            .contains("[leader] leader: resuming the run under way at t ="),
+        "{}",
+        out.text()
+    );
+    let resumed_t: f64 = out
+        .stdout
+        .split("resuming the run under way at t = ")
+        .nth(1)
+        .and_then(|rest| rest.split(' ').next())
+        .and_then(|t| t.parse().ok())
+        .expect("the resume time");
+    eprintln!("leader killed at t = 3 s (about), resumed at t = {resumed_t:.3} s");
+    assert!(resumed_t > 3.0 && resumed_t < 8.0, "{resumed_t}");
+    let sim =
+        Scenario::load(&scenario_path(SCENARIO), &["time.duration_s=12".into()]).expect("scenario");
+    let sim = run_report(&sim, &mut NoObserver).expect("sim");
+    for i in 1..=5u32 {
+        let r = read_report(dir.path(), ProcessRole::Agent, i);
+        let s = r.summary.as_ref().expect("summary");
+        let virt = &sim.summary.agents[i as usize - 1];
+        eprintln!(
+            "agent {i}: tail RMS {:.4} (sim {:.4}), u_max {:.2}",
+            s.tracking_error_rms_tail, virt.tracking_error_rms_tail, s.u_max
+        );
+        assert_eq!(r.ended, Ended::Completed, "agent {i}");
+        assert!(s.u_max.is_finite(), "agent {i}: {s:?}");
+        assert!(
+            s.tracking_error_rms_tail <= 2.0 * virt.tracking_error_rms_tail,
+            "agent {i} tracks again: tail RMS {} vs {} without the fault",
+            s.tracking_error_rms_tail,
+            virt.tracking_error_rms_tail
+        );
+        if let Some(pin) = r.edges.iter().find(|e| e.source == 0) {
+            assert_eq!(pin.left, 1, "agent {i} saw the leader leave once: {pin:?}");
+        }
+    }
+    assert!(
+        dir.join("leader-0.1.mcap").exists(),
+        "the restarted leader's own file"
+    );
 }

@@ -36,6 +36,8 @@ pub struct Follower {
     hop_limit: u8,
     /// The "no live path to the leader" warning, counted.
     path: NodeReport,
+    /// Added to the node's sequence numbers: the period a restarted follower joined at.
+    seq_offset: u64,
 }
 
 impl Follower {
@@ -64,7 +66,17 @@ impl Follower {
                 node: id,
                 ..NodeReport::default()
             },
+            seq_offset: 0,
         })
+    }
+
+    /// A follower that enters a run under way at period `k` (an agent restarted after a
+    /// crash, its plant starting again from the scenario's initial state): it numbers its
+    /// samples from `k` on, so that receivers that heard its previous incarnation (whose
+    /// sequence numbers never passed the period it reached) take the new ones as newer
+    /// instead of stale.
+    pub fn join_at(&mut self, k: u64) {
+        self.seq_offset = k;
     }
 
     /// Node id, 1..=N.
@@ -155,6 +167,7 @@ impl Follower {
         self.published = self.node.sample();
         self.published.hops = hops;
         self.published.q = q;
+        self.published.seq += self.seq_offset;
         if !self.published.is_finite() {
             return Err(Diverged {
                 node: self.published.node,

@@ -53,6 +53,10 @@ pub struct ProcessArgs {
     /// How long to wait for neighbours and for the start, s.
     #[arg(long, default_value_t = 15.0)]
     pub wait_timeout_s: f64,
+    /// The run this process belongs to (`coop launch` gives every process, and every
+    /// restart of one, the same id), recorded in the MCAP metadata as `extra.run_id`.
+    #[arg(long, value_name = "ID")]
+    pub run_id: Option<String>,
     /// Fault-injection test hooks (off by default).
     #[command(flatten)]
     pub faults: crate::process::faults::FaultArgs,
@@ -145,18 +149,34 @@ impl ProcessArgs {
         cfg
     }
 
-    /// Opens `<out>/<file>` for recording when `--out` is given.
+    /// Opens `<out>/<role>-<node>.mcap` for recording when `--out` is given. A process
+    /// restarted into the same run directory does not overwrite its predecessor's file: it
+    /// writes `<role>-<node>.<k>.mcap`, the first free `k` >= 1, and records `k` as
+    /// `extra.incarnation` and the previous file as `extra.previous` next to
+    /// `extra.run_id`, so that readers (`coop analyze`) link them.
     pub fn recorder(
         &self,
         scenario: &Scenario,
         role: ProcessRole,
         node: u32,
-        file: &str,
     ) -> anyhow::Result<Option<Recorder>> {
         let Some(dir) = &self.out else {
             return Ok(None);
         };
         std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        let name = |k: u32| match k {
+            0 => format!("{}-{node}.mcap", role.name()),
+            k => format!("{}-{node}.{k}.mcap", role.name()),
+        };
+        let incarnation = (0..).find(|&k| !dir.join(name(k)).exists()).unwrap_or(0);
+        let mut extra = std::collections::BTreeMap::new();
+        extra.insert("incarnation".to_owned(), incarnation.to_string());
+        if incarnation > 0 {
+            extra.insert("previous".to_owned(), name(incarnation - 1));
+        }
+        if let Some(id) = &self.run_id {
+            extra.insert("run_id".to_owned(), id.clone());
+        }
         let meta = RecorderMeta {
             role,
             node: Some(node),
@@ -164,9 +184,9 @@ impl ProcessArgs {
             scenario_toml: scenario.text.clone(),
             command_line: std::env::args().collect(),
             clock: Clock::Wall,
-            extra: Default::default(),
+            extra,
         };
-        let path = dir.join(file);
+        let path = dir.join(name(incarnation));
         Recorder::create(&path, meta, RecorderConfig::real_time())
             .map(Some)
             .with_context(|| format!("cannot record to {}", path.display()))

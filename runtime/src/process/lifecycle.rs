@@ -40,7 +40,7 @@ pub struct Process {
 
 impl Process {
     /// Installs the signal handlers, opens the session and, with `--out`, the recorder
-    /// `<out>/<role>-<node>.mcap`.
+    /// `<out>/<role>-<node>.mcap` (see [`ProcessArgs::recorder`] for a restarted process).
     pub fn open(
         args: &ProcessArgs,
         scenario: &Scenario,
@@ -51,8 +51,7 @@ impl Process {
             .context("installing signal handlers")?;
         let key = keys::Scenario::new(&scenario.spec.name)?;
         let session = crate::transport::session::open(&args.transport())?;
-        let file = format!("{}-{node}.mcap", role.name());
-        let recorder = args.recorder(scenario, role, node, &file)?;
+        let recorder = args.recorder(scenario, role, node)?;
         Ok(Process {
             stop,
             key,

@@ -21,6 +21,9 @@ pub struct EdgeReport {
     pub accepted: u64,
     /// Samples rejected by validation, by reason.
     pub rejected: std::collections::BTreeMap<String, u64>,
+    /// Times the sender's liveliness token was deleted (it crashed, was stopped, or lost
+    /// the network).
+    pub left: u64,
     /// What became of the samples the loop took from the queue (offered to the edge's
     /// inbox): netem verdicts, stale, used, superseded, unused at the end.
     pub fates: common::network_report::EdgeReport,

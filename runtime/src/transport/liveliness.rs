@@ -166,7 +166,9 @@ impl NeighbourWatch {
                     match s.kind() {
                         SampleKind::Put => {
                             n.alive.store(true, Ordering::Release);
-                            n.appeared.fetch_add(1, Ordering::Relaxed);
+                            if n.appeared.fetch_add(1, Ordering::Relaxed) > 0 {
+                                tracing::info!(node = n.node, "neighbour back (liveliness token)");
+                            }
                         }
                         SampleKind::Delete => {
                             n.alive.store(false, Ordering::Release);

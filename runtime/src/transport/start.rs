@@ -178,3 +178,67 @@ pub fn wait_for_start(
         }
     }
 }
+
+/// Answers queries on the start key with the run's announcement (start instant and
+/// duration, freshly stamped), for as long as the returned queryable lives. Every process
+/// that knows the start serves it, so that a process that comes back during the run (a
+/// restarted leader, whose beacon died with it) learns the run's t = 0 from any of them
+/// ([`query_start`]).
+pub fn serve_start(
+    session: &Session,
+    scenario: &Scenario,
+    start_ns: i64,
+    duration_s: f64,
+) -> Result<zenoh::query::Queryable<()>, TransportError> {
+    let key = keys::start(scenario);
+    let (reply_key, name) = (key.clone(), scenario.to_string());
+    session
+        .declare_queryable(key.clone())
+        .callback(move |query| {
+            let a = StartAnnouncement::new(wall_clock_ns(), start_ns, &name, duration_s);
+            if let Err(e) = query.reply(reply_key.clone(), a.encode()).wait() {
+                tracing::warn!("start announcement reply failed: {e}");
+            }
+        })
+        .wait()
+        .map_err(|e| TransportError::zenoh(format!("declare queryable on {key}"), e))
+}
+
+/// Asks the processes of a run under way for its start ([`serve_start`]): the first valid
+/// announcement for `scenario` among the replies, or `None` when no process answers within
+/// `timeout` (a run that has not started: nobody serves it yet, and the query returns as
+/// soon as the network says so).
+pub fn query_start(
+    session: &Session,
+    scenario: &Scenario,
+    timeout: Duration,
+) -> Result<Option<StartAnnouncement>, TransportError> {
+    let key = keys::start(scenario);
+    let replies = session
+        .get(key.clone())
+        .timeout(timeout)
+        .wait()
+        .map_err(|e| TransportError::zenoh(format!("query {key}"), e))?;
+    while let Ok(reply) = replies.recv() {
+        let Ok(sample) = reply.result() else {
+            continue;
+        };
+        match StartAnnouncement::decode(&sample.payload().to_bytes()) {
+            Ok(a) if a.scenario == scenario.as_str() => return Ok(Some(a)),
+            Ok(_) | Err(_) => continue,
+        }
+    }
+    Ok(None)
+}
+
+/// The control period a process entering the run now joins at, for a run whose t = 0 is
+/// wall clock `start_ns` and whose period is `dt_s` seconds: 0 before t = 0, else the first
+/// period whose deadline is still ahead (the loop skips the ones that passed).
+pub fn join_period(start_ns: i64, dt_s: f64) -> u64 {
+    let late_s = (wall_clock_ns() - start_ns) as f64 * 1e-9;
+    if late_s <= 0.0 {
+        0
+    } else {
+        (late_s / dt_s).ceil() as u64
+    }
+}
