@@ -110,7 +110,10 @@ pub fn run(
             }
         }) as Observer
     });
-    let inbox = Inbox::declare(session, key_scn, edges, observer)?;
+    // Every node of a scenario publishes the same shape: this node's own.
+    let own = follower.published();
+    let shape = (own.dim as usize, own.orders as usize);
+    let inbox = Inbox::declare(session, key_scn, (edges, shape), observer)?;
     let watch = Arc::new(NeighbourWatch::declare(session, key_scn, &sources)?);
     // Announce only now that the subscriptions are declared: Zenoh sends a session's
     // declarations to a peer in order, so a node that sees this token also knows where to

@@ -302,10 +302,13 @@ fn pong(o: &Opts) -> AnyResult<()> {
     let _inbox = Inbox::declare(
         &session,
         &scenario,
-        vec![Edge {
-            source: PING,
-            stage,
-        }],
+        (
+            vec![Edge {
+                source: PING,
+                stage,
+            }],
+            (2, 3),
+        ),
         None,
     )?;
     let watch = NeighbourWatch::declare(&session, &scenario, &[PING])?;
@@ -538,13 +541,16 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
         let inbox = Inbox::declare(
             session,
             scenario,
-            vec![Edge {
-                source: PONG,
-                stage: Arc::new(SlotThen {
-                    slot: Slot::new(bench_sample(PONG)),
-                    then: move |s: &Sample| echoes.echo(s.seq),
-                }),
-            }],
+            (
+                vec![Edge {
+                    source: PONG,
+                    stage: Arc::new(SlotThen {
+                        slot: Slot::new(bench_sample(PONG)),
+                        then: move |s: &Sample| echoes.echo(s.seq),
+                    }),
+                }],
+                (2, 3),
+            ),
             None,
         )?;
         let queue = Arc::new(Handoff::new(64)?);

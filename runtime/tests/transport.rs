@@ -107,7 +107,7 @@ impl Node {
             let observed = Arc::clone(&observed);
             Arc::new(move |e| observed.lock().unwrap().push(e.key.to_owned()))
         };
-        let inbox = Inbox::declare(session, scenario, edges, Some(observer)).unwrap();
+        let inbox = Inbox::declare(session, scenario, (edges, (1, 2)), Some(observer)).unwrap();
         Node {
             queue,
             publisher,
@@ -316,10 +316,13 @@ fn observer_sees_each_fate_with_the_raw_bytes() {
     let _inbox = Inbox::declare(
         &s_agent,
         &scenario,
-        vec![Edge {
-            source: 1,
-            stage: Arc::new(SlotStage::new(Arc::clone(&slot))),
-        }],
+        (
+            vec![Edge {
+                source: 1,
+                stage: Arc::new(SlotStage::new(Arc::clone(&slot))),
+            }],
+            (1, 2),
+        ),
         Some(observer),
     )
     .unwrap();

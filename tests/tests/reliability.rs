@@ -448,3 +448,225 @@ fn a_lost_leader_is_held_then_resumed_when_it_returns() {
         "the restarted leader's own file"
     );
 }
+
+/// A hostile put: the reason it must be refused for, its payload and its attachment.
+type HostilePut = (&'static str, Vec<u8>, Option<Vec<u8>>);
+
+/// What a hostile publisher sends on node 3's state key, each with the reason the agents
+/// hearing node 3 (1 and 5) must refuse it for.
+fn hostile_payloads() -> Vec<HostilePut> {
+    use common::sample::Sample;
+    use common::wire::NodeState;
+    use runtime::transport::attachment::Attachment;
+    let mut good = Sample::zeros(3, 2, 3);
+    good.seq = 1;
+    good.stamp_ns = runtime::transport::wall_clock_ns();
+    let att = |s: &Sample| Some(Attachment::of(s).encode().to_vec());
+    let msg = |s: &Sample| NodeState::from_sample(s).encode();
+    let mut nan = good;
+    nan.x[1][0] = f64::NAN;
+    let mut other = good;
+    other.node = 2;
+    let mut wide = Sample::zeros(3, 3, 3);
+    wide.seq = 1;
+    let mut version = NodeState::from_sample(&good);
+    version.version = 99;
+    let mut oversized = NodeState::from_sample(&good);
+    oversized.x = vec![0.5; 2 * 4000];
+    let whole = msg(&good);
+    vec![
+        ("malformed", whole[..whole.len() / 2].to_vec(), att(&good)),
+        ("bad_shape", oversized.encode(), att(&good)),
+        ("bad_shape", msg(&wide), att(&wide)),
+        ("non_finite", msg(&nan), att(&nan)),
+        ("node_id_mismatch", msg(&other), att(&other)),
+        ("wrong_version", version.encode(), att(&good)),
+        ("bad_attachment", msg(&good), None),
+    ]
+}
+
+/// A hostile publisher on the run's Zenoh network (a raw session of the test) sends node
+/// 3's in-neighbours (agents 1 and 5) every kind of bad state: truncated CDR, oversized
+/// arrays, the wrong dimensions, NaN, another node's id, another wire version, no
+/// attachment; then replays a genuine sample it captured earlier (its sequence number
+/// goes backwards); then floods node 3's key at 100x the nominal rate (100 000
+/// puts/s for 1 s). Every bad one is refused with its reason, counted and recorded; the
+/// replays pass the transport (they are genuine) and the inbox drops them as stale; the
+/// run completes with the arms tracking as without the attack, and the attacked agents'
+/// loops stay on time. Measured (2 cores): the two sending threads reached 79 500 puts/s
+/// (95 452 in the second; this machine's limit, short of 100 000); every one arrived and
+/// was refused as malformed; agent 1 had 0 overruns in 8001 ticks, wake lateness p99 76
+/// us and max 753 us over the run (unattacked agents: p99 44 to 56 us); tail errors
+/// within 2 % of the simulator's.
+#[test]
+fn a_hostile_publisher_is_refused_counted_and_harmless() {
+    use zenoh::Wait;
+    let _serial = serial();
+    let dir = RunDir::new("hostile");
+    let duration_s = 8.0;
+    let launch = coop_launch(SCENARIO, duration_s, &dir, &[]);
+    let rogue = session::open(&TransportConfig::Embedded {
+        listen: vec![],
+        connect: vec![leader_endpoint(&dir)],
+    })
+    .expect("open the rogue session");
+    let key = format!("coop/{NAME}/3/state");
+    // Capture a genuine sample of node 3 (payload and attachment) to replay it later.
+    let captured = std::sync::Arc::new(std::sync::Mutex::new(None));
+    let sink = std::sync::Arc::clone(&captured);
+    let tap = rogue
+        .declare_subscriber(&key)
+        .callback(move |s| {
+            let mut c = sink.lock().unwrap();
+            if c.is_none() {
+                let att = s.attachment().map(|a| a.to_bytes().to_vec());
+                *c = Some((s.payload().to_bytes().to_vec(), att));
+            }
+        })
+        .wait()
+        .expect("tap node 3");
+    wait_for_scenario_time(&dir, NAME, 1, 0.5, Duration::from_secs(30));
+    let put = |payload: &[u8], att: &Option<Vec<u8>>| {
+        let p = rogue.put(&key, payload.to_vec());
+        match att {
+            Some(a) => p.attachment(a.clone()).wait(),
+            None => p.wait(),
+        }
+        .expect("rogue put")
+    };
+    // The battery, repeated until both victims recorded every reason (the rogue's routes
+    // to them come up through gossip), at least 20 rounds.
+    let battery = hostile_payloads();
+    let mut rounds = 0;
+    wait_for(
+        "agents 1 and 5 to refuse every kind",
+        Duration::from_secs(5),
+        || {
+            for (_, payload, att) in &battery {
+                put(payload, att);
+            }
+            rounds += 1;
+            let seen = |i: u32| {
+                let r = recorded_rejections(&dir, i);
+                battery.iter().all(|(reason, _, _)| r.contains(*reason))
+            };
+            (rounds >= 20 && seen(1) && seen(5)).then_some(())
+        },
+    );
+    // Replays of the captured genuine sample, by now hundreds of periods old.
+    let (old, old_att) = captured
+        .lock()
+        .unwrap()
+        .clone()
+        .expect("captured a sample of 3");
+    drop(tap);
+    for _ in 0..50 {
+        put(&old, &old_att);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    // The flood: 100 kHz of garbage for 1 s (the nominal rate is 1 kHz), from two
+    // sending threads.
+    let flood_start = Instant::now();
+    let garbage = vec![0xa5u8; 64];
+    let flooded: u64 = std::thread::scope(|scope| {
+        let senders: Vec<_> = (0..2)
+            .map(|_| {
+                let (rogue, key, garbage) = (rogue.clone(), key.clone(), garbage.clone());
+                scope.spawn(move || {
+                    let mut sent = 0u64;
+                    while flood_start.elapsed() < Duration::from_secs(1) {
+                        let due = (flood_start.elapsed().as_secs_f64() * 50_000.0) as u64;
+                        while sent < due {
+                            rogue.put(&key, garbage.clone()).wait().expect("flood put");
+                            sent += 1;
+                        }
+                        std::hint::spin_loop();
+                    }
+                    sent
+                })
+            })
+            .collect();
+        senders.into_iter().map(|t| t.join().expect("sender")).sum()
+    });
+    let flood_rate = flooded as f64 / flood_start.elapsed().as_secs_f64();
+    rogue.close().wait().expect("close the rogue");
+    let out = launch.wait(Duration::from_secs(60));
+    assert!(
+        out.status.success(),
+        "the run did not survive:\n{}",
+        out.text()
+    );
+
+    let scenario = Scenario::load(
+        &scenario_path(SCENARIO),
+        &[format!("time.duration_s={duration_s}")],
+    )
+    .expect("scenario");
+    let sim = run_report(&scenario, &mut NoObserver).expect("sim");
+    eprintln!("{rounds} rounds of the battery, {flooded} flood puts at {flood_rate:.0}/s");
+    for i in 1..=5u32 {
+        let r = read_report(dir.path(), ProcessRole::Agent, i);
+        let s = r.summary.as_ref().unwrap();
+        let ls = &r.loop_stats;
+        eprintln!(
+            "agent {i}: overruns {} of {} ticks, lateness p99 {} us, max {} us; tail max {:.3} (sim {:.3})",
+            ls.overruns,
+            ls.ticks_run,
+            ls.lateness.p99_ns / 1000,
+            ls.lateness.max_ns / 1000,
+            s.tracking_error_max_tail,
+            sim.summary.agents[i as usize - 1].tracking_error_max_tail
+        );
+        assert_eq!(r.ended, Ended::Completed, "agent {i}");
+        assert!(
+            s.tracking_error_max_tail
+                <= 1.2 * sim.summary.agents[i as usize - 1].tracking_error_max_tail,
+            "agent {i} tracks as without the attack: {s:?}"
+        );
+        let Some(e) = r.edges.iter().find(|e| e.source == 3) else {
+            continue;
+        };
+        let rejected: u64 = e.rejected.values().sum();
+        eprintln!("agent {i} from 3: {e:?}");
+        assert_eq!(
+            e.received,
+            e.accepted + rejected,
+            "agent {i}: every sample counted"
+        );
+        for (reason, _, _) in &battery {
+            assert!(
+                e.rejected.get(*reason).is_some_and(|&n| n > 0),
+                "agent {i}: {reason}"
+            );
+        }
+        // The flood arrived (Zenoh may drop some of a burst: counted by the sender, not
+        // here) and was refused as malformed, every message of it.
+        assert!(
+            e.rejected["malformed"] >= flooded / 2,
+            "agent {i}: {:?}",
+            e.rejected
+        );
+        assert!(
+            e.fates.stale >= 1,
+            "agent {i}: the replays are stale: {:?}",
+            e.fates
+        );
+        // On time through it: at most 1 % of the ticks overran.
+        assert!(ls.overruns * 100 <= ls.ticks_run, "agent {i}: {ls:?}");
+    }
+}
+
+/// The reasons recorded for samples agent `node` refused from node 3.
+fn recorded_rejections(dir: &RunDir, node: u32) -> std::collections::BTreeSet<String> {
+    let Ok(rec) = Recording::read(dir.join(&format!("agent-{node}.mcap"))) else {
+        return Default::default();
+    };
+    rec.messages_on(&topics::rx_events(NAME, node))
+        .filter_map(|m| match m.decode() {
+            Ok(Decoded::RxEvent(e)) if e.source == 3 && e.fate_name == "dropped_invalid" => {
+                e.reason.split(':').next().map(str::to_owned)
+            }
+            _ => None,
+        })
+        .collect()
+}

@@ -794,7 +794,7 @@ fn drain(e: &mut InEdge, now_s: f64, (node, dim, orders): (u32, usize, usize), s
                 e.counts.corrupted += 1;
                 let mut bytes = NodeState::from_sample(&d.item).encode();
                 flip.apply(&mut bytes);
-                validate(&bytes, e.source, (dim, orders))
+                check_state(&bytes, e.source, (dim, orders)).map_err(|(reason, _)| reason)
             }
         };
         match sample {
@@ -812,20 +812,6 @@ fn drain(e: &mut InEdge, now_s: f64, (node, dim, orders): (u32, usize, usize), s
             }
         }
     }
-}
-
-/// The receivers' checks of a `NodeState` payload from `source` ([`check_state`]), plus
-/// the shape this edge carries, `(dim, orders)`.
-pub fn validate(
-    bytes: &[u8],
-    source: u32,
-    (dim, orders): (usize, usize),
-) -> Result<Sample, StateReject> {
-    let s = check_state(bytes, source).map_err(|(reason, _)| reason)?;
-    if (s.dim as usize, s.orders as usize) != (dim, orders) {
-        return Err(StateReject::Shape);
-    }
-    Ok(s)
 }
 
 /// [`StalePolicy::Extrapolate`]: each order advanced over `age` (s) with the higher ones.

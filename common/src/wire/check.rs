@@ -48,10 +48,15 @@ impl StateReject {
     }
 }
 
-/// Decodes `bytes` as the state of node `source`: CDR, wire version, shape and finite
-/// values ([`NodeState::decode_sample`]), then the node id. The error carries the reason
-/// and a human-readable detail.
-pub fn check_state(bytes: &[u8], source: u32) -> Result<Sample, (StateReject, String)> {
+/// Decodes `bytes` as the state of node `source` on an edge that carries samples of
+/// `(dim, orders)`: CDR, wire version, a possible shape and finite values
+/// ([`NodeState::decode_sample`]), the node id, then the edge's shape. The error carries
+/// the reason and a human-readable detail.
+pub fn check_state(
+    bytes: &[u8],
+    source: u32,
+    (dim, orders): (usize, usize),
+) -> Result<Sample, (StateReject, String)> {
     let sample = NodeState::decode_sample(bytes).map_err(|e| {
         let reason = match &e {
             WireError::Malformed { .. } => StateReject::Malformed,
@@ -67,6 +72,15 @@ pub fn check_state(bytes: &[u8], source: u32) -> Result<Sample, (StateReject, St
             format!(
                 "payload claims node {} on the key of node {source}",
                 sample.node
+            ),
+        ));
+    }
+    if (sample.dim as usize, sample.orders as usize) != (dim, orders) {
+        return Err((
+            StateReject::Shape,
+            format!(
+                "{} orders of {} components, this edge carries {orders} of {dim}",
+                sample.orders, sample.dim
             ),
         ));
     }

@@ -253,12 +253,14 @@ pub struct Inbox {
 }
 
 impl Inbox {
-    /// Declares one subscriber per edge on `session`, for scenario `scenario`. Each source
-    /// may appear once; `observer`, if given, sees every received sample.
+    /// Declares one subscriber per edge on `session`, for scenario `scenario`, every edge
+    /// carrying samples of `shape` (`(dim, orders)`: other shapes are refused as
+    /// [`Reject::Shape`]). Each source may appear once; `observer`, if given, sees every
+    /// received sample.
     pub fn declare(
         session: &Session,
         scenario: &Scenario,
-        edges: Vec<Edge>,
+        (edges, shape): (Vec<Edge>, (usize, usize)),
         observer: Option<Observer>,
     ) -> Result<Inbox, TransportError> {
         let mut stats = Vec::with_capacity(edges.len());
@@ -278,6 +280,7 @@ impl Inbox {
             let receiver = EdgeReceiver {
                 key: key.clone(),
                 source: edge.source,
+                shape,
                 stats: Arc::clone(&edge_stats),
                 stage: edge.stage,
                 observer: observer.clone(),
@@ -312,6 +315,8 @@ impl Inbox {
 struct EdgeReceiver {
     key: String,
     source: u32,
+    /// `(dim, orders)` of the samples the edge carries.
+    shape: (usize, usize),
     stats: Arc<EdgeStats>,
     stage: Arc<dyn RxStage>,
     observer: Option<Observer>,
@@ -326,7 +331,7 @@ impl EdgeReceiver {
         let key = s.key_expr().as_str();
         let verdict = judge(
             &self.key,
-            self.source,
+            (self.source, self.shape),
             key,
             s.kind(),
             &payload,
@@ -364,7 +369,7 @@ impl EdgeReceiver {
 /// `edge_key`); see the module doc for the order of the checks.
 fn judge(
     edge_key: &str,
-    source: u32,
+    (source, shape): (u32, (usize, usize)),
     key: &str,
     kind: SampleKind,
     payload: &[u8],
@@ -379,7 +384,8 @@ fn judge(
     if kind == SampleKind::Delete {
         return Err((Reject::Malformed, "delete on a state key".into()));
     }
-    let sample = check_state(payload, source).map_err(|(r, detail)| (Reject::from(r), detail))?;
+    let sample =
+        check_state(payload, source, shape).map_err(|(r, detail)| (Reject::from(r), detail))?;
     let bytes = attachment.ok_or((Reject::Attachment, "no attachment".to_owned()))?;
     let att = Attachment::decode(bytes).map_err(|e| (Reject::Attachment, e.to_string()))?;
     if att != Attachment::of(&sample) {
@@ -400,6 +406,7 @@ mod tests {
     use common::wire::NodeState;
 
     const KEY: &str = "coop/t/2/state";
+    const SHAPE: (usize, usize) = (2, 2);
 
     fn sample(node: u32) -> Sample {
         let mut s = Sample::zeros(node, 2, 2);
@@ -410,7 +417,7 @@ mod tests {
     }
 
     fn judge_put(payload: &[u8], attachment: Option<&[u8]>) -> Result<Sample, Reject> {
-        judge(KEY, 2, KEY, SampleKind::Put, payload, attachment).map_err(|(r, _)| r)
+        judge(KEY, (2, SHAPE), KEY, SampleKind::Put, payload, attachment).map_err(|(r, _)| r)
     }
 
     #[test]
@@ -428,11 +435,19 @@ mod tests {
         let att = Attachment::of(&s).encode();
 
         assert_eq!(
-            judge(KEY, 2, "coop/t/*/state", SampleKind::Put, &good, Some(&att)).map_err(|e| e.0),
+            judge(
+                KEY,
+                (2, SHAPE),
+                "coop/t/*/state",
+                SampleKind::Put,
+                &good,
+                Some(&att)
+            )
+            .map_err(|e| e.0),
             Err(Reject::ForeignSource)
         );
         assert_eq!(
-            judge(KEY, 2, KEY, SampleKind::Delete, &[], None).map_err(|e| e.0),
+            judge(KEY, (2, SHAPE), KEY, SampleKind::Delete, &[], None).map_err(|e| e.0),
             Err(Reject::Malformed)
         );
         assert_eq!(
