@@ -468,3 +468,70 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert!(stdout.contains("0->1"), "{stdout}");
     assert_eq!(png_size(&out.join("network.png")), figure_size(2));
 }
+
+/// Issue 9, bad input: a recording cut anywhere, or with bytes flipped all along it, gives
+/// either a clear error (exit 2, the file named) or a partial result that says the file is
+/// incomplete and why reading stopped, with the horizon it covers; never a panic.
+#[test]
+fn truncated_and_corrupted_recordings_give_an_error_or_a_partial_result() {
+    let dir = tmp("truncated");
+    let rec = dir.join("rec");
+    ok(coop()
+        .args(["sim", scenario("ch5_manipulators.toml").to_str().unwrap()])
+        .args([
+            "--set",
+            "time.duration_s=2",
+            "--record",
+            rec.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap());
+    let whole = std::fs::read(rec.join("sim.mcap")).unwrap();
+    let mut flipped = whole.clone();
+    for i in (1000..flipped.len()).step_by(997) {
+        flipped[i] ^= 0x55;
+    }
+    let cuts = [0, 3, 5, 30, 60, 95, 99];
+    let variants = cuts
+        .iter()
+        .map(|pc| {
+            (
+                format!("cut at {pc} %"),
+                whole[..whole.len() * pc / 100].to_vec(),
+            )
+        })
+        .chain([("bits flipped".to_string(), flipped)]);
+    for (k, (what, bytes)) in variants.enumerate() {
+        let case = dir.join(format!("case{k}"));
+        std::fs::create_dir_all(&case).unwrap();
+        std::fs::write(case.join("sim.mcap"), bytes).unwrap();
+        let out = coop()
+            .arg("analyze")
+            .arg(&case)
+            .args(["--no-plots", "--out"])
+            .arg(case.join("analysis"))
+            .output()
+            .unwrap();
+        let (stdout, stderr) = (
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr),
+        );
+        eprintln!("{what}: exit {:?}: {}", out.status.code(), stderr.trim());
+        assert!(!stderr.contains("panicked"), "{what}: {stderr}");
+        match out.status.code() {
+            Some(0) => {
+                assert!(
+                    stdout.contains("INCOMPLETE (")
+                        && stdout.contains("INCOMPLETE RUN: analysed horizon"),
+                    "{what}: a partial result says so:\n{stdout}"
+                );
+                assert!(!stdout.contains("horizon inf"), "{what}:\n{stdout}");
+            }
+            Some(2) => assert!(
+                stderr.contains("sim.mcap"),
+                "{what}: names the file: {stderr}"
+            ),
+            other => panic!("{what}: exit {other:?}\n{stdout}\n{stderr}"),
+        }
+    }
+}

@@ -90,10 +90,7 @@ fn broken_toml_and_missing_file_are_exit_2() {
     let out = coop().arg("sim").arg(&bad).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(
-        err.contains("broken.toml") && err.contains("line 2"),
-        "{err}"
-    );
+    assert!(err.contains("broken.toml:2: (syntax)"), "{err}");
     let out = coop()
         .args(["sim", "/nonexistent/s.toml"])
         .output()

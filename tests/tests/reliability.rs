@@ -670,3 +670,88 @@ fn recorded_rejections(dir: &RunDir, node: u32) -> std::collections::BTreeSet<St
         })
         .collect()
 }
+
+/// Issue 9, bad input to every binary: a broken scenario file makes `coop sim`, `coop
+/// launch`, `agent` and `leader` exit 2 with the file, the line and the field; bad
+/// command-line arguments make `agent` and `leader` exit 2 saying which.
+#[test]
+fn every_binary_refuses_bad_files_and_arguments_with_exit_2() {
+    let dir = RunDir::new("bad-input");
+    let text = std::fs::read_to_string(scenario_path(SCENARIO)).unwrap();
+    let broken = text.replace("duration_s = 40.0", "duration_s = -40.0");
+    let line = broken.lines().position(|l| l.contains("-40.0")).unwrap() + 1;
+    let file = dir.join("broken.toml");
+    std::fs::write(&file, broken).unwrap();
+    let f = file.display().to_string();
+    let want = format!("{f}:{line}: time.duration_s: must be a positive finite number");
+    let run = |bin_name: &str, args: &[&str]| {
+        let out = Command::new(bin(bin_name))
+            .args(args)
+            .output()
+            .expect("run the binary");
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let good = scenario_path(SCENARIO).display().to_string();
+    for (bin_name, args, expected) in [
+        ("coop", vec!["sim", &f], want.as_str()),
+        ("coop", vec!["launch", &f], want.as_str()),
+        (
+            "agent",
+            vec!["--scenario", &f, "--node", "1"],
+            want.as_str(),
+        ),
+        ("leader", vec!["--scenario", &f], want.as_str()),
+        ("agent", vec!["--scenario", &good], "--node <NODE>"),
+        (
+            "agent",
+            vec!["--scenario", &good, "--node", "x"],
+            "invalid value 'x' for '--node <NODE>'",
+        ),
+        (
+            "agent",
+            vec!["--scenario", &good, "--node", "9"],
+            "--node 9 is not a follower",
+        ),
+        (
+            "agent",
+            vec!["--scenario", &good, "--node", "1", "--sleep", "nap"],
+            "--sleep",
+        ),
+        (
+            "leader",
+            vec!["--scenario", &good, "--rt-priority", "high"],
+            "--rt-priority",
+        ),
+        (
+            "leader",
+            vec!["--scenario", &good, "--cpu-latency-us=soon"],
+            "--cpu-latency-us",
+        ),
+        (
+            "leader",
+            vec!["--scenario", &good, "--fault-slow-step-every", "0"],
+            "--fault-slow-step-every",
+        ),
+        ("leader", vec!["--scenario", &good, "--bogus"], "--bogus"),
+        (
+            "leader",
+            vec!["--scenario", "/nonexistent.toml"],
+            "/nonexistent.toml: cannot read the scenario",
+        ),
+    ] {
+        let (code, stderr) = run(bin_name, &args);
+        eprintln!(
+            "{bin_name} {args:?}: exit {code:?}: {}",
+            stderr.lines().next().unwrap_or("")
+        );
+        assert_eq!(code, Some(2), "{bin_name} {args:?}: {stderr}");
+        assert!(stderr.contains(expected), "{bin_name} {args:?}: {stderr}");
+        assert!(
+            !stderr.contains("panicked"),
+            "{bin_name} {args:?}: {stderr}"
+        );
+    }
+}

@@ -69,11 +69,10 @@ pub fn run(args: AnalyzeArgs) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("coop analyze: {e:#}");
+            // Every file that cannot be read (missing, not MCAP, cut before its first
+            // records) is the user's input, like bad options.
             let bad = e.downcast_ref::<BadInput>().is_some()
-                || matches!(
-                    e.downcast_ref::<load::LoadError>(),
-                    Some(load::LoadError::Input { .. } | load::LoadError::Scenario { .. })
-                );
+                || e.downcast_ref::<load::LoadError>().is_some();
             if bad {
                 ExitCode::from(EXIT_BAD_INPUT)
             } else {

@@ -98,11 +98,13 @@ pub fn analyse(run: RunData, opts: &Options) -> Analysis {
     let tail_fraction = opts.tail_fraction.unwrap_or(spec.metrics.tail_fraction);
     let (leader, agents) = series::build(&run);
     // The horizon the data cover: the scenario's when every agent's last step is the last
-    // of the grid, else up to the end of the earliest last step (a cut or killed run).
+    // of the grid, else up to the end of the earliest last step (a cut or killed run;
+    // none at all when the files hold no control step).
     let covered = agents
         .iter()
         .map(|a| a.t.last().map_or(0.0, |t| t + dt))
-        .fold(f64::INFINITY, f64::min);
+        .reduce(f64::min)
+        .unwrap_or(0.0);
     let reaches_end = covered.is_finite() && covered >= duration - dt / 2.0;
     let horizon = if reaches_end {
         duration

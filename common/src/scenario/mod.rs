@@ -7,6 +7,7 @@
 //! the shipped scenario files (`scenarios/*.toml`).
 
 mod build;
+mod location;
 mod overrides;
 mod spec;
 mod validate;
@@ -17,12 +18,20 @@ pub use spec::*;
 
 use std::path::Path;
 
-/// A scenario problem: which file, which field, what is wrong.
+/// A scenario problem: which file (and line, when the field is in it), which field, what
+/// is wrong.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{file}: {field}: {message}")]
+#[error(
+    "{file}{at}: {field}{sep}{message}",
+    at = .line.map(|l| format!(":{l}")).unwrap_or_default(),
+    sep = if .field.is_empty() { "" } else { ": " }
+)]
 pub struct ScenarioError {
     /// Scenario file (or `<inline>`).
     pub file: String,
+    /// 1-based line in the file of the field, or of the syntax error; `None` when the
+    /// field is missing from the file or was set by an override.
+    pub line: Option<usize>,
     /// Dotted field path (`controller.nn.neurons`, `graph`, ...).
     pub field: String,
     /// What is wrong, with the offending value.
@@ -33,6 +42,7 @@ impl ScenarioError {
     pub(crate) fn new(field: impl Into<String>, message: impl Into<String>) -> Self {
         ScenarioError {
             file: String::new(),
+            line: None,
             field: field.into(),
             message: message.into(),
         }
@@ -71,9 +81,25 @@ impl Scenario {
         source: &str,
         overrides: &[String],
     ) -> Result<Scenario, ScenarioError> {
-        let fail = |e: ScenarioError| e.in_file(source);
+        // A field an override set has no line in the file.
+        let overridden = |field: &str| {
+            overrides.iter().any(|o| {
+                let key = o.split('=').next().unwrap_or("").trim();
+                !key.is_empty() && field.starts_with(key)
+            })
+        };
+        let fail = |mut e: ScenarioError| {
+            if e.line.is_none() && !overridden(&e.field) {
+                e.line = location::line_of_field(text, &e.field);
+            }
+            e.in_file(source)
+        };
         let mut value: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            fail(ScenarioError::new(line_of(text, &e), e.message()))
+            let mut err = ScenarioError::new("(syntax)", e.message());
+            err.line = e
+                .span()
+                .map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+            fail(err)
         })?;
         for o in overrides {
             apply_override(&mut value, o).map_err(fail)?;
@@ -100,16 +126,4 @@ impl Scenario {
             source: source.to_owned(),
         })
     }
-}
-
-/// "line L" of a syntax error, for the field slot of the message.
-fn line_of(text: &str, e: &toml::de::Error) -> String {
-    e.span()
-        .map(|s| {
-            format!(
-                "line {}",
-                text[..s.start.min(text.len())].lines().count().max(1)
-            )
-        })
-        .unwrap_or_else(|| "(document)".into())
 }

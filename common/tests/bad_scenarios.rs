@@ -1,0 +1,138 @@
+//! Issue 9, bad input: every refusal of the scenario checks (`common/src/scenario/
+//! validate.rs`), the type and key errors of the format, and syntax errors, each naming
+//! the file, the field and what is wrong. One case per branch: a shipped scenario with one
+//! override that breaks it, the field the error must name and a fragment of its message.
+//! (The `[netem]` branches are in `netem_scenario.rs`, the schedule's in `switching.rs`.)
+
+use crate::support::{load, scenario_path};
+use common::scenario::Scenario;
+
+const CH5: &str = "ch5_manipulators.toml";
+const CH3: &str = "ch3_ex1.toml";
+const CH4: &str = "ch4_pendulum.toml";
+const CONS: &str = "consensus_integrators.toml";
+
+/// `(scenario, override, field the error names, fragment of its message)`.
+const CASES: &[(&str, &str, &str, &str)] = &[
+    // Types, keys and missing fields (serde).
+    (CH5, "time.duration_s=\"ten\"", "time.duration_s", "invalid type"),
+    (CH5, "graph.bogus=1", "graph.bogus", "unknown field"),
+    (CH5, "time={control_dt_s=0.001}", "time", "missing field `duration_s`"),
+    (CH5, "model.kind=\"submarine\"", "model", "unknown variant"),
+    // NaN anywhere.
+    (CH5, "controller.z=nan", "controller.z", "is NaN"),
+    // check()
+    (CH5, "name=\"a b\"", "name", "must be non-empty letters"),
+    (CH5, "time.duration_s=0", "time.duration_s", "positive finite"),
+    (CH5, "time.control_dt_s=-1.0", "time.control_dt_s", "positive finite"),
+    (CH5, "time.control_dt_s=100.0", "time.control_dt_s", "longer than the run"),
+    (CH5, "time.plant_substeps=0", "time.plant_substeps", "at least 1"),
+    (CH5, "metrics.tail_fraction=1.5", "metrics.tail_fraction", "(0, 1]"),
+    (CH5, "graph.edges=[{from=1,to=9}]", "graph", "9"),
+    (CH5, "graph.pins=[]", "graph", "no spanning tree"),
+    (CH5, "agents=[{node=0}]", "agents.0.node", "not a follower"),
+    (CH5, "agents=[{node=2},{node=2}]", "agents.1.node", "listed twice"),
+    (CH5, "agents=[{node=1,model={kind=\"integrator\",order=2}}]", "agents.0.model", "neighbours must exchange states of one shape"),
+    (CH5, "agents=[{node=1,initial=[0.0]}]", "agents.0.initial", "has 1 values"),
+    (CH5, "agents=[{node=1,initial=[inf,0.0,0.0,0.0]}]", "agents.0.initial", "finite"),
+    (CH5, "robustness.link_timeout_s=0.0", "robustness.link_timeout_s", "positive finite"),
+    (CH3, "disturbance={kind=\"gaussian\",std=-1.0}", "disturbance.std", ">= 0"),
+    (CH3, "disturbance.amplitude=-1.0", "disturbance.amplitude", ">= 0"),
+    // check_model() and check_params()
+    (CH3, "model.variant=9", "model.variant", ""),
+    (CONS, "model.order=4", "model.order", "1, 2 or 3"),
+    (CH4, "model.nominal.mass=0.0", "model.nominal.mass", "positive finite"),
+    (CH4, "model.nominal.damping=-1.0", "model.nominal.damping", ">= 0"),
+    (CH4, "model.uncertainty.mass=-1.0", "model.uncertainty.mass", "fraction > -1"),
+    (CH5, "model.nominal.m1=-1.0", "model.nominal.m1", "positive finite"),
+    (CH5, "model.initial=[0.0,0.0]", "model.initial", "has 2 values"),
+    // check_leader()
+    (CH5, "leader.components=[{amplitude=1.0,omega=1.0,phase=0.0}]", "leader.components", "has 1 components"),
+    (CH5, "leader.components=[{amplitude=inf,omega=1.0,phase=0.0},{amplitude=1.0,omega=1.0,phase=0.0}]", "leader.components.0.amplitude", "finite"),
+    (CH4, "leader.value=[1.0,2.0]", "leader.value", "has 2 components"),
+    (CH4, "leader.value=[inf]", "leader.value", "finite"),
+    (CH5, "leader={kind=\"ex1\",initial=[0.0,0.0,0.0]}", "leader.kind", "third-order Brunovsky"),
+    (CH3, "leader.initial=[0.0]", "leader.initial", "needs 3 values"),
+    // check_nn()
+    (CH5, "controller.nn.neurons=0", "controller.nn.neurons", "1..=64"),
+    (CH5, "controller.nn.v_scale=0.0", "controller.nn.v_scale", "positive finite"),
+    (CH5, "controller.nn.learning_rate=-1.0", "controller.nn.learning_rate", ">= 0"),
+    (CH5, "controller.nn.kappa=-1.0", "controller.nn.kappa", ">= 0"),
+    (CH3, "controller.nn.w_f0=inf", "controller.nn.w_f0", "finite"),
+    (CH3, "controller.nn.w_g0=inf", "controller.nn.w_g0", "finite"),
+    // check_pch_shaping() and check_pch()
+    (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
+    (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),
+    (CH5, "controller.kp=[0.0]", "controller.kp", "positive finite"),
+    (CH5, "controller.c=[-1.0]", "controller.c", ">= 0"),
+    (CH5, "controller.gamma_l2=0.0", "controller.gamma_l2", "positive finite"),
+    (CH5, "controller.z=inf", "controller.z", "finite"),
+    (CH5, "controller.l2_penalty={constant=inf}", "controller.l2_penalty.constant", "finite"),
+    // The BCF law (chapter 3) and consensus.
+    (CH5, "controller={kind=\"consensus\",gains=[1.0]}", "controller.kind", "needs an integrator model"),
+    (CH3, "controller.lambda=[1.0]", "controller.lambda", "needs 2 entries"),
+    (CH3, "controller.lambda=[1.0,inf]", "controller.lambda", "finite"),
+    (CH3, "controller.c=0.0", "controller.c", "positive finite"),
+    (CH3, "controller.gamma=0.0", "controller.gamma", "positive finite"),
+    (CH3, "controller.g_lower=0.0", "controller.g_lower", "positive finite"),
+    (CH3, "controller.s=0.0", "controller.s", "positive finite"),
+    (CH3, "controller.mu=-1.0", "controller.mu", ">= 0"),
+    (CH3, "controller.kappa=-1.0", "controller.kappa", ">= 0"),
+    (CH3, "controller.f_gain=-1.0", "controller.f_gain", ">= 0"),
+    (CH3, "controller.g_gain=-1.0", "controller.g_gain", ">= 0"),
+    (CONS, "controller.gains=[inf]", "controller.gains", "finite"),
+];
+
+#[test]
+fn every_refusal_names_the_file_the_field_and_what_is_wrong() {
+    let mut failures = Vec::new();
+    for &(file, set, field, fragment) in CASES {
+        match load(file, &[set]) {
+            Ok(_) => failures.push(format!("{file} with {set}: accepted")),
+            Err(e) => {
+                let text = e.to_string();
+                if !(e.field.starts_with(field)
+                    && e.message.contains(fragment)
+                    && text.starts_with(&scenario_path(file).display().to_string()))
+                {
+                    failures.push(format!(
+                        "{file} with {set}: {text} (wanted {field}: ...{fragment}...)"
+                    ));
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} cases:\n{}",
+        failures.len(),
+        CASES.len(),
+        failures.join("\n")
+    );
+}
+
+/// Errors in the file itself (no override) carry its line.
+#[test]
+fn an_error_in_the_file_names_its_line() {
+    let text = std::fs::read_to_string(scenario_path(CH5)).unwrap();
+    let broken = text.replace("duration_s = 40.0", "duration_s = -40.0");
+    let line = broken.lines().position(|l| l.contains("-40.0")).unwrap() + 1;
+    let e = Scenario::from_str(&broken, "ch5.toml", &[]).unwrap_err();
+    assert_eq!(e.line, Some(line), "{e}");
+    assert!(
+        e.to_string()
+            .starts_with(&format!("ch5.toml:{line}: time.duration_s: ")),
+        "{e}"
+    );
+    let broken = text.replace("nodes = 5", "nodes = 5\nbogus = true");
+    let e = Scenario::from_str(&broken, "ch5.toml", &[]).unwrap_err();
+    let line = broken.lines().position(|l| l.contains("bogus")).unwrap() + 1;
+    assert_eq!(
+        (e.field.as_str(), e.line),
+        ("graph.bogus", Some(line)),
+        "{e}"
+    );
+    // A field an override set has no line in the file.
+    let e = Scenario::from_str(&text, "ch5.toml", &["time.duration_s=-1".into()]).unwrap_err();
+    assert_eq!(e.line, None, "{e}");
+}
