@@ -1,7 +1,8 @@
-//! `coop`: the user-facing command (sim, launch, analyze, sweep).
+//! `coop`: the user-facing command (sim, launch, analyze, sweep, router).
 
 mod analyze;
 mod launch;
+mod router;
 mod sim_cmd;
 mod sweep;
 
@@ -26,6 +27,8 @@ enum Command {
     Analyze(analyze::AnalyzeArgs),
     /// Sweep a grid of scenario overrides: verdicts, table, CSV, JSON and PNG plots.
     Sweep(sweep::SweepArgs),
+    /// Run a Zenoh router, for processes on several hosts.
+    Router(router::RouterArgs),
 }
 
 /// Exit status of a command that failed on its input (bad scenario, bad flag).
@@ -38,5 +41,6 @@ fn main() -> ExitCode {
         Command::Launch(args) => launch::run(args),
         Command::Analyze(args) => analyze::run(args),
         Command::Sweep(args) => sweep::run(args),
+        Command::Router(args) => router::run(args),
     }
 }

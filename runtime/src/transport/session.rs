@@ -39,6 +39,12 @@ pub enum TransportConfig {
     /// A Zenoh JSON5 configuration file (`--zenoh-config`), loaded with
     /// `zenoh::Config::from_file` and used unchanged.
     File(PathBuf),
+    /// A Zenoh *router* (`coop router`) listening on `listen`, multicast scouting off:
+    /// processes on other hosts connect to it and it routes between them.
+    Router {
+        /// Endpoints to listen on (e.g. `tcp/0.0.0.0:7447`).
+        listen: Vec<String>,
+    },
 }
 
 /// The Zenoh configuration `cfg` stands for.
@@ -49,6 +55,17 @@ pub fn zenoh_config(cfg: &TransportConfig) -> Result<zenoh::Config, TransportErr
                 path: path.clone(),
                 reason: e.to_string(),
             })
+        }
+        TransportConfig::Router { listen } => {
+            let mut c = zenoh::Config::default();
+            set(&mut c, "mode", "\"router\"")?;
+            set(&mut c, "scouting/multicast/enabled", "false")?;
+            set(
+                &mut c,
+                "listen/endpoints",
+                &endpoint_list("listen", listen)?,
+            )?;
+            Ok(c)
         }
         TransportConfig::Embedded { listen, connect } => {
             let listen = if listen.is_empty() {
@@ -116,6 +133,7 @@ pub fn free_loopback_endpoint() -> Result<String, TransportError> {
 /// One-line description of `cfg` for error messages.
 fn describe(cfg: &TransportConfig) -> String {
     match cfg {
+        TransportConfig::Router { listen } => format!("router, listen {listen:?}"),
         TransportConfig::Embedded { listen, connect } => {
             format!("embedded peer, listen {listen:?}, connect {connect:?}")
         }
