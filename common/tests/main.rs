@@ -12,3 +12,4 @@ mod published;
 mod support;
 mod switching;
 mod thesis_pch;
+mod wire_props;

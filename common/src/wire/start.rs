@@ -49,9 +49,31 @@ impl StartAnnouncement {
         encode(self)
     }
 
-    /// Decodes and checks the version.
+    /// Decodes and checks the version. The scenario name's declared length is checked
+    /// against the payload first: the `cdr` crate allocates (and zeroes) a string's bytes
+    /// before it reads them, so a forged length would cost up to 4 GiB per message.
     pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
         const WHAT: &str = "StartAnnouncement";
+        // The 4-byte encapsulation header, `version` (u16 padded to 4), `stamp` and
+        // `start` (8 bytes each), then the string's u32 length.
+        const NAME_LEN_AT: usize = 4 + 4 + 8 + 8;
+        if let Some(len) = bytes.get(NAME_LEN_AT..NAME_LEN_AT + 4) {
+            let len = <[u8; 4]>::try_from(len).expect("4 bytes");
+            // Header byte 1: 0x01 little-endian, 0x00 big-endian (CDR_LE / CDR_BE).
+            let len = if bytes[1] & 1 == 1 {
+                u32::from_le_bytes(len)
+            } else {
+                u32::from_be_bytes(len)
+            } as usize;
+            let left = bytes.len() - NAME_LEN_AT - 4;
+            if len > left {
+                return Err(WireError::Malformed {
+                    what: WHAT,
+                    len: bytes.len(),
+                    reason: format!("scenario name of {len} bytes, {left} left in the payload"),
+                });
+            }
+        }
         let m: StartAnnouncement = decode(WHAT, bytes)?;
         if m.version != WIRE_VERSION {
             return Err(WireError::Version {
@@ -78,5 +100,22 @@ mod tests {
         let a = StartAnnouncement::new(5, 1_000_000_007, "ch5", 40.0);
         assert_eq!(StartAnnouncement::decode(&a.encode()).unwrap(), a);
         assert!(StartAnnouncement::decode(&[0, 1, 0, 0, 1]).is_err());
+    }
+
+    #[test]
+    fn a_forged_name_length_is_refused_before_any_allocation() {
+        let mut bytes = StartAnnouncement::new(5, 7, "ch5", 40.0).encode();
+        bytes[24..28].copy_from_slice(&u32::MAX.to_le_bytes());
+        let t = std::time::Instant::now();
+        let e = StartAnnouncement::decode(&bytes).unwrap_err();
+        assert!(
+            e.to_string().contains("scenario name of 4294967295 bytes"),
+            "{e}"
+        );
+        assert!(
+            t.elapsed() < std::time::Duration::from_millis(100),
+            "{:?}",
+            t.elapsed()
+        );
     }
 }
