@@ -51,3 +51,37 @@ pub(crate) fn decode<T: serde::de::DeserializeOwned>(
         reason: e.to_string(),
     })
 }
+
+/// Checks, before decoding, that `count` consecutive CDR strings whose first length field
+/// is at byte `at` of the body (after the 4-byte encapsulation header) fit in `bytes`.
+/// The `cdr` crate allocates and zeroes a string's declared length before reading it, so
+/// a forged length would cost up to 4 GiB per message: decoders of messages with strings
+/// call this first. `Err` says which string and how long it claimed to be.
+pub fn cdr_strings_fit(bytes: &[u8], at: usize, count: usize) -> Result<(), String> {
+    let Some(body) = bytes.get(4..) else {
+        return Ok(()); // too short for a header: the decoder refuses it
+    };
+    // Header byte 1: 0x01 little-endian, 0x00 big-endian (CDR_LE / CDR_BE).
+    let little = bytes[1] & 1 == 1;
+    let mut pos = at;
+    for k in 0..count {
+        pos = pos.next_multiple_of(4);
+        let Some(raw) = body.get(pos..pos + 4) else {
+            return Ok(()); // truncated before the length: the decoder refuses it
+        };
+        let raw = <[u8; 4]>::try_from(raw).expect("4 bytes");
+        let len = if little {
+            u32::from_le_bytes(raw)
+        } else {
+            u32::from_be_bytes(raw)
+        } as usize;
+        let left = body.len() - pos - 4;
+        if len > left {
+            return Err(format!(
+                "string {k} claims {len} bytes, {left} left in the payload"
+            ));
+        }
+        pos += 4 + len;
+    }
+    Ok(())
+}

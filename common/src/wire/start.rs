@@ -54,26 +54,12 @@ impl StartAnnouncement {
     /// before it reads them, so a forged length would cost up to 4 GiB per message.
     pub fn decode(bytes: &[u8]) -> Result<Self, WireError> {
         const WHAT: &str = "StartAnnouncement";
-        // The 4-byte encapsulation header, `version` (u16 padded to 4), `stamp` and
-        // `start` (8 bytes each), then the string's u32 length.
-        const NAME_LEN_AT: usize = 4 + 4 + 8 + 8;
-        if let Some(len) = bytes.get(NAME_LEN_AT..NAME_LEN_AT + 4) {
-            let len = <[u8; 4]>::try_from(len).expect("4 bytes");
-            // Header byte 1: 0x01 little-endian, 0x00 big-endian (CDR_LE / CDR_BE).
-            let len = if bytes[1] & 1 == 1 {
-                u32::from_le_bytes(len)
-            } else {
-                u32::from_be_bytes(len)
-            } as usize;
-            let left = bytes.len() - NAME_LEN_AT - 4;
-            if len > left {
-                return Err(WireError::Malformed {
-                    what: WHAT,
-                    len: bytes.len(),
-                    reason: format!("scenario name of {len} bytes, {left} left in the payload"),
-                });
-            }
-        }
+        // `version` (u16 padded to 4), `stamp` and `start` (8 bytes each), then the name.
+        super::cdr_strings_fit(bytes, 20, 1).map_err(|reason| WireError::Malformed {
+            what: WHAT,
+            len: bytes.len(),
+            reason: format!("scenario name: {reason}"),
+        })?;
         let m: StartAnnouncement = decode(WHAT, bytes)?;
         if m.version != WIRE_VERSION {
             return Err(WireError::Version {
@@ -109,7 +95,8 @@ mod tests {
         let t = std::time::Instant::now();
         let e = StartAnnouncement::decode(&bytes).unwrap_err();
         assert!(
-            e.to_string().contains("scenario name of 4294967295 bytes"),
+            e.to_string()
+                .contains("scenario name: string 0 claims 4294967295 bytes"),
             "{e}"
         );
         assert!(

@@ -325,7 +325,6 @@ struct EdgeReceiver {
 impl EdgeReceiver {
     fn on_sample(&self, s: &zenoh::sample::Sample) {
         let rx_wall_ns = wall_clock_ns();
-        self.stats.received.fetch_add(1, Ordering::Relaxed);
         let payload = s.payload().to_bytes();
         let attachment = s.attachment().map(|a| a.to_bytes());
         let key = s.key_expr().as_str();
@@ -339,18 +338,14 @@ impl EdgeReceiver {
         );
         let fate = match &verdict {
             Ok(sample) => {
-                self.stats.count_accepted(sample.seq);
                 self.stage
                     .deliver(self.source, *sample, rx_wall_ns, &payload);
                 Fate::Accepted(sample)
             }
-            Err((reason, detail)) => {
-                self.stats.count_rejected(*reason, detail);
-                Fate::Rejected {
-                    reason: *reason,
-                    detail,
-                }
-            }
+            Err((reason, detail)) => Fate::Rejected {
+                reason: *reason,
+                detail,
+            },
         };
         if let Some(observer) = &self.observer {
             observer(&RxEvent {
@@ -361,6 +356,13 @@ impl EdgeReceiver {
                 attachment: attachment.as_deref(),
                 fate,
             });
+        }
+        // Counted after the observer has recorded it: a report (counts read at the end)
+        // never claims a sample the recording lacks.
+        self.stats.received.fetch_add(1, Ordering::Relaxed);
+        match &verdict {
+            Ok(sample) => self.stats.count_accepted(sample.seq),
+            Err((reason, detail)) => self.stats.count_rejected(*reason, detail),
         }
     }
 }

@@ -191,6 +191,13 @@ uint32 payload_size    # bytes
     /// Decodes a payload and checks version and fate code.
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
         const WHAT: &str = "RxEvent";
+        // `version` (u16, padded), `node`, `source`, `seq` (aligned to 8), `fate`: the two
+        // strings follow (checked first, see `cdr_strings_fit`).
+        common::wire::cdr_strings_fit(bytes, 25, 2).map_err(|reason| DecodeError::Malformed {
+            what: WHAT,
+            len: bytes.len(),
+            reason,
+        })?;
         let m: RxEvent = decode(WHAT, bytes, |m: &RxEvent| m.version)?;
         if m.fate().is_none() {
             return Err(DecodeError::Invalid {
@@ -228,6 +235,27 @@ mod tests {
             .encode_into(&mut buf)
             .unwrap();
         assert_eq!(schema_check::walk(&schema, &buf), buf.len());
+    }
+
+    #[test]
+    fn forged_string_lengths_are_refused_before_any_allocation() {
+        let mut buf = Vec::new();
+        RxEvent::from_report(&report(), "bad")
+            .encode_into(&mut buf)
+            .unwrap();
+        let name_len = 4 + 28; // header + the fixed fields
+        for at in [name_len, name_len + 4 + 16] {
+            let mut forged = buf.clone();
+            // The second string's length sits after the name (`dropped_invalid` + NUL, 16
+            // bytes) at a 4-byte boundary.
+            forged[at..at + 4].copy_from_slice(&u32::MAX.to_le_bytes());
+            let t = std::time::Instant::now();
+            assert!(
+                matches!(RxEvent::decode(&forged), Err(DecodeError::Malformed { .. })),
+                "length at {at}"
+            );
+            assert!(t.elapsed() < std::time::Duration::from_millis(100));
+        }
     }
 
     #[test]
