@@ -9,7 +9,7 @@ use common::sim::{run_report, NoObserver};
 use coop_tests::{
     agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
     leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial, spawn,
-    wait_for, wait_for_scenario_time, RunDir,
+    wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
 use runtime::process::Ended;
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -121,6 +121,24 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
     assert!(wall_s < duration_s + 10.0, "{wall_s} s of wall time");
 }
 
+/// Agent 2 started alone (its neighbours never come), once it has opened its MCAP file in
+/// `dir`: a process waiting for its neighbours.
+fn waiting_agent(dir: &RunDir) -> Spawned {
+    let ep = runtime::transport::session::free_loopback_endpoint().expect("free port");
+    let mut cmd = Command::new(bin("agent"));
+    cmd.current_dir(repo_root())
+        .arg("--scenario")
+        .arg(scenario_path(SCENARIO))
+        .args(["--node", "2", "--listen", &ep, "--rt-priority", "0"])
+        .args(["--wait-timeout-s", "60", "--out", &dir.arg()]);
+    let agent = spawn(cmd, Some(dir));
+    let file = dir.join("agent-2.mcap");
+    wait_for("agent 2's MCAP file", Duration::from_secs(20), || {
+        file.exists().then_some(())
+    });
+    agent
+}
+
 /// SIGTERM while an agent waits for its neighbours: it stops at once, exit status 0, and
 /// its MCAP file is complete. Then a launch stopped between the leader's start
 /// announcement and t = 0: every process ends at t = 0 with exit status 0 and complete
@@ -129,18 +147,7 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
 fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
     let _serial = serial();
     let dir = RunDir::new("sigterm-waiting");
-    let ep = runtime::transport::session::free_loopback_endpoint().expect("free port");
-    let mut cmd = Command::new(bin("agent"));
-    cmd.current_dir(repo_root())
-        .arg("--scenario")
-        .arg(scenario_path(SCENARIO))
-        .args(["--node", "2", "--listen", &ep, "--rt-priority", "0"])
-        .args(["--wait-timeout-s", "60", "--out", &dir.arg()]);
-    let agent = spawn(cmd, Some(&dir));
-    let file = dir.join("agent-2.mcap");
-    wait_for("agent 2's MCAP file", Duration::from_secs(20), || {
-        file.exists().then_some(())
-    });
+    let agent = waiting_agent(&dir);
     std::thread::sleep(Duration::from_millis(500));
     send_signal(agent.pid(), libc::SIGTERM);
     let out = agent.wait(Duration::from_secs(10));
@@ -754,4 +761,19 @@ fn every_binary_refuses_bad_files_and_arguments_with_exit_2() {
             "{bin_name} {args:?}: {stderr}"
         );
     }
+}
+
+/// A second signal while the first is being handled ends a process at once, with exit
+/// status 128 + signal (130 for SIGINT), for a user who will not wait.
+#[test]
+fn a_second_signal_ends_a_process_at_once() {
+    let dir = RunDir::new("second-signal");
+    let agent = waiting_agent(&dir);
+    // Two pending SIGINTs merge into one: the second must come once the first is handled
+    // (the waiting agent then needs up to 200 ms to stop on its own).
+    send_signal(agent.pid(), libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(50));
+    send_signal(agent.pid(), libc::SIGINT);
+    let out = agent.wait(Duration::from_secs(10));
+    assert_eq!(out.status.code(), Some(130), "{}", out.text());
 }
