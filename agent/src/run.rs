@@ -175,9 +175,7 @@ pub fn run(
     let join = start::join_period(start_ns, dt);
     if join > 0 {
         follower.join_at(join);
-        for _ in 0..join {
-            reference.advance(dt);
-        }
+        reference.advance_periods(join, dt);
         println!(
             "agent {id}: joining the run under way at t = {:.3} s",
             join as f64 * dt
@@ -331,13 +329,6 @@ pub fn run(
         steal,
         cpu_latency,
     };
-    let path = outcome.leader_path;
-    if path.leader_path_lost > 0 {
-        eprintln!(
-            "agent {id}: warning: lost its last live path to the leader {} time(s), {} control steps without one (leader_hops = 255 in its ControlStep records)",
-            path.leader_path_lost, path.steps_without_leader_path
-        );
-    }
     process.close(args, &report, (&stats, outcome.age))?;
     Ok(Some(report))
 }

@@ -102,9 +102,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let mut leader = scenario.build_leader();
     // Resuming: the reference advanced, period by period, to the period we join at.
     let join = start::join_period(start_ns, scenario.spec.time.control_dt_s);
-    for _ in 0..join {
-        leader.advance(scenario.spec.time.control_dt_s);
-    }
+    leader.advance_periods(join, scenario.spec.time.control_dt_s);
     if resumed.is_some() {
         println!(
             "leader: resuming the run under way at t = {:.3} s",

@@ -325,18 +325,23 @@ pub fn pids_of_run(out_dir: &str) -> Vec<u32> {
 /// The pid of the `agent --node <node>` process of the run in `dir`, if running.
 pub fn agent_pid(dir: &RunDir, node: u32) -> Option<u32> {
     let node = node.to_string();
+    pid_of(dir, "/agent", |args| {
+        args.windows(2).any(|w| w[0] == "--node" && w[1] == node)
+    })
+}
+
+/// The first process of the run in `dir` whose program ends with `program` and whose
+/// arguments satisfy `also`.
+fn pid_of(dir: &RunDir, program: &str, also: impl Fn(&[String]) -> bool) -> Option<u32> {
     pids_of_run(&dir.arg()).into_iter().find(|&pid| {
         let args = cmdline(pid);
-        args.first().is_some_and(|a| a.ends_with("/agent"))
-            && args.windows(2).any(|w| w[0] == "--node" && w[1] == node)
+        args.first().is_some_and(|a| a.ends_with(program)) && also(&args)
     })
 }
 
 /// The pid of the leader process of the run in `dir`, if it is running.
 pub fn leader_pid(dir: &RunDir) -> Option<u32> {
-    pids_of_run(&dir.arg())
-        .into_iter()
-        .find(|&pid| cmdline(pid).first().is_some_and(|a| a.ends_with("/leader")))
+    pid_of(dir, "/leader", |_| true)
 }
 
 /// Sends signal `sig` to `pid`.
@@ -528,4 +533,16 @@ pub fn assert_files_complete(dir: &RunDir, expected: usize) {
         assert!(rec.is_complete(), "{} is complete", f.display());
     }
     check_with_external_reader(&files);
+}
+
+/// `coop sim`'s result for `scenarios/<scenario>` with `overrides`, in-process: the
+/// simulator run an acceptance test compares a real launch with.
+pub fn simulate(
+    scenario: &str,
+    overrides: &[String],
+    observer: &mut dyn common::sim::SimObserver,
+) -> common::sim::SimReport {
+    let s = common::scenario::Scenario::load(&scenario_path(scenario), overrides)
+        .unwrap_or_else(|e| panic!("{e}"));
+    common::sim::run_report(&s, observer).unwrap_or_else(|e| panic!("simulating {scenario}: {e}"))
 }

@@ -4,10 +4,9 @@
 //! clocks).
 
 use common::sample::NO_LEADER_PATH;
-use common::scenario::Scenario;
-use common::sim::{run_report, NoObserver};
+use common::sim::NoObserver;
 use coop_tests::{
-    coop_analyze, coop_launch, coop_sim, read_json, read_report, scenario_path, serial, RunDir,
+    coop_analyze, coop_launch, coop_sim, read_json, read_report, serial, simulate, RunDir,
 };
 use runtime::record::{topics, Decoded, Fate, ProcessRole, Recording};
 use std::collections::BTreeMap;
@@ -167,8 +166,7 @@ fn agents_that_lose_their_path_to_the_leader_report_it_as_the_simulator_does() {
         cut.into(),
         timeout.into(),
     ];
-    let scenario = Scenario::load(&scenario_path(SCENARIO), &overrides).expect("scenario");
-    let sim = run_report(&scenario, &mut NoObserver).expect("sim");
+    let sim = simulate(SCENARIO, &overrides, &mut NoObserver);
     for i in 1..=5u32 {
         let real = read_report(dir.path(), ProcessRole::Agent, i)
             .leader_path

@@ -4,12 +4,11 @@
 //! for a child that does not stop. Every file a clean stop leaves is complete for the
 //! external MCAP reader.
 
-use common::scenario::Scenario;
-use common::sim::{run_report, NoObserver};
+use common::sim::NoObserver;
 use coop_tests::{
     agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
-    leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial, spawn,
-    wait_for, wait_for_scenario_time, RunDir, Spawned,
+    leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial,
+    simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
 use runtime::process::Ended;
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -48,12 +47,11 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
     let wall_s = started.elapsed().as_secs_f64();
     assert!(out.status.success(), "{}", out.text());
     let periods = (duration_s * 1000.0) as u64;
-    let scenario = Scenario::load(
-        &scenario_path(SCENARIO),
+    let sim = simulate(
+        SCENARIO,
         &[format!("time.duration_s={duration_s}")],
-    )
-    .expect("scenario");
-    let sim = run_report(&scenario, &mut NoObserver).expect("sim");
+        &mut NoObserver,
+    );
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         let ls = &r.loop_stats;
@@ -334,10 +332,8 @@ fn a_killed_agent_is_restarted_rejoins_and_resynchronises() {
     let (killed_t, rejoin_t) = (before.last().unwrap().0, after[0].0);
     // Resynchronised: from the first 0.5 s window after which the error's RMS in every
     // window is within 1.5x (+ 0.02 rad) of the run without the fault (the simulator).
-    let sim =
-        Scenario::load(&scenario_path(SCENARIO), &["time.duration_s=12".into()]).expect("scenario");
     let mut unfaulted = Tracking(Vec::new());
-    run_report(&sim, &mut unfaulted).expect("sim");
+    simulate(SCENARIO, &["time.duration_s=12".into()], &mut unfaulted);
     let window_rms = |e: &[(f64, f64)], k: usize| {
         let (a, b) = (k as f64 * 0.5, (k + 1) as f64 * 0.5);
         let w: Vec<f64> = e
@@ -427,9 +423,7 @@ fn a_lost_leader_is_held_then_resumed_when_it_returns() {
         .expect("the resume time");
     eprintln!("leader killed at t = 3 s (about), resumed at t = {resumed_t:.3} s");
     assert!(resumed_t > 3.0 && resumed_t < 8.0, "{resumed_t}");
-    let sim =
-        Scenario::load(&scenario_path(SCENARIO), &["time.duration_s=12".into()]).expect("scenario");
-    let sim = run_report(&sim, &mut NoObserver).expect("sim");
+    let sim = simulate(SCENARIO, &["time.duration_s=12".into()], &mut NoObserver);
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         let s = r.summary.as_ref().expect("summary");
@@ -604,12 +598,11 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
         out.text()
     );
 
-    let scenario = Scenario::load(
-        &scenario_path(SCENARIO),
+    let sim = simulate(
+        SCENARIO,
         &[format!("time.duration_s={duration_s}")],
-    )
-    .expect("scenario");
-    let sim = run_report(&scenario, &mut NoObserver).expect("sim");
+        &mut NoObserver,
+    );
     eprintln!("{rounds} rounds of the battery, {flooded} flood puts at {flood_rate:.0}/s");
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);

@@ -126,6 +126,15 @@ impl Leader {
         s
     }
 
+    /// Advances the leader by `periods` control periods of `dt` seconds, one at a time
+    /// (the integrated motions keep their step): a process that joins a run under way
+    /// brings its reference to the period it enters at.
+    pub fn advance_periods(&mut self, periods: u64, dt: f64) {
+        for _ in 0..periods {
+            self.advance(dt);
+        }
+    }
+
     /// Advances the leader by `dt` seconds.
     pub fn advance(&mut self, dt: f64) {
         if let LeaderMotion::Ex1 { x } = &mut self.motion {
