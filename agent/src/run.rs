@@ -125,9 +125,8 @@ pub fn run(
     peers.extend(topology.out_neighbours(id));
 
     let timeout = args.wait_timeout();
-    let waited = wait_unless_stopped(stop, timeout, |t| {
-        liveliness::wait_for_nodes(session, key_scn, &peers, t)
-    })?;
+    let roster = liveliness::Roster::declare(session, key_scn)?;
+    let waited = wait_unless_stopped(stop, timeout, |t| roster.wait_for(&peers, t))?;
     let announcement = match waited {
         Some(()) => wait_unless_stopped(stop, timeout, |t| {
             start::wait_for_start(session, key_scn, t)

@@ -485,7 +485,7 @@ fn ping(o: &Opts) -> AnyResult<()> {
 }
 
 fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()> {
-    liveliness::wait_for_nodes(session, scenario, &[PONG], Duration::from_secs(20))?;
+    liveliness::Roster::declare(session, scenario)?.wait_for(&[PONG], Duration::from_secs(20))?;
     let sample = bench_sample(PING);
     let payload_len = NodeState::from_sample(&sample).encode().len();
     let capacity = (o.seconds * o.rate_hz) as usize;

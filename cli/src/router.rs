@@ -23,6 +23,8 @@ pub struct RouterArgs {
 
 /// Runs the command.
 pub fn run(args: RouterArgs) -> ExitCode {
+    // Zenoh's own log (refused links and access-control denials among it), RUST_LOG-filtered.
+    runtime::process::init_logging();
     let stop = Arc::new(AtomicBool::new(false));
     for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
         if let Err(e) = signal_hook::flag::register(sig, Arc::clone(&stop)) {
@@ -36,6 +38,13 @@ pub fn run(args: RouterArgs) -> ExitCode {
             listen: args.listen.clone(),
         },
     };
+    let listening = match session::zenoh_config(&cfg) {
+        Ok(c) => c.get_json("listen/endpoints").unwrap_or_default(),
+        Err(e) => {
+            eprintln!("coop router: {e}");
+            return ExitCode::from(crate::EXIT_BAD_INPUT);
+        }
+    };
     let session = match session::open(&cfg) {
         Ok(s) => s,
         Err(e) => {
@@ -44,9 +53,8 @@ pub fn run(args: RouterArgs) -> ExitCode {
         }
     };
     println!(
-        "coop router: Zenoh router {} listening on {}",
-        session.zid(),
-        args.listen.join(", ")
+        "coop router: Zenoh router {} listening on {listening}",
+        session.zid()
     );
     while !stop.load(Ordering::Relaxed) {
         std::thread::sleep(Duration::from_millis(100));

@@ -68,8 +68,9 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
     let _token = liveliness::announce(session, key_scn, 0)?;
     let followers: Vec<u32> = (1..=scenario.spec.graph.nodes as u32).collect();
+    let roster = liveliness::Roster::declare(session, key_scn)?;
     let all_alive = wait_unless_stopped(stop, common.wait_timeout(), |t| {
-        liveliness::wait_for_nodes(session, key_scn, &followers, t)
+        roster.wait_for(&followers, t)
     })?;
     if all_alive.is_none() {
         return Ok(None);

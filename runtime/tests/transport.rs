@@ -357,8 +357,10 @@ fn waiting_for_nodes_names_the_missing_ones() {
     let s1 = agent(&ep);
     let _t0 = liveliness::announce(&s0, &scenario, 0).unwrap();
     let _t1 = liveliness::announce(&s1, &scenario, 1).unwrap();
-    liveliness::wait_for_nodes(&s0, &scenario, &[0, 1], PATIENCE).unwrap();
-    let e = liveliness::wait_for_nodes(&s0, &scenario, &[0, 1, 2, 7], Duration::from_millis(300))
+    let roster = liveliness::Roster::declare(&s0, &scenario).unwrap();
+    roster.wait_for(&[0, 1], PATIENCE).unwrap();
+    let e = roster
+        .wait_for(&[0, 1, 2, 7], Duration::from_millis(300))
         .unwrap_err();
     match &e {
         TransportError::MissingNodes { nodes, .. } => assert_eq!(nodes, &[2, 7]),

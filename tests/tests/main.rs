@@ -8,3 +8,4 @@ mod locality;
 mod mcap_external;
 mod netem_launch;
 mod reliability;
+mod security;

@@ -31,30 +31,32 @@ pub fn announce(
         .map_err(|e| TransportError::zenoh(format!("declare liveliness token {key}"), e))
 }
 
-/// Blocks until every node in `nodes` holds its liveliness token, or `timeout` passes; the
-/// error then names the nodes still missing. A node that appeared and vanished again counts
-/// as missing.
-pub fn wait_for_nodes(
-    session: &Session,
-    scenario: &Scenario,
-    nodes: &[u32],
-    timeout: Duration,
-) -> Result<(), TransportError> {
-    let deadline = Instant::now() + timeout;
-    let alive = Arc::new((Mutex::new(BTreeSet::new()), Condvar::new()));
-    let key = keys::alive_any(scenario);
-    let _sub = {
-        let alive = Arc::clone(&alive);
-        let scenario = scenario.clone();
-        session
+/// Which nodes of a run hold their liveliness token, from one subscription to
+/// [`alive_any`](keys::alive_any) that a process declares once and keeps while it waits
+/// (a wait is cut into slices to notice signals: one subscription for all of them, rather
+/// than a declaration, a history query and an undeclaration on the network per slice).
+pub struct Roster {
+    scenario: Scenario,
+    alive: Arc<(Mutex<BTreeSet<u32>>, Condvar)>,
+    _subscriber: Subscriber<()>,
+}
+
+impl Roster {
+    /// Subscribes to every node's token of `scenario` (with history, so tokens that already
+    /// exist are seen at once).
+    pub fn declare(session: &Session, scenario: &Scenario) -> Result<Roster, TransportError> {
+        let alive = Arc::new((Mutex::new(BTreeSet::new()), Condvar::new()));
+        let key = keys::alive_any(scenario);
+        let (table, scn) = (Arc::clone(&alive), scenario.clone());
+        let subscriber = session
             .liveliness()
             .declare_subscriber(key.clone())
             .history(true)
             .callback(move |s| {
-                let Some(node) = keys::node_of_alive(&scenario, s.key_expr().as_str()) else {
+                let Some(node) = keys::node_of_alive(&scn, s.key_expr().as_str()) else {
                     return;
                 };
-                let (set, changed) = &*alive;
+                let (set, changed) = &*table;
                 let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
                 match s.kind() {
                     SampleKind::Put => set.insert(node),
@@ -63,27 +65,40 @@ pub fn wait_for_nodes(
                 changed.notify_all();
             })
             .wait()
-            .map_err(|e| TransportError::zenoh(format!("subscribe to liveliness {key}"), e))?
-    };
-    let (set, changed) = &*alive;
-    let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
-    loop {
-        let missing: BTreeSet<u32> = nodes.iter().copied().filter(|n| !set.contains(n)).collect();
-        if missing.is_empty() {
-            return Ok(());
+            .map_err(|e| TransportError::zenoh(format!("subscribe to liveliness {key}"), e))?;
+        Ok(Roster {
+            scenario: scenario.clone(),
+            alive,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Blocks until every node in `nodes` holds its token, or `timeout` passes; the error
+    /// then names the nodes still missing. A node that appeared and vanished again counts
+    /// as missing.
+    pub fn wait_for(&self, nodes: &[u32], timeout: Duration) -> Result<(), TransportError> {
+        let deadline = Instant::now() + timeout;
+        let (set, changed) = &*self.alive;
+        let mut set = set.lock().unwrap_or_else(PoisonError::into_inner);
+        loop {
+            let missing: BTreeSet<u32> =
+                nodes.iter().copied().filter(|n| !set.contains(n)).collect();
+            if missing.is_empty() {
+                return Ok(());
+            }
+            let now = Instant::now();
+            if now >= deadline {
+                return Err(TransportError::MissingNodes {
+                    scenario: self.scenario.to_string(),
+                    nodes: missing.into_iter().collect(),
+                    timeout,
+                });
+            }
+            set = changed
+                .wait_timeout(set, deadline - now)
+                .unwrap_or_else(PoisonError::into_inner)
+                .0;
         }
-        let now = Instant::now();
-        if now >= deadline {
-            return Err(TransportError::MissingNodes {
-                scenario: scenario.to_string(),
-                nodes: missing.into_iter().collect(),
-                timeout,
-            });
-        }
-        set = changed
-            .wait_timeout(set, deadline - now)
-            .unwrap_or_else(PoisonError::into_inner)
-            .0;
     }
 }
 
