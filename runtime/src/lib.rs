@@ -2,7 +2,9 @@
 //! recording): the fixed-step real-time loop ([`rt`]), the Zenoh transport ([`transport`])
 //! and the MCAP recorder ([`record`]). Nothing here knows control theory: that is `common`.
 
+#[cfg(feature = "transport")]
 pub mod process;
 pub mod record;
 pub mod rt;
+#[cfg(feature = "transport")]
 pub mod transport;

@@ -765,3 +765,62 @@ fn a_sigkilled_recording_keeps_every_step_up_to_its_last_chunk() {
         assert_eq!(python_counts(&theirs), r.counts_by_topic());
     }
 }
+
+/// Offsets of the bodies of the top-level records with opcode `op` in an MCAP file.
+fn record_bodies(bytes: &[u8], op: u8) -> Vec<usize> {
+    let mut at = 8; // after the magic
+    let mut found = Vec::new();
+    while at + 9 <= bytes.len() {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        if bytes[at] == op {
+            found.push(at + 9);
+        }
+        if bytes[at] == 0x02 {
+            break;
+        }
+        at += 9 + len;
+    }
+    found
+}
+
+/// Two inputs `fuzz/run` found (target `mcap`) that made the reader ask for gigabytes and
+/// abort: a metadata record whose name claims 2.4 GB, and a chunk that claims to
+/// decompress to petabytes. Both are now a truncated recording with the reason, read at
+/// once. Before the fix the chunk made the allocator abort this process; the metadata
+/// record's 2.4 GB may well be granted outside the fuzzer (overcommit), so it is the
+/// fuzz target, under libFuzzer's 2 GB malloc limit, that guards that one.
+#[test]
+fn forged_lengths_are_refused_without_allocating_them() {
+    let seed =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus/mcap/consensus-0.02s.mcap");
+    let good = std::fs::read(&seed).expect("the fuzz seed recording");
+    let metadata = record_bodies(&good, 0x0C)[0];
+    let chunk = record_bodies(&good, 0x06)[0];
+    let mut cleanup = Cleanup(Vec::new());
+    for (what, at, forged) in [
+        (
+            "metadata name length",
+            metadata,
+            &0x8f00_0000u32.to_le_bytes()[..],
+        ),
+        (
+            "chunk uncompressed size",
+            chunk + 16,
+            &0x0006_0000_0000_0009u64.to_le_bytes()[..],
+        ),
+    ] {
+        let mut bytes = good.clone();
+        bytes[at..at + forged.len()].copy_from_slice(forged);
+        let path = tmp("forged");
+        std::fs::write(&path, &bytes).unwrap();
+        cleanup.0.push(path.clone());
+        let t = Instant::now();
+        let r = Recording::read(&path).expect("a recording up to the forged record");
+        assert!(
+            matches!(&r.end, FileEnd::Truncated { reason } if !reason.is_empty()),
+            "{what}: {:?}",
+            r.end
+        );
+        eprintln!("{what}: {:?} in {:?}", r.end, t.elapsed());
+    }
+}

@@ -5,6 +5,7 @@
 //! the `ros2msg` schemas given here. Every message carries [`WIRE_VERSION`]; a reader
 //! rejects other versions with a message that says what to do.
 
+pub mod attachment;
 mod check;
 mod node_state;
 mod start;

@@ -68,6 +68,7 @@ pub mod reader;
 pub mod topics;
 
 mod config;
+mod lengths;
 mod recorder;
 mod writer;
 

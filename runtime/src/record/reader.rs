@@ -9,7 +9,7 @@
 //! payload into its coop type by schema name.
 
 use super::messages::{ControlStep, LoopStats, RecorderStats, RxEvent};
-use super::RecordError;
+use super::{lengths, RecordError};
 use common::sample::Sample;
 use common::wire::{NodeState, StartAnnouncement};
 use mcap::records::Record;
@@ -155,13 +155,17 @@ impl McapReader {
         };
         let file = File::open(&path).map_err(io("open"))?;
         let len = file.metadata().map_err(io("stat"))?.len();
-        // No record can be longer than the file: a garbage length in a damaged tail is
-        // reported instead of allocated.
-        let limit = usize::try_from(len).unwrap_or(usize::MAX);
+        // No record can be longer than the file, nor a chunk decompress to more than
+        // MAX_CHUNK_BYTES: a garbage length in a damaged file is reported instead of
+        // allocated (the reader reserves a declared length before reading it).
+        let limit = usize::try_from(len.max(lengths::MAX_CHUNK_BYTES)).unwrap_or(usize::MAX);
         Ok(McapReader {
+            // Chunks are decompressed by the linear reader, under that limit (its chunk
+            // reader has none), and a chunk with a CRC is checked whole before any of its
+            // records is yielded.
             linear: LinearReader::new_with_options(
                 LinearReaderOptions::default()
-                    .with_emit_chunks(true)
+                    .with_prevalidate_chunk_crcs(true)
                     .with_record_length_limit(limit),
             ),
             source: BufReader::with_capacity(1 << 18, file),
@@ -211,6 +215,10 @@ impl McapReader {
                     };
                     self.linear.notify_read(n);
                 }
+                Ok(LinearReadEvent::Record { opcode, data }) if !lengths::fit(opcode, data) => self
+                    .corrupt(format!(
+                        "a length in a record (opcode {opcode:#04x}) runs past its end"
+                    ))?,
                 Ok(LinearReadEvent::Record { opcode, data }) => {
                     let parsed = mcap::parse_record(opcode, data).map(Record::into_owned);
                     match parsed {
@@ -233,17 +241,25 @@ impl McapReader {
     /// Ends the scan on a reader error: not-an-MCAP before the header is a hard error,
     /// anything after it a truncated file.
     fn stop(&mut self, e: mcap::McapError) -> Result<(), RecordError> {
+        let reason = match e {
+            mcap::McapError::UnexpectedEof if self.seen_header => {
+                "file ends inside a record".to_owned()
+            }
+            e => e.to_string(),
+        };
+        self.corrupt(reason)
+    }
+
+    /// Ends the scan at a record that cannot be read (`reason`): not an MCAP before the
+    /// header, a truncated file after it.
+    fn corrupt(&mut self, reason: String) -> Result<(), RecordError> {
         if !self.seen_header {
             self.done = true;
             return Err(RecordError::NotMcap {
                 path: self.path.clone(),
-                reason: e.to_string(),
+                reason,
             });
         }
-        let reason = match e {
-            mcap::McapError::UnexpectedEof => "file ends inside a record".to_owned(),
-            e => e.to_string(),
-        };
         self.end(FileEnd::Truncated { reason });
         Ok(())
     }
@@ -310,16 +326,8 @@ impl McapReader {
                     data: data.into_owned(),
                 }));
             }
-            Record::Chunk { header, data } => {
-                // Everything in a chunk is yielded only once the whole chunk decompressed
-                // and its CRC matched.
-                let inner = mcap::read::ChunkReader::new(header, &data)
-                    .map_err(|e| format!("chunk: {e}"))?;
-                for r in inner {
-                    let r = r.map_err(|e| format!("chunk: {e}"))?;
-                    self.take_record(r, out)?;
-                }
-            }
+            // The linear reader opens the file's chunks itself: one here is inside a chunk.
+            Record::Chunk { .. } => return Err("a chunk inside a chunk".into()),
             Record::Metadata(m) => out.push(RecordEvent::Metadata(MetadataRecord {
                 name: m.name,
                 values: m.metadata,

@@ -3,11 +3,12 @@
 //!
 //! The hops, each in its own module:
 //! - [`session`]: open a Zenoh session, embedded peer on loopback by default or a standard
-//!   Zenoh JSON5 file for routers, TLS or several machines;
+//!   Zenoh JSON5 file for routers, QUIC with certificates or several machines;
 //! - [`keys`]: every key expression, each built by one function;
 //! - [`publisher`]: a thread drains the loop's [`Handoff`](crate::rt::handoff::Handoff),
 //!   encodes `NodeState` and puts it, so the loop thread never touches Zenoh;
-//! - [`attachment`]: the 16-byte (seq, stamp) attachment every state put carries;
+//! - [`attachment`]: the 16-byte (seq, stamp) attachment every state put carries (a wire
+//!   format, so it lives in [`common::wire`] beside the payloads; re-exported here);
 //! - [`subscriber`]: one subscriber per incoming edge; validates, counts, then hands each
 //!   accepted sample to a [`stage::RxStage`] (the netem seam; by default the neighbour slot);
 //! - [`liveliness`]: a token per node, waiting for nodes, flagging lost neighbours;
@@ -16,7 +17,7 @@
 //! Zenoh is driven through its synchronous `Wait` API: every call here blocks the calling
 //! (non-loop) thread, and Zenoh's own runtime threads run the I/O and the callbacks.
 
-pub mod attachment;
+pub use common::wire::attachment;
 pub mod keys;
 pub mod liveliness;
 pub mod publisher;

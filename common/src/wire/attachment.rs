@@ -11,7 +11,7 @@
 //!
 //! A change of layout changes the length, so a reader of this layout rejects it.
 
-use common::sample::Sample;
+use crate::sample::Sample;
 
 /// Attachment length, bytes.
 pub const LEN: usize = 16;
