@@ -13,6 +13,7 @@ use anyhow::{bail, Context};
 use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::scenario::Scenario;
+use runtime::process::live::TrackingGauge;
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
@@ -188,6 +189,8 @@ pub fn run(
     let scenario_s = move |wall_ns: i64| (wall_ns - start_ns) as f64 * 1e-9;
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();
+    let gauge = TrackingGauge::default();
+    let loop_gauge = gauge.clone();
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -251,6 +254,7 @@ pub fn run(
             // Phase "step".
             // Phase "log" inside: the step record goes to the recorder as it is made.
             let log = |tel: &common::telemetry::StepTelemetry| {
+                loop_gauge.set(&tel.tracking[..tel.dim as usize]);
                 if let Some(sink) = &steps_sink {
                     sink.push(log_ns, tel);
                 }
@@ -272,9 +276,10 @@ pub fn run(
             Flow::Continue
         },
     )?;
-    let stats = handle
-        .join()
-        .map_err(|e| anyhow::anyhow!("loop thread: {e}"))?;
+    let stats = process.wait_for_loop(handle, (dt, Some(&gauge)), &state_out, || {
+        arrivals.dropped()
+    })?;
+    watch.close();
     let (steal, cpu_latency) = host.finish();
     let (published, publish_dropped) = state_out.shutdown();
     let outcome = outcome

@@ -1,13 +1,15 @@
 //! `coop launch SCENARIO`: spawns the leader and one agent process per node, streams their
-//! output with a node prefix, forwards SIGINT/SIGTERM, notices a child that dies (and says
-//! which, with its exit status), stops everything at the end and prints the run summary
-//! from the processes' reports.
+//! output with a node prefix, shows a live status line (`status_line`), forwards
+//! SIGINT/SIGTERM, notices a child that dies (and says which, with its exit status), stops
+//! everything at the end and prints the run summary from the processes' reports.
 
+use crate::status_line::{Run, StatusLine};
 use crate::EXIT_BAD_INPUT;
 use anyhow::Context;
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
 use runtime::process::ProcessReport;
+use runtime::transport::session::TransportConfig;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::ExitStatusExt;
 use std::path::{Path, PathBuf};
@@ -47,6 +49,16 @@ pub struct LaunchArgs {
     /// it rejoins the run under way and writes a new MCAP file with the same run id.
     #[arg(long, default_value = "never", value_parser = parse_restart)]
     restart: Restart,
+    /// Seconds between two status lines (default 0.5 on a terminal, redrawn in place, and
+    /// 10 otherwise); 0 turns the status line off.
+    #[arg(long, value_name = "S", value_parser = parse_interval)]
+    status_interval: Option<f64>,
+    /// The processes log warnings and errors only (`RUST_LOG=warn` for them).
+    #[arg(short, long, conflicts_with = "verbose")]
+    quiet: bool,
+    /// The processes log coop's debug lines too (the real-time setup among them).
+    #[arg(short, long)]
+    verbose: bool,
 }
 
 /// When the launcher starts a dead child again.
@@ -72,6 +84,13 @@ fn parse_restart(s: &str) -> Result<Restart, String> {
     }
 }
 
+fn parse_interval(s: &str) -> Result<f64, String> {
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() && (0.0..=3600.0).contains(&v) => Ok(v),
+        _ => Err(format!("expected seconds between 0 and 3600, got {s:?}")),
+    }
+}
+
 /// The back-off before restart number `k` (1, 2, ...): 0.5 s doubling, at most 8 s.
 fn backoff(k: u32) -> Duration {
     Duration::from_millis(500 << (k.saturating_sub(1)).min(4))
@@ -82,6 +101,8 @@ struct Proc {
     label: String,
     bin: PathBuf,
     args: Vec<String>,
+    /// `RUST_LOG` for it (`None`: inherited, else the processes' default).
+    log: Option<String>,
     child: Child,
     status: Option<ExitStatus>,
     /// Restarts so far, and when the pending one is due.
@@ -115,21 +136,42 @@ fn signal(child: &Child, sig: i32) {
     }
 }
 
-/// Copies a child's stream line by line to ours with a prefix.
+/// Copies a child's stream line by line to ours with a prefix (on a terminal, over the
+/// status line, which is redrawn at its next refresh).
 fn stream(label: String, pipe: impl std::io::Read + Send + 'static, to_stderr: bool) {
+    use std::io::IsTerminal;
+    let clear = if to_stderr {
+        std::io::stderr().is_terminal()
+    } else {
+        std::io::stdout().is_terminal()
+    };
+    let clear = if clear {
+        crate::status_line::CLEAR_LINE
+    } else {
+        ""
+    };
     std::thread::spawn(move || {
         for line in BufReader::new(pipe).lines().map_while(Result::ok) {
             if to_stderr {
-                eprintln!("[{label}] {line}");
+                eprintln!("{clear}[{label}] {line}");
             } else {
-                println!("[{label}] {line}");
+                println!("{clear}[{label}] {line}");
             }
         }
     });
 }
 
-fn start_child(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Child> {
-    let mut child = Command::new(bin)
+fn start_child(
+    label: &str,
+    bin: &Path,
+    args: &[String],
+    log: Option<&str>,
+) -> anyhow::Result<Child> {
+    let mut cmd = Command::new(bin);
+    if let Some(filter) = log {
+        cmd.env("RUST_LOG", filter);
+    }
+    let mut child = cmd
         .args(args)
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
@@ -141,12 +183,13 @@ fn start_child(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Child
     Ok(child)
 }
 
-fn spawn(label: &str, bin: &Path, args: &[String]) -> anyhow::Result<Proc> {
+fn spawn(label: &str, bin: &Path, args: &[String], log: Option<&str>) -> anyhow::Result<Proc> {
     Ok(Proc {
         label: label.to_owned(),
         bin: bin.to_path_buf(),
         args: args.to_vec(),
-        child: start_child(label, bin, args)?,
+        log: log.map(str::to_owned),
+        child: start_child(label, bin, args, log)?,
         status: None,
         restarts: 0,
         restart_at: None,
@@ -227,16 +270,22 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     );
     common.extend(["--run-id".into(), run_id]);
     common.extend(args.process_args.iter().cloned());
-    let (leader_net, agent_net) = match &args.zenoh_config {
+    // The status line's session joins as the agents do.
+    let (leader_net, agent_net, observer_net) = match &args.zenoh_config {
         Some(f) => {
-            let f = vec!["--zenoh-config".to_string(), f.display().to_string()];
-            (f.clone(), f)
+            let flag = vec!["--zenoh-config".to_string(), f.display().to_string()];
+            (flag.clone(), flag, TransportConfig::File(f.clone()))
         }
         None => {
             let ep = runtime::transport::session::free_loopback_endpoint()?;
+            let observer = TransportConfig::Embedded {
+                listen: vec![],
+                connect: vec![ep.clone()],
+            };
             (
                 vec!["--listen".into(), ep.clone()],
                 vec!["--connect".into(), ep],
+                observer,
             )
         }
     };
@@ -251,10 +300,19 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     // start at once on few cores.
     let delay_ms = 1000 + 40 * scenario.spec.graph.nodes;
     let leader_args = vec!["--start-delay-ms".to_string(), delay_ms.to_string()];
+    let log = if args.quiet {
+        Some("warn".to_owned())
+    } else if args.verbose {
+        Some(runtime::process::DEFAULT_LOG_FILTER.replace("=info", "=debug"))
+    } else {
+        None
+    };
+    let log = log.as_deref();
     let mut procs = vec![spawn(
         "leader",
         &bin_dir.join("leader"),
         &[common.clone(), leader_net, leader_args].concat(),
+        log,
     )?];
     for i in 1..=scenario.spec.graph.nodes {
         let node = vec!["--node".to_string(), i.to_string()];
@@ -262,10 +320,29 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
             &format!("agent {i}"),
             &bin_dir.join("agent"),
             &[common.clone(), agent_net.clone(), node].concat(),
+            log,
         )?);
     }
 
+    let status = match args.status_interval {
+        Some(s) if s <= 0.0 => None,
+        interval => {
+            let key = runtime::transport::keys::Scenario::new(&scenario.spec.name)?;
+            let run = Run {
+                key: &key,
+                duration_s: scenario.spec.time.duration_s,
+                processes: procs.len(),
+            };
+            let interval = interval.map(Duration::from_secs_f64);
+            StatusLine::start(&observer_net, run, interval)
+                .inspect_err(|e| eprintln!("coop launch: no status line: {e}"))
+                .ok()
+        }
+    };
     let failure = supervise(&mut procs, &signals, args.restart);
+    if let Some(s) = status {
+        s.finish();
+    }
     for p in procs.iter().filter(|p| p.restarts > 0) {
         println!(
             "coop launch: {} was restarted {} time(s)",
@@ -293,7 +370,7 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
         for p in procs.iter_mut() {
             if p.restart_at.is_some_and(|at| Instant::now() >= at) && terminating.is_none() {
                 p.restart_at = None;
-                match start_child(&p.label, &p.bin, &p.args) {
+                match start_child(&p.label, &p.bin, &p.args, p.log.as_deref()) {
                     Ok(child) => {
                         p.child = child;
                         p.status = None;

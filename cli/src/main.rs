@@ -4,6 +4,7 @@ mod analyze;
 mod launch;
 mod router;
 mod sim_cmd;
+mod status_line;
 mod sweep;
 
 use clap::{Parser, Subcommand};

@@ -78,10 +78,43 @@ fn launch_tracks_like_the_simulator() {
         SCENARIO,
         DURATION_S,
         &dir,
-        &["--summary-json", json.to_str().expect("utf-8 path")],
+        &[
+            "--summary-json",
+            json.to_str().expect("utf-8 path"),
+            "--status-interval",
+            "1",
+        ],
     )
     .wait(Duration::from_secs(90));
     assert!(out.status.success(), "coop launch failed:\n{}", out.text());
+    // Issue 11: a console people can read. Not a terminal here, so no colour codes; the
+    // processes' dependencies (Zenoh) log at warn only, and the lines before the summary
+    // table (the launcher's and the processes', `[label]`-prefixed) stay few.
+    assert!(
+        !out.text().contains('\x1b'),
+        "escape codes:\n{}",
+        out.text()
+    );
+    let text = out.text();
+    let status: Vec<&str> = text
+        .lines()
+        .filter(|l| l.starts_with("coop launch: t = "))
+        .collect();
+    let chatter = text
+        .lines()
+        .filter(|l| l.starts_with('[') || l.starts_with("coop launch"))
+        .count()
+        - status.len();
+    assert!(chatter <= 20, "{chatter} lines of chatter:\n{text}");
+    // The status line, once a second here: every process reporting, a tracking error.
+    assert!(
+        status.len() >= 2
+            && status.iter().any(|l| {
+                l.contains("6 of 6 processes reporting") && l.contains("worst tracking error ")
+            }),
+        "status lines:\n{}",
+        status.join("\n")
+    );
 
     // The launcher's JSON and <out>/summary.json are the same document.
     let launched = read_json(&json);

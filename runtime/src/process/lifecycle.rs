@@ -6,6 +6,7 @@
 //! peers or announcing the start, the loop body, the report's contents) stays in the
 //! binaries.
 
+use crate::process::live::{self, LiveStats, TrackingGauge};
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
 use crate::record::{
@@ -82,6 +83,28 @@ impl Process {
         let out = StateOut { queue, publisher };
         out.tx().publish(first);
         Ok(out)
+    }
+
+    /// Waits for the loop of `handle` to end, publishing this process's live statistics
+    /// every second meanwhile ([`live::publish_until_done`]): the scenario time at `dt` s
+    /// per tick, the tracking error of `gauge` (agents), the drops of `out`'s queue and
+    /// `more_dropped` (an agent's receive queue).
+    pub fn wait_for_loop(
+        &self,
+        handle: crate::rt::LoopHandle,
+        (dt, gauge): (f64, Option<&TrackingGauge>),
+        out: &StateOut,
+        more_dropped: impl Fn() -> u64,
+    ) -> anyhow::Result<crate::rt::LoopStats> {
+        let stats = |snap: &crate::rt::LoopStatsSnapshot| LiveStats {
+            node: self.node,
+            t_s: snap.last_index as f64 * dt,
+            loop_stats: *snap,
+            tracking_error: gauge.map(TrackingGauge::get),
+            queue_dropped: out.queue.dropped() + more_dropped(),
+        };
+        live::publish_until_done(&self.session, &self.key, self.node, handle, stats)?
+            .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
     }
 
     /// The end of the run: the final loop statistics on the record (with the receive

@@ -393,7 +393,7 @@ where
     if realtime.any_refused() {
         tracing::warn!(loop_name = %name, "real-time requests refused, timing will suffer: {realtime}");
     } else {
-        tracing::info!(loop_name = %name, "real-time setup: {realtime}");
+        tracing::debug!(loop_name = %name, "real-time setup: {realtime}");
     }
     Ok(LoopHandle {
         name,
@@ -413,14 +413,22 @@ fn truncate(s: &str, max: usize) -> &str {
     &s[..end]
 }
 
-/// Monitor thread: once per second, warn if the loop counted new overruns. This is the
-/// throttled overrun warning, kept off the loop thread because logging does I/O.
+/// Shortest time between two overrun warnings of one loop, ns: the first overrun is
+/// reported at once, later ones summarised at most this often (every one is counted in the
+/// `LoopStats` records and the end-of-run report).
+const OVERRUN_WARNING_INTERVAL_NS: u64 = 30_000_000_000;
+
+/// Monitor thread: warn when the loop counted new overruns, at once for the first and then
+/// at most every [`OVERRUN_WARNING_INTERVAL_NS`]. This is the throttled overrun warning,
+/// kept off the loop thread because logging does I/O.
 fn monitor(name: &str, shared: &Shared) {
     let mut reported = LoopStatsSnapshot::default();
+    let mut since_warning_ns = OVERRUN_WARNING_INTERVAL_NS;
     loop {
         let finished = shared.finished.load(Ordering::Acquire);
         let now = shared.snapshot.read().value;
-        if now.overruns > reported.overruns {
+        if now.overruns > reported.overruns && since_warning_ns >= OVERRUN_WARNING_INTERVAL_NS {
+            since_warning_ns = 0;
             tracing::warn!(
                 loop_name = %name,
                 "{} overrun(s) since the last report ({} in total, {} ticks skipped of {}); \
@@ -438,6 +446,7 @@ fn monitor(name: &str, shared: &Shared) {
             return;
         }
         std::thread::park_timeout(Duration::from_nanos(SNAPSHOT_INTERVAL_NS));
+        since_warning_ns += SNAPSHOT_INTERVAL_NS;
     }
 }
 

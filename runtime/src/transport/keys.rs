@@ -11,6 +11,7 @@
 //! | `coop/<scenario>/start`         | CDR `StartAnnouncement`                  | [`start`]    |
 //! | `coop/<scenario>/<node>/alive`  | liveliness token (no payload)            | [`alive`]    |
 //! | `coop/<scenario>/<node>/report` | UTF-8 JSON end-of-run summary            | [`report`]   |
+//! | `coop/<scenario>/<node>/stats`  | UTF-8 JSON live statistics, once a second | [`stats`]   |
 //!
 //! [attachment]: super::attachment
 
@@ -110,6 +111,18 @@ pub fn report(s: &Scenario, node: u32) -> String {
     format!("{ROOT}/{}/{node}/report", s.0)
 }
 
+/// `coop/<scenario>/<node>/stats`: node `node`'s live statistics
+/// ([`LiveStats`](crate::process::live::LiveStats)), one put per second while its loop
+/// runs, JSON like the report: for `coop launch`'s status line and other observers.
+pub fn stats(s: &Scenario, node: u32) -> String {
+    format!("{ROOT}/{}/{node}/stats", s.0)
+}
+
+/// `coop/<scenario>/*/stats`: every node's live statistics.
+pub fn stats_any(s: &Scenario) -> String {
+    format!("{ROOT}/{}/*/stats", s.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -122,12 +135,16 @@ mod tests {
         assert_eq!(alive(&s, 0), "coop/ch5-formation_2/0/alive");
         assert_eq!(alive_any(&s), "coop/ch5-formation_2/*/alive");
         assert_eq!(report(&s, 12), "coop/ch5-formation_2/12/report");
+        assert_eq!(stats(&s, 2), "coop/ch5-formation_2/2/stats");
+        assert_eq!(stats_any(&s), "coop/ch5-formation_2/*/stats");
         for k in [
             state(&s, 3),
             start(&s),
             alive(&s, 0),
             alive_any(&s),
             report(&s, 1),
+            stats(&s, 1),
+            stats_any(&s),
         ] {
             assert!(zenoh::key_expr::keyexpr::new(k.as_str()).is_ok(), "{k}");
         }

@@ -145,6 +145,8 @@ impl NeighbourLiveness {
 pub struct NeighbourWatch {
     neighbours: Arc<[NeighbourLiveness]>,
     losses: Arc<AtomicU64>,
+    /// Set when the run is over: neighbours ending their own runs are not losses.
+    closed: Arc<AtomicBool>,
     _subscribers: Vec<Subscriber<()>>,
 }
 
@@ -168,15 +170,20 @@ impl NeighbourWatch {
             })
             .collect();
         let losses = Arc::new(AtomicU64::new(0));
+        let closed = Arc::new(AtomicBool::new(false));
         let mut subscribers = Vec::with_capacity(table.len());
         for i in 0..table.len() {
             let key = keys::alive(scenario, table[i].node);
             let (table_cb, losses_cb) = (Arc::clone(&table), Arc::clone(&losses));
+            let closed_cb = Arc::clone(&closed);
             let sub = session
                 .liveliness()
                 .declare_subscriber(key.clone())
                 .history(true)
                 .callback(move |s| {
+                    if closed_cb.load(Ordering::Acquire) {
+                        return;
+                    }
                     let n = &table_cb[i];
                     match s.kind() {
                         SampleKind::Put => {
@@ -204,8 +211,15 @@ impl NeighbourWatch {
         Ok(NeighbourWatch {
             neighbours: table,
             losses,
+            closed,
             _subscribers: subscribers,
         })
+    }
+
+    /// Stops watching at the end of the run: the neighbours then end their own runs, which
+    /// is not a loss (no warning, no count).
+    pub fn close(&self) {
+        self.closed.store(true, Ordering::Release);
     }
 
     /// Token deletions seen so far, over all neighbours.
