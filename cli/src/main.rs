@@ -1,4 +1,4 @@
-//! `coop`: the user-facing command (sim, launch, analyze, sweep, router).
+//! `coop`: the user-facing command (sim, launch, analyze, sweep, router, top).
 
 mod analyze;
 mod launch;
@@ -6,6 +6,7 @@ mod router;
 mod sim_cmd;
 mod status_line;
 mod sweep;
+mod top;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -30,6 +31,8 @@ enum Command {
     Sweep(sweep::SweepArgs),
     /// Run a Zenoh router, for processes on several hosts.
     Router(router::RouterArgs),
+    /// Watch a running experiment: a terminal dashboard of every node, as a passive observer.
+    Top(top::TopArgs),
 }
 
 /// Exit status of a command that failed on its input (bad scenario, bad flag).
@@ -43,5 +46,6 @@ fn main() -> ExitCode {
         Command::Analyze(args) => analyze::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Router(args) => router::run(args),
+        Command::Top(args) => top::run(args),
     }
 }

@@ -241,6 +241,33 @@ pub fn coop_launch(scenario: &str, duration_s: f64, dir: &RunDir, extra: &[&str]
     spawn(cmd, Some(dir))
 }
 
+/// The leader (node 0) and agents `1..=agents` of `scenario`, started by hand (not by a
+/// launcher, so that one that dies does not stop the others) for `duration_s`, recording
+/// into `dir`, at normal scheduling priority, each joining the network with
+/// `net(node)`'s arguments.
+pub fn start_by_hand(
+    (scenario, agents): (&str, u32),
+    dir: &RunDir,
+    duration_s: f64,
+    net: impl Fn(u32) -> Vec<std::ffi::OsString>,
+) -> Vec<Spawned> {
+    (0..=agents)
+        .map(|i| {
+            let mut c = Command::new(bin(if i == 0 { "leader" } else { "agent" }));
+            c.current_dir(repo_root())
+                .arg("--scenario")
+                .arg(scenario_path(scenario))
+                .args(["--set", &format!("time.duration_s={duration_s}")])
+                .args(["--rt-priority", "0", "--out", &dir.arg()])
+                .args(net(i));
+            if i > 0 {
+                c.args(["--node", &i.to_string()]);
+            }
+            spawn(c, Some(dir))
+        })
+        .collect()
+}
+
 /// `coop sim scenarios/<scenario> --set time.duration_s=<duration_s>` plus `extra`, from
 /// the workspace root, which must succeed.
 pub fn coop_sim(scenario: &str, duration_s: f64, extra: &[&OsStr]) {

@@ -9,3 +9,4 @@ mod mcap_external;
 mod netem_launch;
 mod reliability;
 mod security;
+mod top;

@@ -5,8 +5,8 @@
 //! key; the run itself works through it as on the default network.
 
 use coop_tests::{
-    bin, read_report, repo_root, scenario_path, serial, spawn, wait_for, wait_for_scenario_time,
-    RunDir, Spawned,
+    bin, read_report, repo_root, serial, spawn, start_by_hand, wait_for, wait_for_scenario_time,
+    RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::ProcessRole;
@@ -55,26 +55,6 @@ fn edited_config(
     let path = dir.join(name);
     std::fs::write(&path, edit(&text)).unwrap();
     path
-}
-
-/// The leader and every agent of ch5, each with its own node config of `net`.
-fn start_run(net: &Path, dir: &RunDir, duration_s: f64) -> Vec<(String, Spawned)> {
-    (0..=AGENTS)
-        .map(|i| {
-            let mut c = Command::new(bin(if i == 0 { "leader" } else { "agent" }));
-            c.current_dir(repo_root())
-                .arg("--scenario")
-                .arg(scenario_path(SCENARIO))
-                .args(["--set", &format!("time.duration_s={duration_s}")])
-                .arg("--zenoh-config")
-                .arg(net.join(format!("node-{i}.json5")))
-                .args(["--rt-priority", "0", "--out", &dir.arg()]);
-            if i > 0 {
-                c.args(["--node", &i.to_string()]);
-            }
-            (format!("node {i}"), spawn(c, Some(dir)))
-        })
-        .collect()
 }
 
 /// Through `coop router` with the secured config: a client whose certificate another CA
@@ -133,7 +113,10 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
     eprintln!("no certificate: {}", anonymous.err().unwrap());
 
     let duration_s = 6.0;
-    let procs = start_run(&net, &dir, duration_s);
+    let procs = start_by_hand((SCENARIO, AGENTS), &dir, duration_s, |i| {
+        let config = net.join(format!("node-{i}.json5"));
+        vec!["--zenoh-config".into(), config.into()]
+    });
     wait_for_scenario_time(&dir, NAME, 1, 1.0, Duration::from_secs(40));
     let (others, own) = (
         format!("coop/{NAME}/3/state"),
@@ -152,9 +135,9 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
         std::thread::sleep(Duration::from_millis(2));
     }
     rogue.close().wait().expect("close the rogue");
-    for (label, p) in procs {
+    for (i, p) in procs.into_iter().enumerate() {
         let out = p.wait(Duration::from_secs(60));
-        assert!(out.status.success(), "{label}:\n{}", out.text());
+        assert!(out.status.success(), "node {i}:\n{}", out.text());
     }
     coop_tests::send_signal(router.pid(), libc::SIGTERM);
     let router_out = router.wait(Duration::from_secs(10));

@@ -82,9 +82,10 @@ pub fn publish_until_done(
 }
 
 /// A passive observer of a run's live statistics: its own session, subscribed to every
-/// node's [`stats`](keys::stats) key and nothing else (so no state traffic is routed to
-/// it). Dropping it leaves the network.
+/// node's [`stats`](keys::stats) key and liveliness token and nothing else (so no state
+/// traffic is routed to it, and it publishes nothing). Dropping it leaves the network.
 pub struct LiveWatch {
+    roster: crate::transport::liveliness::Roster,
     _subscriber: zenoh::pubsub::Subscriber<()>,
     _session: Session,
 }
@@ -109,9 +110,16 @@ impl LiveWatch {
             .wait()
             .map_err(|e| TransportError::zenoh(format!("subscribe to {key}"), e))?;
         Ok(LiveWatch {
+            roster: crate::transport::liveliness::Roster::declare(&session, scenario)?,
             _subscriber: subscriber,
             _session: session,
         })
+    }
+
+    /// The nodes whose liveliness token is present now (a crashed process's is gone
+    /// within milliseconds on loopback, long before its statistics go stale).
+    pub fn alive(&self) -> std::collections::BTreeSet<u32> {
+        self.roster.alive()
     }
 }
 

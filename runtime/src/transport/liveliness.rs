@@ -73,6 +73,15 @@ impl Roster {
         })
     }
 
+    /// The nodes that hold their token now.
+    pub fn alive(&self) -> BTreeSet<u32> {
+        self.alive
+            .0
+            .lock()
+            .unwrap_or_else(PoisonError::into_inner)
+            .clone()
+    }
+
     /// Blocks until every node in `nodes` holds its token, or `timeout` passes; the error
     /// then names the nodes still missing. A node that appeared and vanished again counts
     /// as missing.
