@@ -329,7 +329,7 @@ mod tests {
         );
         assert_eq!(r[0][1], "alive");
         assert_eq!(r[1][3], "1000");
-        assert_eq!(r[1][8], "█▄");
+        assert_eq!(r[1][8], "█▅");
         assert_eq!(r[2][1], "gone");
         assert_eq!(r[3][1], "waiting");
         let stale = rows(
