@@ -5,7 +5,7 @@
 //! the loops. On a terminal the line is redrawn in place; otherwise a plain line is
 //! printed every interval (and never an escape code).
 
-use runtime::process::live::{LiveStats, LiveWatch, LIVE_INTERVAL};
+use runtime::process::live::{LiveStats, LiveWatch, STALE_AFTER};
 use runtime::transport::keys;
 use runtime::transport::session::TransportConfig;
 use std::collections::BTreeMap;
@@ -115,11 +115,10 @@ fn render(
     duration_s: f64,
     processes: usize,
 ) -> String {
-    let fresh: Vec<&LiveStats> = latest
+    let fresh = latest
         .values()
-        .filter(|(at, _)| now.duration_since(*at) <= LIVE_INTERVAL * 5 / 2)
-        .map(|(_, s)| s)
-        .collect();
+        .filter(|(at, _)| now.duration_since(*at) <= STALE_AFTER)
+        .count();
     let t = latest.values().map(|(_, s)| s.t_s).fold(0.0, f64::max);
     let progress = if duration_s > 0.0 {
         (100.0 * t / duration_s).clamp(0.0, 100.0)
@@ -139,7 +138,7 @@ fn render(
     format!(
         "coop launch: t = {t:.1} of {duration_s:.1} s ({progress:.0} %), ETA {:.0} s; {} of {processes} processes reporting; {worst}; overruns {overruns}; queue drops {dropped}",
         (duration_s - t).max(0.0),
-        fresh.len(),
+        fresh,
     )
 }
 

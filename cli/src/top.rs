@@ -9,7 +9,7 @@ use common::scenario::Scenario;
 use ratatui::crossterm::event::{self, Event, KeyCode, KeyEventKind, KeyModifiers};
 use ratatui::layout::{Constraint, Layout};
 use ratatui::widgets::{Block, Paragraph, Row, Table};
-use runtime::process::live::{LiveStats, LiveWatch, LIVE_INTERVAL};
+use runtime::process::live::{LiveStats, LiveWatch, STALE_AFTER};
 use runtime::transport::keys;
 use runtime::transport::session::TransportConfig;
 use std::collections::{BTreeMap, BTreeSet, VecDeque};
@@ -48,15 +48,9 @@ struct NodeView {
 }
 
 impl NodeView {
-    fn update(view: Option<&NodeView>, live: LiveStats, at: Instant) -> NodeView {
-        let mut errors = view.map(|v| v.errors.clone()).unwrap_or_default();
-        if let Some(e) = live.tracking_error {
-            if errors.len() == HISTORY {
-                errors.pop_front();
-            }
-            errors.push_back(e);
-        }
-        let rate_hz = view.and_then(|v| {
+    /// The view after publication `live`, arrived at `at`, given the view before it.
+    fn update(view: Option<NodeView>, live: LiveStats, at: Instant) -> NodeView {
+        let rate_hz = view.as_ref().and_then(|v| {
             let dt = at.duration_since(v.at).as_secs_f64();
             let ticks = live
                 .loop_stats
@@ -64,6 +58,13 @@ impl NodeView {
                 .checked_sub(v.last.loop_stats.ticks_run)?;
             (dt > 0.0).then(|| ticks as f64 / dt)
         });
+        let mut errors = view.map(|v| v.errors).unwrap_or_default();
+        if let Some(e) = live.tracking_error {
+            if errors.len() == HISTORY {
+                errors.pop_front();
+            }
+            errors.push_back(e);
+        }
         NodeView {
             last: live,
             at,
@@ -158,7 +159,7 @@ fn rows(
             };
             let state = if !alive.contains(&n) {
                 "gone"
-            } else if now.duration_since(v.at) > LIVE_INTERVAL * 5 / 2 {
+            } else if now.duration_since(v.at) > STALE_AFTER {
                 "stale"
             } else {
                 "alive"
@@ -232,7 +233,7 @@ fn watch(scenario: &Scenario, net: &TransportConfig) -> anyhow::Result<()> {
     let sink = Arc::clone(&board);
     let live = LiveWatch::open(net, &key, move |s| {
         let mut b = sink.lock().unwrap_or_else(PoisonError::into_inner);
-        let view = NodeView::update(b.get(&s.node), s, Instant::now());
+        let view = NodeView::update(b.remove(&s.node), s, Instant::now());
         b.insert(view.last.node, view);
     })?;
     let stop = Arc::new(AtomicBool::new(false));
@@ -317,7 +318,7 @@ mod tests {
             let first = NodeView::update(None, live(node, 1000, e.map(|e| e * 2.0), late), t0);
             board.insert(
                 node,
-                NodeView::update(Some(&first), live(node, 2000, e, late), t1),
+                NodeView::update(Some(first), live(node, 2000, e, late), t1),
             );
         }
         // Node 2's token is gone; node 3 has not reported yet but is up.

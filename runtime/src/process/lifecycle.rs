@@ -103,7 +103,7 @@ impl Process {
             tracking_error: gauge.map(TrackingGauge::get),
             queue_dropped: out.queue.dropped() + more_dropped(),
         };
-        live::publish_until_done(&self.session, &self.key, self.node, handle, stats)?
+        live::publish_until_done(&self.session, &self.key, self.node, handle, stats)
             .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
     }
 

@@ -16,6 +16,10 @@ use zenoh::{Session, Wait};
 /// Time between two publications, and the freshness an observer can expect.
 pub const LIVE_INTERVAL: Duration = Duration::from_secs(1);
 
+/// Age past which an observer calls a node's statistics stale: two and a half
+/// publication periods, so that one late or lost publication is not yet a silence.
+pub const STALE_AFTER: Duration = Duration::from_millis(2500);
+
 /// One publication of a process's live statistics (JSON).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct LiveStats {
@@ -52,33 +56,35 @@ impl TrackingGauge {
 }
 
 /// Publishes `stats(snapshot)` every [`LIVE_INTERVAL`] on node `node`'s stats key while the
-/// loop of `handle` runs, then joins the loop. A put that fails is skipped (the statistics
-/// are a courtesy to observers; the loop is not affected).
+/// loop of `handle` runs, then joins the loop. The statistics are a courtesy to observers:
+/// a publisher that cannot be declared is warned about and a put that fails is skipped,
+/// and neither touches the run.
 pub fn publish_until_done(
     session: &Session,
     scenario: &keys::Scenario,
     node: u32,
     handle: LoopHandle,
     mut stats: impl FnMut(&LoopStatsSnapshot) -> LiveStats,
-) -> Result<Result<LoopStats, LoopPanicked>, TransportError> {
+) -> Result<LoopStats, LoopPanicked> {
     let key = keys::stats(scenario, node);
     let publisher = session
         .declare_publisher(key.clone())
         .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
         .wait()
-        .map_err(|e| TransportError::zenoh(format!("declare publisher {key}"), e))?;
+        .inspect_err(|e| tracing::warn!("no live statistics on {key}: {e}"))
+        .ok();
     let mut next = Instant::now() + LIVE_INTERVAL;
     while !handle.is_finished() {
         std::thread::sleep(Duration::from_millis(50));
         if Instant::now() >= next {
             next += LIVE_INTERVAL;
-            let live = stats(&handle.snapshot());
-            if let Ok(json) = serde_json::to_vec(&live) {
-                let _ = publisher.put(json).wait();
+            let json = serde_json::to_vec(&stats(&handle.snapshot()));
+            if let (Some(p), Ok(json)) = (&publisher, json) {
+                let _ = p.put(json).wait();
             }
         }
     }
-    Ok(handle.join())
+    handle.join()
 }
 
 /// A passive observer of a run's live statistics: its own session, subscribed to every
