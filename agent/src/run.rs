@@ -8,15 +8,22 @@
 //! steps the node through the same [`Follower`] as `coop sim`, so every sample's fate is
 //! decided on one thread and recorded. Scenario time (wall clock minus the leader's start
 //! instant) is the time base of the inbox, as virtual time is in the simulator.
+//!
+//! The loop is a function of its inputs ([`common::node::ticked`]), and it records them
+//! (`LoopInput`: its start period, each sample it takes from the queue, each liveliness
+//! change of a sender), so that `coop replay` runs it again on exactly them.
 
 use anyhow::{bail, Context};
 use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
+use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
 use runtime::process::live::TrackingGauge;
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
-use runtime::record::{Direction, Fate, MessageSchema, ProcessRole, RxReport};
+use runtime::record::{
+    Direction, Fate, InputKind, LoopInput, MessageSchema, ProcessRole, RxReport,
+};
 use runtime::rt::handoff::Handoff;
 use runtime::rt::histogram::Histogram;
 use runtime::rt::sample_age::AgeStats;
@@ -57,18 +64,15 @@ pub fn run(
     let steps_sink = process.step_sink();
     // The graph and its switches: the inbox holds the union of the in-edges.
     let topology = scenario.topology();
-    // The scenario's reference trajectory, regenerated here for telemetry only (the
-    // tracking error in the logs); the controller sees x_0 only through the leader's
-    // messages, and only when pinned.
-    let mut reference = scenario.build_leader();
-
-    // The follower's receive side: in-edges (and the leader if pinned), netem links.
-    let mut follower = Follower::new(scenario, id)?;
+    // The follower, its receive side (in-edges and the leader if pinned, netem links) and
+    // its reference replica, as a function of the loop's inputs (which are recorded).
+    let mut follower = TickedFollower::new(scenario, id)?;
     let sources: Vec<u32> = follower
+        .follower()
         .inbox()
         .edges()
         .iter()
-        .chain(follower.inbox().leader())
+        .chain(follower.follower().inbox().leader())
         .map(|e| e.source())
         .collect();
     let arrivals = Arc::new(Handoff::<Arrival>::new(
@@ -112,7 +116,7 @@ pub fn run(
         }) as Observer
     });
     // Every node of a scenario publishes the same shape: this node's own.
-    let own = follower.published();
+    let own = follower.follower().published();
     let shape = (own.dim as usize, own.orders as usize);
     let inbox = Inbox::declare(session, key_scn, (edges, shape), observer)?;
     let watch = Arc::new(NeighbourWatch::declare(session, key_scn, &sources)?);
@@ -160,7 +164,7 @@ pub fn run(
     }
 
     // Publish path, with every sent message recorded by the publisher thread.
-    let first = *follower.published();
+    let first = *follower.follower().published();
     let state_out = process.publish(args, first)?;
     let tx = state_out.tx();
 
@@ -170,23 +174,28 @@ pub fn run(
     let outcome_w = Arc::clone(&outcome);
     let loop_arrivals = Arc::clone(&arrivals);
     let loop_watch = Arc::clone(&watch);
+    let loop_sources = sources.clone();
     // A run under way (this agent was restarted): enter at the current period, the
     // reference replica advanced to it period by period.
     let join = start::join_period(start_ns, dt);
     if join > 0 {
         follower.join_at(join);
-        reference.advance_periods(join, dt);
         println!(
             "agent {id}: joining the run under way at t = {:.3} s",
             join as f64 * dt
         );
     }
-    let mut last_index = join;
+    if let Some(s) = &steps_sink {
+        let log_ns = wall_clock_ns().max(0) as u64;
+        s.push_input(log_ns, &LoopInput::new(id, join, InputKind::Start, 0));
+    }
+    // The senders' liveliness as the loop last saw it (changes are recorded inputs).
+    let mut alive = vec![true; sources.len()];
     let loop_stop = stop.clone();
     let host = args.loop_host();
     // Wire size of a state sample (the shape never changes), for the fate records.
     let sample_bytes = common::wire::NodeState::from_sample(&first).encode().len() as u32;
-    let scenario_s = move |wall_ns: i64| (wall_ns - start_ns) as f64 * 1e-9;
+    let scenario_s = move |wall_ns: i64| scenario_seconds(wall_ns, start_ns);
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();
     let gauge = TrackingGauge::default();
@@ -207,15 +216,18 @@ pub fn run(
             };
             // Phase "read": what arrived since the last tick enters the edges' netem links
             // at its arrival time, then the inbox releases what is due now.
+            // Each is a recorded input, in the order offered.
             while let Some(a) = loop_arrivals.pop() {
-                let at_s = scenario_s(a.rx_wall_ns);
-                let _ = follower.inbox_mut().offer(
-                    a.sample.node,
-                    a.sample,
-                    a.bytes as usize,
-                    at_s,
-                    &mut sink,
-                );
+                if let Some(s) = &steps_sink {
+                    let input = LoopInput {
+                        seq: a.sample.seq,
+                        rx_wall_ns: a.rx_wall_ns,
+                        bytes: a.bytes,
+                        ..LoopInput::new(id, tick.index, InputKind::Arrival, a.sample.node)
+                    };
+                    s.push_input(log_ns, &input);
+                }
+                follower.offer(a.sample, a.bytes, scenario_s(a.rx_wall_ns), &mut sink);
             }
             let ended = if loop_stop.raised() {
                 Some(Ended::Signal)
@@ -224,7 +236,7 @@ pub fn run(
             };
             if let Some(ended) = ended {
                 finish(
-                    &mut follower,
+                    follower.follower_mut(),
                     &ages,
                     &outcome_w,
                     (t, now_s, ended),
@@ -234,24 +246,31 @@ pub fn run(
             }
             // A follower that vanishes drops out at once; the leader's last sample is kept
             // (held or extrapolated, until the link timeout if one is set), so that a
-            // leader loss leaves the reference as the policy says (THEORY.md 5).
-            let _ = follower.read(
-                now_s,
-                |s| s == 0 || loop_watch.neighbour(s).is_none_or(|l| l.is_alive()),
-                &mut sink,
-            );
-            let inbox = follower.inbox();
+            // leader loss leaves the reference as the policy says (THEORY.md 5). Each
+            // change of a sender's liveliness is a recorded input.
+            for (k, &source) in loop_sources.iter().enumerate() {
+                let now_alive =
+                    source == 0 || loop_watch.neighbour(source).is_none_or(|l| l.is_alive());
+                if now_alive != alive[k] {
+                    alive[k] = now_alive;
+                    if let Some(s) = &steps_sink {
+                        let kind = if now_alive {
+                            InputKind::Back
+                        } else {
+                            InputKind::Gone
+                        };
+                        s.push_input(log_ns, &LoopInput::new(id, tick.index, kind, source));
+                    }
+                }
+            }
+            follower.read(now_s, |s| is_alive(&loop_sources, &alive, s), &mut sink);
+            let inbox = follower.follower().inbox();
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
                 let age = e.age(now_s).filter(|_| e.is_live());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
             }
-            // Periods since the last executed tick: skipped ticks lengthen the step.
-            let step_dt = (tick.index - last_index).max(1) as f64 * dt;
-            if tick.index > last_index {
-                reference.advance((tick.index - last_index) as f64 * dt);
-            }
-            last_index = tick.index;
-            // Phase "step".
+            // Phase "step" (over the periods since the last executed tick: skipped ticks
+            // lengthen the step).
             // Phase "log" inside: the step record goes to the recorder as it is made.
             let log = |tel: &common::telemetry::StepTelemetry| {
                 loop_gauge.set(&tel.tracking[..tel.dim as usize]);
@@ -259,20 +278,17 @@ pub fn run(
                     sink.push(log_ns, tel);
                 }
             };
-            if follower
-                .step((t, step_dt), now_s, &reference.sample(), log)
-                .is_err()
-            {
+            if follower.step(tick.index, now_s, log).is_err() {
                 // Reported as the run's end; the state it reached is in the log.
                 let end = (t, now_s, Ended::Diverged);
-                finish(&mut follower, &ages, &outcome_w, end, &mut sink);
+                finish(follower.follower_mut(), &ages, &outcome_w, end, &mut sink);
                 return Flow::Stop;
             }
             if let Some(slow) = &mut slow_step {
                 slow.step();
             }
             // Phase "publish": hand off, never touch Zenoh here.
-            tx.publish(*follower.published());
+            tx.publish(*follower.follower().published());
             Flow::Continue
         },
     )?;
@@ -372,4 +388,13 @@ fn finish(
         fates,
         age: age.summary(),
     });
+}
+
+/// Whether `source` counts as alive: its entry in `alive` (parallel to `sources`), and
+/// alive when it is not a sender of this node. Allocation-free.
+fn is_alive(sources: &[u32], alive: &[bool], source: u32) -> bool {
+    sources
+        .iter()
+        .position(|&s| s == source)
+        .is_none_or(|k| alive[k])
 }

@@ -1,7 +1,8 @@
-//! `coop`: the user-facing command (sim, launch, analyze, sweep, router, top).
+//! `coop`: the user-facing command (sim, launch, analyze, replay, sweep, router, top).
 
 mod analyze;
 mod launch;
+mod replay;
 mod router;
 mod sim_cmd;
 mod status_line;
@@ -27,6 +28,9 @@ enum Command {
     Launch(launch::LaunchArgs),
     /// Analyse recorded runs (MCAP): tables, summary.json, CSV, PNG plots, comparisons.
     Analyze(analyze::AnalyzeArgs),
+    /// Re-run recorded agents on exactly their recorded inputs and check every control step
+    /// bit for bit.
+    Replay(replay::ReplayArgs),
     /// Sweep a grid of scenario overrides: verdicts, table, CSV, JSON and PNG plots.
     Sweep(sweep::SweepArgs),
     /// Run a Zenoh router, for processes on several hosts.
@@ -44,6 +48,7 @@ fn main() -> ExitCode {
         Command::Sim(args) => sim_cmd::run(args),
         Command::Launch(args) => launch::run(args),
         Command::Analyze(args) => analyze::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Sweep(args) => sweep::run(args),
         Command::Router(args) => router::run(args),
         Command::Top(args) => top::run(args),

@@ -326,3 +326,47 @@ fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
         .sum();
     assert!(lost > 0, "netem was on the path");
 }
+
+/// An agent's period ([`common::node::ticked::TickedFollower`], what the agent loop and
+/// `coop replay` run): offer, read and step, with every 7th tick skipped (an overrun: the
+/// next step covers two periods), allocation-free; and two followers fed the same inputs
+/// compute the same bits, which is what `coop replay` relies on.
+#[test]
+fn ticked_followers_skip_ticks_deterministically_without_allocating() {
+    use common::node::ticked::TickedFollower;
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml");
+    let s = Scenario::load(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
+    let dt = s.spec.time.control_dt_s;
+    // Node 1 is pinned: the leader's samples are its inputs (with its in-neighbour silent).
+    let mut leader = s.build_leader();
+    let mut twins = [
+        TickedFollower::new(&s, 1).unwrap(),
+        TickedFollower::new(&s, 1).unwrap(),
+    ];
+    let (mut total, mut steps) = (0, 0);
+    let mut last = [[0u64; 2]; 2];
+    for k in 0..STEPS {
+        leader.advance(dt);
+        if k % 7 == 6 {
+            continue;
+        }
+        let now_s = k as f64 * dt + 1.5e-4;
+        for (twin, bits) in twins.iter_mut().zip(&mut last) {
+            let (allocs, ()) = allocations_during(|| {
+                let mut sink = |_: &FateEvent| {};
+                twin.offer(leader.sample(), 100, now_s - 1e-4, &mut sink);
+                twin.read(now_s, |_| true, &mut sink);
+                twin.step(k, now_s, |tel| {
+                    assert_eq!(tel.t, k as f64 * dt);
+                    *bits = [tel.u[0].to_bits(), tel.state[0].to_bits()];
+                })
+                .unwrap();
+            });
+            total += allocs;
+        }
+        assert_eq!(last[0], last[1], "the twins differ at tick {k}");
+        steps += 1;
+    }
+    assert_eq!(steps, STEPS - STEPS / 7);
+    assert_eq!(total, 0, "heap allocations in a ticked follower's periods");
+}

@@ -5,6 +5,7 @@
 #[cfg(feature = "transport")]
 pub mod process;
 pub mod record;
+pub mod replay;
 pub mod rt;
 #[cfg(feature = "transport")]
 pub mod transport;

@@ -307,6 +307,19 @@ pub fn coop_analyze(run: &RunDir) -> (String, PathBuf) {
     (text, analysis)
 }
 
+/// `coop replay` of `inputs` (a run directory or files) with `extra` flags: its exit
+/// status, stdout and stderr.
+pub fn coop_replay(inputs: &Path, extra: &[&str]) -> (ExitStatus, String, String) {
+    let out = Command::new(bin("coop"))
+        .arg("replay")
+        .arg(inputs)
+        .args(extra)
+        .output()
+        .expect("run coop replay");
+    let text = |b: &[u8]| String::from_utf8_lossy(b).into_owned();
+    (out.status, text(&out.stdout), text(&out.stderr))
+}
+
 /// Polls `f` every 50 ms until it returns `Some`, at most `timeout`; panics naming `what`
 /// on timeout.
 pub fn wait_for<T>(what: &str, timeout: Duration, mut f: impl FnMut() -> Option<T>) -> T {

@@ -8,5 +8,6 @@ mod locality;
 mod mcap_external;
 mod netem_launch;
 mod reliability;
+mod replay;
 mod security;
 mod top;

@@ -137,6 +137,14 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
     // The delay draws are the same numbers; they differ only where the link's clock
     // (never backwards) held an offer a little later in real time.
     assert!(worst_ns < 1_000_000, "delay draws differ by {worst_ns} ns");
+
+    // Issue 11: the same run replayed off-line, bit for bit.
+    super::replay::replays_bit_for_bit_and_detects_a_changed_input(
+        &dir,
+        5,
+        DURATION_S,
+        &sim_dir.join("sim.mcap"),
+    );
 }
 
 /// THEORY.md 5, "no live path to the leader", in real processes: the leader's pin of node 1

@@ -325,6 +325,9 @@ fn a_killed_agent_is_restarted_rejoins_and_resynchronises() {
         "the killed one stops early"
     );
     assert!(Recording::read(&new).unwrap().is_complete());
+    // Both incarnations replay bit for bit (the killed one up to its last recorded step,
+    // the restarted one from the period it joined at).
+    super::replay::replayed_equal(dir.path(), &["--node", "3"], 2);
 
     // Rejoin and resynchronisation.
     let before = tracking(&old, 3);

@@ -268,7 +268,9 @@ impl RunDataBuilder {
                         self.loop_stats.insert(l.node, *l);
                     }
                 }
-                Decoded::StartAnnouncement(_) | Decoded::RecorderStats(_) => {}
+                Decoded::StartAnnouncement(_)
+                | Decoded::RecorderStats(_)
+                | Decoded::LoopInput(_) => {}
             }
         }
         if let Some(n) = node {

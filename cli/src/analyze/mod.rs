@@ -5,7 +5,7 @@
 
 mod compare;
 mod figures;
-mod load;
+pub(crate) mod load;
 mod network;
 pub(crate) mod plots;
 mod report;

@@ -7,6 +7,7 @@ pub mod follower;
 pub mod inbox;
 pub mod leader;
 pub mod mechanical;
+pub mod ticked;
 
 use crate::controllers::Neighbourhood;
 use crate::sample::Sample;

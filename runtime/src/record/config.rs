@@ -110,8 +110,10 @@ impl Compression {
 /// How to record.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RecorderConfig {
-    /// Capacity of the loop thread's queue (steps, rx reports, loop stats), records.
-    /// Default 16384: 16 s of a 1 kHz loop, so only a stalled writer loses steps.
+    /// Capacity of the loop thread's queue (steps, rx reports, loop inputs), records.
+    /// Default 16384: about 3 s of a 1 kHz ch5 agent (a step, its fates and its inputs,
+    /// about 5 records per tick), while the writer drains it every few milliseconds, so
+    /// only a stalled writer loses records.
     pub queue_capacity: usize,
     /// Capacity of the queue shared by the other threads (tx/rx payloads, rx events),
     /// records. Default 65536.

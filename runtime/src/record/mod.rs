@@ -9,6 +9,7 @@
 //! | the Zenoh key expression, e.g. `coop/ch5/3/state` (metadata `direction` = `tx`/`rx`) | `coop_msgs/msg/NodeState`, `coop_msgs/msg/StartAnnouncement` | wire payload sent or received, bytes exactly as on the wire |
 //! | `coop/<scenario>/<node>/control` | [`ControlStep`] | control step |
 //! | `coop/<scenario>/<node>/rx_events` | [`RxEvent`] | received message: its [`Fate`], netem delay, age when used |
+//! | `coop/<scenario>/<node>/inputs` (agents) | [`LoopInput`] | input of the loop from outside the process: its start period, each sample taken from the arrival queue, each liveliness change (what `coop replay` feeds back) |
 //! | `coop/<scenario>/<node>/loop_stats` | [`LoopStats`] | periodic loop report, and a final one |
 //! | `coop/<scenario>/<process>/recorder_stats` | [`RecorderStats`] | chunk interval, and one at close |
 //!
@@ -74,8 +75,8 @@ mod writer;
 
 pub use config::{Clock, Compression, Overflow, ProcessRole, RecorderConfig, RecorderMeta};
 pub use messages::{
-    ControlStep, DecodeError, EdgeRxStats, Fate, HistogramSummary, LoopStats, RecorderStats,
-    RxEvent, RxReport, RxTotals, MAX_EDGES, RECORD_VERSION,
+    ControlStep, DecodeError, EdgeRxStats, Fate, HistogramSummary, InputKind, LoopInput, LoopStats,
+    RecorderStats, RxEvent, RxReport, RxTotals, MAX_EDGES, RECORD_VERSION,
 };
 pub use reader::{Decoded, FileEnd, McapReader, RecordEvent, RecordedMessage, Recording};
 pub use recorder::{Direction, MessageSchema, RecordHandle, Recorder, StepSink};

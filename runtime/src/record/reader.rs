@@ -8,7 +8,7 @@
 //! [`Recording::read`] collects a file into memory; [`RecordedMessage::decode`] turns a
 //! payload into its coop type by schema name.
 
-use super::messages::{ControlStep, LoopStats, RecorderStats, RxEvent};
+use super::messages::{ControlStep, LoopInput, LoopStats, RecorderStats, RxEvent};
 use super::{lengths, RecordError};
 use common::sample::Sample;
 use common::wire::{NodeState, StartAnnouncement};
@@ -454,6 +454,8 @@ pub enum Decoded {
     LoopStats(Box<LoopStats>),
     /// Recorder statistics.
     RecorderStats(RecorderStats),
+    /// An input of an agent's loop.
+    LoopInput(LoopInput),
 }
 
 impl RecordedMessage {
@@ -493,6 +495,9 @@ impl RecordedMessage {
             )),
             RecorderStats::SCHEMA_NAME => {
                 Decoded::RecorderStats(RecorderStats::decode(d).map_err(|e| bad(e.to_string()))?)
+            }
+            LoopInput::SCHEMA_NAME => {
+                Decoded::LoopInput(LoopInput::decode(d).map_err(|e| bad(e.to_string()))?)
             }
             other => return Err(bad(format!("unknown schema {other:?}"))),
         })

@@ -2,7 +2,7 @@
 //! it from the loop thread, [`RecordHandle`] from every other thread.
 
 use super::config::{Overflow, RecorderConfig, RecorderMeta};
-use super::messages::{LoopStats, RecorderStats, RxReport};
+use super::messages::{LoopInput, LoopStats, RecorderStats, RxReport};
 use super::writer::FileWriter;
 use super::RecordError;
 use common::telemetry::StepTelemetry;
@@ -68,6 +68,7 @@ impl MessageSchema {
 pub(super) enum LoopRecord {
     Step(StepTelemetry),
     Rx(RxReport, &'static str),
+    Input(LoopInput),
 }
 
 /// A record from any other thread.
@@ -182,6 +183,14 @@ impl StepSink {
     pub fn push_rx(&self, log_time_ns: u64, report: &RxReport, reason: &'static str) -> bool {
         self.shared
             .push_loop(log_time_ns, LoopRecord::Rx(*report, reason))
+    }
+
+    /// Records one input of the loop (what `coop replay` feeds back) on
+    /// `coop/<scenario>/<input.node>/inputs`, with `log_time_ns` the tick's wall time.
+    #[inline]
+    pub fn push_input(&self, log_time_ns: u64, input: &LoopInput) -> bool {
+        self.shared
+            .push_loop(log_time_ns, LoopRecord::Input(*input))
     }
 
     /// Records lost on this queue so far (full queue, or pushed after close).

@@ -17,6 +17,12 @@ pub fn rx_events(scenario: &str, node: u32) -> String {
     format!("coop/{scenario}/{node}/rx_events")
 }
 
+/// `coop/<scenario>/<node>/inputs`: [`super::LoopInput`] of node `node`'s loop, what
+/// `coop replay` feeds back.
+pub fn inputs(scenario: &str, node: u32) -> String {
+    format!("coop/{scenario}/{node}/inputs")
+}
+
 /// `coop/<scenario>/<node>/loop_stats`: [`super::LoopStats`] of node `node`'s loop.
 pub fn loop_stats(scenario: &str, node: u32) -> String {
     format!("coop/{scenario}/{node}/loop_stats")
@@ -36,6 +42,7 @@ mod tests {
         assert_eq!(super::control("ch5", 3), "coop/ch5/3/control");
         assert_eq!(super::rx_events("ch5", 0), "coop/ch5/0/rx_events");
         assert_eq!(super::loop_stats("x", 2), "coop/x/2/loop_stats");
+        assert_eq!(super::inputs("x", 2), "coop/x/2/inputs");
         assert_eq!(
             super::recorder_stats("x", "sim"),
             "coop/x/sim/recorder_stats"

@@ -2,7 +2,7 @@
 //! queues, closes a chunk at every chunk interval and finishes the file at close.
 
 use super::config::{Clock, RecorderConfig, RecorderMeta};
-use super::messages::{ControlStep, LoopStats, RecorderStats, RxEvent, RECORD_VERSION};
+use super::messages::{ControlStep, LoopInput, LoopStats, RecorderStats, RxEvent, RECORD_VERSION};
 use super::recorder::{Direction, LoopRecord, MessageRecord, Shared};
 use super::{topics, wall_clock_ns, RecordError};
 use mcap::records::{MessageHeader, Metadata};
@@ -49,9 +49,8 @@ pub(super) struct FileWriter {
     recorder_channel: Option<u16>,
     schemas: HashMap<&'static str, u16>,
     wire_channels: HashMap<(Direction, Arc<str>), u16>,
-    control_channels: HashMap<u32, u16>,
-    rx_channels: HashMap<u32, u16>,
-    loop_stats_channels: HashMap<u32, u16>,
+    /// The channels of the process's own records, by kind and node.
+    own_channels: HashMap<(OwnChannel, u32), u16>,
     /// Next MCAP sequence number per channel id.
     sequences: HashMap<u16, u32>,
     buf: Vec<u8>,
@@ -98,9 +97,7 @@ impl FileWriter {
             recorder_channel: None,
             schemas: HashMap::new(),
             wire_channels: HashMap::new(),
-            control_channels: HashMap::new(),
-            rx_channels: HashMap::new(),
-            loop_stats_channels: HashMap::new(),
+            own_channels: HashMap::new(),
             sequences: HashMap::new(),
             buf: Vec::with_capacity(512),
             step: ControlStep::default(),
@@ -266,6 +263,14 @@ impl FileWriter {
                 self.write_buf(ch, log, log)
             }
             LoopRecord::Rx(r, reason) => self.write_rx(log, r, reason),
+            LoopRecord::Input(i) => {
+                let ch = self.own_channel(OwnChannel::Inputs, i.node)?;
+                let mut i = *i;
+                i.version = RECORD_VERSION;
+                i.encode_into(&mut self.buf)
+                    .map_err(encode_err(LoopInput::SCHEMA_NAME))?;
+                self.write_buf(ch, log, log)
+            }
         }
     }
 
@@ -407,6 +412,7 @@ impl FileWriter {
             ControlStep::SCHEMA_NAME => || ControlStep::SCHEMA.to_owned(),
             RxEvent::SCHEMA_NAME => || RxEvent::SCHEMA.to_owned(),
             LoopStats::SCHEMA_NAME => LoopStats::schema,
+            LoopInput::SCHEMA_NAME => || LoopInput::SCHEMA.to_owned(),
             _ => || RecorderStats::SCHEMA.to_owned(),
         };
         let sid = self.schema_id(schema, text)?;
@@ -416,34 +422,18 @@ impl FileWriter {
     }
 
     fn own_channel(&mut self, kind: OwnChannel, node: u32) -> Result<u16, RecordError> {
-        let map = match kind {
-            OwnChannel::Control => &self.control_channels,
-            OwnChannel::Rx => &self.rx_channels,
-            OwnChannel::LoopStats => &self.loop_stats_channels,
-        };
-        if let Some(&ch) = map.get(&node) {
+        if let Some(&ch) = self.own_channels.get(&(kind, node)) {
             return Ok(ch);
         }
+        let scenario = &self.scenario;
         let (topic, schema) = match kind {
-            OwnChannel::Control => (
-                topics::control(&self.scenario, node),
-                ControlStep::SCHEMA_NAME,
-            ),
-            OwnChannel::Rx => (
-                topics::rx_events(&self.scenario, node),
-                RxEvent::SCHEMA_NAME,
-            ),
-            OwnChannel::LoopStats => (
-                topics::loop_stats(&self.scenario, node),
-                LoopStats::SCHEMA_NAME,
-            ),
+            OwnChannel::Control => (topics::control(scenario, node), ControlStep::SCHEMA_NAME),
+            OwnChannel::Rx => (topics::rx_events(scenario, node), RxEvent::SCHEMA_NAME),
+            OwnChannel::LoopStats => (topics::loop_stats(scenario, node), LoopStats::SCHEMA_NAME),
+            OwnChannel::Inputs => (topics::inputs(scenario, node), LoopInput::SCHEMA_NAME),
         };
         let ch = self.channel_for(&topic, schema)?;
-        match kind {
-            OwnChannel::Control => self.control_channels.insert(node, ch),
-            OwnChannel::Rx => self.rx_channels.insert(node, ch),
-            OwnChannel::LoopStats => self.loop_stats_channels.insert(node, ch),
-        };
+        self.own_channels.insert((kind, node), ch);
         Ok(ch)
     }
 
@@ -479,11 +469,12 @@ impl FileWriter {
     }
 }
 
-#[derive(Clone, Copy)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum OwnChannel {
     Control,
     Rx,
     LoopStats,
+    Inputs,
 }
 
 fn mcap_err(path: &Path, what: &'static str) -> impl FnOnce(mcap::McapError) -> RecordError {

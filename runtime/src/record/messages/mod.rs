@@ -12,18 +12,21 @@
 
 mod control_step;
 mod histogram;
+mod loop_input;
 mod loop_stats;
 mod recorder_stats;
 mod rx_event;
 
 pub use control_step::ControlStep;
 pub use histogram::HistogramSummary;
+pub use loop_input::{InputKind, LoopInput};
 pub use loop_stats::{EdgeRxStats, LoopStats, RxTotals, MAX_EDGES};
 pub use recorder_stats::RecorderStats;
 pub use rx_event::{Fate, RxEvent, RxReport};
 
 /// Layout version of every message in this module (and of the file layout described in
-/// [`crate::record`]). Bump it on any change of a schema or of the topic/metadata layout.
+/// [`crate::record`]). Bump it on any change of a schema or of the topic/metadata layout;
+/// a new channel with a schema of its own is additive (files without it stay readable).
 pub const RECORD_VERSION: u16 = 2;
 
 /// The separator line between a `ros2msg` schema's own fields and each nested definition.

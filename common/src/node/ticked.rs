@@ -1,0 +1,106 @@
+//! A follower driven by a real-time ticker, as the agent process runs it, written as a
+//! function of what entered each period, so that `coop replay` can run a recorded period
+//! again off-line and get the same bits.
+//!
+//! One executed period (tick `index`) of an agent is: the samples that arrived since the
+//! last tick are offered to the inbox at their arrival times ([`TickedFollower::offer`]),
+//! the inbox is read at the tick's time `now_s` with the senders' liveliness
+//! ([`TickedFollower::read`]), and the node steps over the periods since the last executed
+//! tick ([`TickedFollower::step`]; a tick skipped by an overrun lengthens the step). Its
+//! inputs are therefore the tick index, `now_s`, the arrivals (sample, wire size, time)
+//! and the liveliness of each sender; everything else (initial state, gains, the seeds of
+//! the disturbance and of the netem links) follows from the scenario. The agent records
+//! exactly those inputs (the `inputs` channel of its MCAP file).
+
+use crate::node::follower::{Diverged, Follower};
+use crate::node::inbox::FateSink;
+use crate::node::leader::Leader;
+use crate::sample::Sample;
+use crate::scenario::{Scenario, ScenarioError};
+use crate::telemetry::StepTelemetry;
+
+/// Scenario time (s) of the wall-clock instant `wall_ns` (ns since the UNIX epoch) in a
+/// run that started at `start_ns`: the agent's time base for its inbox and its steps, and
+/// the replay's, so that both compute the same bits.
+pub fn scenario_seconds(wall_ns: i64, start_ns: i64) -> f64 {
+    (wall_ns - start_ns) as f64 * 1e-9
+}
+
+/// A [`Follower`] with the reference replica and period count a ticker-driven loop keeps.
+pub struct TickedFollower {
+    follower: Follower,
+    /// The scenario's reference trajectory, regenerated locally for telemetry only (the
+    /// tracking error in the logs); the controller sees `x_0` only through the leader's
+    /// messages, and only when pinned.
+    reference: Leader,
+    /// Control period, s.
+    dt: f64,
+    /// Index of the last executed tick (or of the period the loop started at).
+    last_index: u64,
+}
+
+impl TickedFollower {
+    /// Follower `id` of `scenario`, before its first tick at period 0.
+    pub fn new(scenario: &Scenario, id: u32) -> Result<TickedFollower, ScenarioError> {
+        Ok(TickedFollower {
+            follower: Follower::new(scenario, id)?,
+            reference: scenario.build_leader(),
+            dt: scenario.spec.time.control_dt_s,
+            last_index: 0,
+        })
+    }
+
+    /// Enters a run under way at period `k` (a restarted agent): sequence numbers from
+    /// `k` on ([`Follower::join_at`]), the reference advanced to it period by period.
+    pub fn join_at(&mut self, k: u64) {
+        self.follower.join_at(k);
+        self.reference.advance_periods(k, self.dt);
+        self.last_index = k;
+    }
+
+    /// The follower (inbox, published sample, summary).
+    pub fn follower(&self) -> &Follower {
+        &self.follower
+    }
+
+    /// The follower, mutably (to close its inbox at the end).
+    pub fn follower_mut(&mut self) -> &mut Follower {
+        &mut self.follower
+    }
+
+    /// Offers a sample of `sample.node` that arrived at `at_s` (scenario s), `bytes` long
+    /// on the wire, to its edge ([`crate::node::inbox::Inbox::offer`]). Allocation-free.
+    pub fn offer(&mut self, sample: Sample, bytes: u32, at_s: f64, sink: FateSink) {
+        let _ = self
+            .follower
+            .inbox_mut()
+            .offer(sample.node, sample, bytes as usize, at_s, sink);
+    }
+
+    /// Phase "read" at `now_s` (scenario s), `alive` the senders' liveliness
+    /// ([`Follower::read`]).
+    pub fn read(&mut self, now_s: f64, alive: impl Fn(u32) -> bool, sink: FateSink) {
+        let _ = self.follower.read(now_s, alive, sink);
+    }
+
+    /// Phase "step" of tick `index` (read at `now_s`): the step covers the periods since
+    /// the last executed tick (at least one), and the reference advances over them.
+    /// Allocation-free.
+    pub fn step(
+        &mut self,
+        index: u64,
+        now_s: f64,
+        on_step: impl FnOnce(&StepTelemetry),
+    ) -> Result<(), Diverged> {
+        let dt = self.dt;
+        let t = index as f64 * dt;
+        let step_dt = index.saturating_sub(self.last_index).max(1) as f64 * dt;
+        if index > self.last_index {
+            self.reference
+                .advance((index - self.last_index) as f64 * dt);
+        }
+        self.last_index = index;
+        self.follower
+            .step((t, step_dt), now_s, &self.reference.sample(), on_step)
+    }
+}
