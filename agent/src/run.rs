@@ -18,7 +18,7 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use runtime::process::live::TrackingGauge;
+use runtime::process::live::StepGauge;
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
@@ -198,7 +198,7 @@ pub fn run(
     let scenario_s = move |wall_ns: i64| scenario_seconds(wall_ns, start_ns);
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();
-    let gauge = TrackingGauge::default();
+    let gauge = StepGauge::default();
     let loop_gauge = gauge.clone();
 
     let handle = spawn_loop(
@@ -273,7 +273,7 @@ pub fn run(
             // lengthen the step).
             // Phase "log" inside: the step record goes to the recorder as it is made.
             let log = |tel: &common::telemetry::StepTelemetry| {
-                loop_gauge.set(&tel.tracking[..tel.dim as usize]);
+                loop_gauge.set(tel);
                 if let Some(sink) = &steps_sink {
                     sink.push(log_ns, tel);
                 }

@@ -59,6 +59,12 @@ pub struct LaunchArgs {
     /// The processes log coop's debug lines too (the real-time setup among them).
     #[arg(short, long)]
     verbose: bool,
+    /// Serve the run live to the Foxglove app over its WebSocket protocol, on ADDR:PORT
+    /// (default 127.0.0.1:8765): states, control steps and loop statistics, named and typed
+    /// as in the MCAP files (README, "Watching a run").
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
+          default_missing_value = crate::foxglove::DEFAULT_ADDR)]
+    foxglove: Option<String>,
 }
 
 /// When the launcher starts a dead child again.
@@ -295,6 +301,19 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
         scenario.spec.graph.nodes,
         out.display()
     );
+    // Before the processes start, so that it sees the run from its first sample.
+    let foxglove = match &args.foxglove {
+        Some(addr) => {
+            let live = crate::foxglove::FoxgloveLive::start(addr, &observer_net, scenario)?;
+            println!(
+                "coop launch: Foxglove live on ws://{}:{} (Foxglove app: Open connection)",
+                addr.rsplit_once(':').map_or("127.0.0.1", |(h, _)| h),
+                live.port()
+            );
+            Some(live)
+        }
+        None => None,
+    };
     // Scenario t = 0 comes this long after every follower is alive: enough for the
     // announcement and the initial states to reach all of them even when many processes
     // start at once on few cores.
@@ -342,6 +361,9 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     let failure = supervise(&mut procs, &signals, args.restart);
     if let Some(s) = status {
         s.finish();
+    }
+    if let Some(live) = foxglove {
+        live.stop("coop launch");
     }
     for p in procs.iter().filter(|p| p.restarts > 0) {
         println!(

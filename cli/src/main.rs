@@ -1,6 +1,7 @@
 //! `coop`: the user-facing command (sim, launch, analyze, replay, sweep, router, top).
 
 mod analyze;
+mod foxglove;
 mod launch;
 mod replay;
 mod router;

@@ -30,6 +30,11 @@ pub struct TopArgs {
     /// A Zenoh JSON5 configuration to join with instead (a router client, say).
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    /// Also serve the run to the Foxglove app on ADDR:PORT (default 127.0.0.1:8765), as
+    /// `coop launch --foxglove` does.
+    #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
+          default_missing_value = crate::foxglove::DEFAULT_ADDR)]
+    foxglove: Option<String>,
 }
 
 /// Error history kept per node, one value per publication (s).
@@ -218,7 +223,21 @@ pub fn run(args: TopArgs) -> ExitCode {
             return ExitCode::from(crate::EXIT_BAD_INPUT);
         }
     };
-    match watch(&scenario, &net) {
+    let foxglove = match &args.foxglove {
+        Some(addr) => match crate::foxglove::FoxgloveLive::start(addr, &net, &scenario) {
+            Ok(live) => Some(live),
+            Err(e) => {
+                eprintln!("coop top: {e:#}");
+                return ExitCode::FAILURE;
+            }
+        },
+        None => None,
+    };
+    let watched = watch(&scenario, &net);
+    if let Some(live) = foxglove {
+        live.stop("coop top");
+    }
+    match watched {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("coop top: {e:#}");

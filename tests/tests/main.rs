@@ -2,6 +2,7 @@
 //! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
 
 mod faults;
+mod foxglove;
 mod hosts;
 mod launch;
 mod locality;

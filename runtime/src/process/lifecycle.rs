@@ -6,7 +6,7 @@
 //! peers or announcing the start, the loop body, the report's contents) stays in the
 //! binaries.
 
-use crate::process::live::{self, LiveStats, TrackingGauge};
+use crate::process::live::{self, LiveStats, StepGauge};
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
 use crate::record::{
@@ -88,11 +88,12 @@ impl Process {
     /// Waits for the loop of `handle` to end, publishing this process's live statistics
     /// every second meanwhile ([`live::publish_until_done`]): the scenario time at `dt` s
     /// per tick, the tracking error of `gauge` (agents), the drops of `out`'s queue and
-    /// `more_dropped` (an agent's receive queue).
+    /// `more_dropped` (an agent's receive queue); and an agent's control steps from `gauge`
+    /// at 20 Hz.
     pub fn wait_for_loop(
         &self,
         handle: crate::rt::LoopHandle,
-        (dt, gauge): (f64, Option<&TrackingGauge>),
+        (dt, gauge): (f64, Option<&StepGauge>),
         out: &StateOut,
         more_dropped: impl Fn() -> u64,
     ) -> anyhow::Result<crate::rt::LoopStats> {
@@ -100,10 +101,10 @@ impl Process {
             node: self.node,
             t_s: snap.last_index as f64 * dt,
             loop_stats: *snap,
-            tracking_error: gauge.map(TrackingGauge::get),
+            tracking_error: gauge.map(StepGauge::tracking_norm),
             queue_dropped: out.queue.dropped() + more_dropped(),
         };
-        live::publish_until_done(&self.session, &self.key, self.node, handle, stats)
+        live::publish_until_done(&self.session, (&self.key, self.node), handle, gauge, stats)
             .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
     }
 

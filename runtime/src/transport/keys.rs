@@ -74,6 +74,25 @@ pub fn state(s: &Scenario, node: u32) -> String {
     format!("{ROOT}/{}/{node}/state", s.0)
 }
 
+/// `coop/<scenario>/*/state`: every node's state, for a live viewer (`coop launch
+/// --foxglove`).
+pub fn state_any(s: &Scenario) -> String {
+    format!("{ROOT}/{}/*/state", s.0)
+}
+
+/// `coop/<scenario>/<node>/control`: agent `node`'s latest control step
+/// (`coop_msgs/msg/ControlStep`, CDR, as in its MCAP file), put by its process's main
+/// thread at most every [`CONTROL_INTERVAL`](crate::process::live::CONTROL_INTERVAL) while
+/// its loop runs: for live viewers, never read by a controller.
+pub fn control(s: &Scenario, node: u32) -> String {
+    format!("{ROOT}/{}/{node}/control", s.0)
+}
+
+/// `coop/<scenario>/*/control`: every agent's latest control step.
+pub fn control_any(s: &Scenario) -> String {
+    format!("{ROOT}/{}/*/control", s.0)
+}
+
 /// `coop/<scenario>/start`: the leader's `StartAnnouncement`, repeated until t = 0. Not under
 /// a node id: there is one start per run, whoever sends it.
 pub fn start(s: &Scenario) -> String {
@@ -93,12 +112,19 @@ pub fn alive_any(s: &Scenario) -> String {
 
 /// The node id in an [`alive`] key of scenario `s`, or `None` if `key` is not one.
 pub fn node_of_alive(s: &Scenario, key: &str) -> Option<u32> {
+    node_of(s, key, "alive")
+}
+
+/// The node id in a key `coop/<s>/<node>/<leaf>` of scenario `s` (e.g. leaf `state`), or
+/// `None` if `key` is not one.
+pub fn node_of(s: &Scenario, key: &str, leaf: &str) -> Option<u32> {
     let id = key
         .strip_prefix(ROOT)?
         .strip_prefix('/')?
         .strip_prefix(s.0.as_str())?
         .strip_prefix('/')?
-        .strip_suffix("/alive")?;
+        .strip_suffix(leaf)?
+        .strip_suffix('/')?;
     // Only the canonical decimal form names a node ("01" or "+1" would alias "1").
     let node: u32 = id.parse().ok()?;
     (node.to_string() == id).then_some(node)
@@ -176,5 +202,9 @@ mod tests {
         assert_eq!(node_of_alive(&s, "coop/other/7/alive"), None);
         assert_eq!(node_of_alive(&s, "coop/run/7/state"), None);
         assert_eq!(node_of_alive(&s, "coop/runner/7/alive"), None);
+        assert_eq!(node_of(&s, &state(&s, 3), "state"), Some(3));
+        assert_eq!(node_of(&s, &control(&s, 12), "control"), Some(12));
+        assert_eq!(node_of(&s, &control(&s, 12), "state"), None);
+        assert_eq!(node_of(&s, "coop/run/5control", "control"), None);
     }
 }
