@@ -18,7 +18,7 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use runtime::process::live::StepGauge;
+use runtime::process::live::{EdgeGauges, StepGauge};
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
@@ -199,6 +199,9 @@ pub fn run(
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();
     let gauge = StepGauge::default();
+    // The incoming edges as the loop sees them, for the live statistics (`coop top`).
+    let edge_gauges = Arc::new(EdgeGauges::new(&sources));
+    let loop_edges = Arc::clone(&edge_gauges);
     let loop_gauge = gauge.clone();
 
     let handle = spawn_loop(
@@ -268,6 +271,9 @@ pub fn run(
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
                 let age = e.age(now_s).filter(|_| e.is_live());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
+                let c = e.counts();
+                let lost = c.dropped.iter().chain(&c.rejected).sum();
+                loop_edges.set(k, age, lost);
             }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).
@@ -292,9 +298,12 @@ pub fn run(
             Flow::Continue
         },
     )?;
-    let stats = process.wait_for_loop(handle, (dt, Some(&gauge)), &state_out, || {
-        arrivals.dropped()
-    })?;
+    let stats = process.wait_for_loop(
+        handle,
+        (dt, Some(&gauge), Some(&edge_gauges)),
+        &state_out,
+        || arrivals.dropped(),
+    )?;
     watch.close();
     let (steal, cpu_latency) = host.finish();
     let (published, publish_dropped) = state_out.shutdown();

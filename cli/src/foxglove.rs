@@ -45,7 +45,20 @@ pub const LIVE_STATS_SCHEMA: &str = r##"{
     "node": { "type": "integer", "description": "node id, 0 = leader" },
     "t_s": { "type": "number", "description": "scenario time of the last tick, s" },
     "tracking_error": { "type": ["number", "null"], "description": "norm of x_i - x_0" },
+    "sync_error": { "type": ["number", "null"], "description": "norm of e_i" },
+    "control_effort": { "type": ["number", "null"], "description": "norm of u_i" },
     "queue_dropped": { "type": "integer", "description": "samples lost by the process's queues" },
+    "edges": {
+      "type": "array",
+      "items": {
+        "type": "object",
+        "properties": {
+          "source": { "type": "integer" },
+          "age_ms": { "type": ["number", "null"], "description": "age of the latest sample used, ms" },
+          "lost": { "type": "integer", "description": "dropped by netem or refused" }
+        }
+      }
+    },
     "loop_stats": {
       "type": "object",
       "properties": {
@@ -257,6 +270,13 @@ mod tests {
         let schema: serde_json::Value = serde_json::from_str(LIVE_STATS_SCHEMA).unwrap();
         let stats = serde_json::to_value(LiveStats::default()).unwrap();
         let top = &schema["properties"];
+        let edge = serde_json::to_value(runtime::process::live::LiveEdge::default()).unwrap();
+        for k in edge.as_object().unwrap().keys() {
+            assert!(
+                top["edges"]["items"]["properties"].get(k).is_some(),
+                "edges[].{k}"
+            );
+        }
         for (k, v) in stats.as_object().unwrap() {
             assert!(top.get(k).is_some(), "{k} not in the schema");
             if let Some(inner) = v.as_object() {

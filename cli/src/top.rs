@@ -105,18 +105,38 @@ impl SortBy {
     }
 }
 
-/// Column titles of the table.
-const COLUMNS: [&str; 9] = [
+/// Column titles of the table: tracking error `|x_i - x_0|`, synchronisation error
+/// `|e_i|`, control effort `|u_i|`, queue drops, and per incoming edge `source:age
+/// ms/lost` (age of the sample the last step used; lost: dropped by netem or refused).
+const COLUMNS: [&str; 12] = [
     "node",
     "state",
     "t (s)",
     "rate (Hz)",
     "error",
+    "sync",
+    "|u|",
     "overruns",
     "late p99 (us)",
     "drops",
+    "edges (age ms/lost)",
     "error history",
 ];
+
+/// Widths of the columns, characters.
+const WIDTHS: [u16; 12] = [8, 7, 7, 9, 9, 9, 8, 8, 13, 6, 30, HISTORY as u16];
+
+/// An agent's incoming edges as `source:age/lost`, `-` for the age of an edge not live.
+fn edges_cell(edges: &[runtime::process::live::LiveEdge]) -> String {
+    edges
+        .iter()
+        .map(|e| {
+            let age = e.age_ms.map_or("-".to_owned(), |a| format!("{a:.2}"));
+            format!("{}:{age}/{}", e.source, e.lost)
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
+}
 
 /// The table's rows for nodes `0..=followers`: `state` is `alive` or `gone` by the
 /// liveliness token, `waiting` before a node's first statistics, `stale` when they stopped
@@ -126,7 +146,7 @@ fn rows(
     alive: &BTreeSet<u32>,
     (now, followers): (Instant, u32),
     sort: SortBy,
-) -> Vec<[String; 9]> {
+) -> Vec<[String; 12]> {
     let mut nodes: Vec<u32> = (0..=followers).collect();
     let key = |n: &u32| {
         board.get(n).map_or(0.0, |v| match sort {
@@ -150,17 +170,11 @@ fn rows(
                 } else {
                     "gone"
                 };
-                return [
-                    name,
-                    state.into(),
-                    "-".into(),
-                    "-".into(),
-                    "-".into(),
-                    "-".into(),
-                    "-".into(),
-                    "-".into(),
-                    String::new(),
-                ];
+                let mut row: [String; 12] = std::array::from_fn(|_| "-".to_owned());
+                row[0] = name;
+                row[1] = state.into();
+                row[11] = String::new();
+                return row;
             };
             let state = if !alive.contains(&n) {
                 "gone"
@@ -176,9 +190,12 @@ fn rows(
                 format!("{:.1}", s.t_s),
                 v.rate_hz.map_or("-".into(), |r| format!("{r:.0}")),
                 s.tracking_error.map_or("-".into(), |e| format!("{e:.4}")),
+                s.sync_error.map_or("-".into(), |e| format!("{e:.4}")),
+                s.control_effort.map_or("-".into(), |u| format!("{u:.2}")),
                 s.loop_stats.overruns.to_string(),
                 (s.loop_stats.lateness.p99_ns / 1000).to_string(),
                 s.queue_dropped.to_string(),
+                edges_cell(&s.edges),
                 sparkline(&v.errors),
             ]
         })
@@ -280,7 +297,7 @@ fn watch(scenario: &Scenario, net: &TransportConfig) -> anyhow::Result<()> {
         let drawn = terminal.draw(|frame| {
             let [table_area, help_area] =
                 Layout::vertical([Constraint::Min(3), Constraint::Length(1)]).areas(frame.area());
-            let widths = [8, 7, 7, 9, 9, 8, 13, 6, HISTORY as u16].map(Constraint::Length);
+            let widths = WIDTHS.map(Constraint::Length);
             let table = Table::new(shown.iter().map(|r| Row::new(r.clone())), widths)
                 .header(Row::new(COLUMNS))
                 .block(Block::bordered().title(title.as_str()));
@@ -315,12 +332,29 @@ fn watch(scenario: &Scenario, net: &TransportConfig) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use runtime::process::live::LiveEdge;
 
     fn live(node: u32, ticks: u64, error: Option<f64>, p99_us: u64) -> LiveStats {
         let mut s = LiveStats {
             node,
             t_s: ticks as f64 * 1e-3,
             tracking_error: error,
+            sync_error: error.map(|e| e / 2.0),
+            control_effort: error.map(|e| e * 100.0),
+            edges: error.map_or(vec![], |_| {
+                vec![
+                    LiveEdge {
+                        source: 0,
+                        age_ms: Some(1.04),
+                        lost: 0,
+                    },
+                    LiveEdge {
+                        source: 2,
+                        age_ms: None,
+                        lost: 3,
+                    },
+                ]
+            }),
             ..Default::default()
         };
         s.loop_stats.ticks_run = ticks;
@@ -349,7 +383,11 @@ mod tests {
         );
         assert_eq!(r[0][1], "alive");
         assert_eq!(r[1][3], "1000");
-        assert_eq!(r[1][8], "█▅");
+        assert_eq!(r[1][11], "█▅");
+        // Agent 1: sync error, control effort, and its edges from the leader and node 2.
+        assert_eq!((r[1][5].as_str(), r[1][6].as_str()), ("0.2500", "50.00"));
+        assert_eq!(r[1][10], "0:1.04/0 2:-/3");
+        assert_eq!((r[0][5].as_str(), r[0][10].as_str()), ("-", ""));
         assert_eq!(r[2][1], "gone");
         assert_eq!(r[3][1], "waiting");
         let stale = rows(

@@ -139,7 +139,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
             Flow::Continue
         },
     )?;
-    let stats = process.wait_for_loop(handle, (dt, None), &state_out, || 0)?;
+    let stats = process.wait_for_loop(handle, (dt, None, None), &state_out, || 0)?;
     let (steal, cpu_latency) = host.finish();
     beacon.stop();
     let (published, publish_dropped) = state_out.shutdown();

@@ -86,7 +86,7 @@ fn coop_top_shows_every_node_and_a_killed_agent_as_gone() {
         "-s",
         &session.0,
         "-x",
-        "140",
+        "200",
         "-y",
         "16",
         &top,
@@ -105,7 +105,15 @@ fn coop_top_shows_every_node_and_a_killed_agent_as_gone() {
                 .all(|l| {
                     row(&screen, l).is_some_and(|cells| {
                         let rate: f64 = cells.get(2).and_then(|r| r.parse().ok()).unwrap_or(0.0);
-                        cells[0] == "alive" && (900.0..=1100.0).contains(&rate)
+                        // An agent's incoming edges, `source:age ms/lost`: each live, its
+                        // sample about a period old.
+                        let edges = cells.iter().filter_map(|c| {
+                            let (_, rest) = c.split_once(':')?;
+                            rest.split_once('/')?.0.parse::<f64>().ok()
+                        });
+                        let fresh = edges.clone().all(|age| age < 50.0);
+                        let edged = *l == "leader" || edges.count() > 0;
+                        cells[0] == "alive" && (900.0..=1100.0).contains(&rate) && fresh && edged
                     })
                 })
                 .then_some(screen)

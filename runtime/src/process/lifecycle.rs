@@ -6,7 +6,7 @@
 //! peers or announcing the start, the loop body, the report's contents) stays in the
 //! binaries.
 
-use crate::process::live::{self, LiveStats, StepGauge};
+use crate::process::live::{self, EdgeGauges, LiveStats, StepGauge};
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
 use crate::record::{
@@ -87,22 +87,28 @@ impl Process {
 
     /// Waits for the loop of `handle` to end, publishing this process's live statistics
     /// every second meanwhile ([`live::publish_until_done`]): the scenario time at `dt` s
-    /// per tick, the tracking error of `gauge` (agents), the drops of `out`'s queue and
-    /// `more_dropped` (an agent's receive queue); and an agent's control steps from `gauge`
-    /// at 20 Hz.
+    /// per tick, the error and input norms of `gauge` and the incoming edges of `edges`
+    /// (agents), the drops of `out`'s queue and `more_dropped` (an agent's receive queue);
+    /// and an agent's control steps from `gauge` at 20 Hz.
     pub fn wait_for_loop(
         &self,
         handle: crate::rt::LoopHandle,
-        (dt, gauge): (f64, Option<&StepGauge>),
+        (dt, gauge, edges): (f64, Option<&StepGauge>, Option<&EdgeGauges>),
         out: &StateOut,
         more_dropped: impl Fn() -> u64,
     ) -> anyhow::Result<crate::rt::LoopStats> {
-        let stats = |snap: &crate::rt::LoopStatsSnapshot| LiveStats {
-            node: self.node,
-            t_s: snap.last_index as f64 * dt,
-            loop_stats: *snap,
-            tracking_error: gauge.map(StepGauge::tracking_norm),
-            queue_dropped: out.queue.dropped() + more_dropped(),
+        let stats = |snap: &crate::rt::LoopStatsSnapshot| {
+            let norms = gauge.and_then(StepGauge::norms);
+            LiveStats {
+                node: self.node,
+                t_s: snap.last_index as f64 * dt,
+                loop_stats: *snap,
+                tracking_error: norms.map(|n| n.tracking),
+                sync_error: norms.map(|n| n.sync),
+                control_effort: norms.map(|n| n.effort),
+                queue_dropped: out.queue.dropped() + more_dropped(),
+                edges: edges.map(EdgeGauges::snapshot).unwrap_or_default(),
+            }
         };
         live::publish_until_done(&self.session, (&self.key, self.node), handle, gauge, stats)
             .map_err(|e| anyhow::anyhow!("loop thread: {e}"))

@@ -14,6 +14,7 @@ use crate::rt::{LoopHandle, LoopStats, LoopStatsSnapshot};
 use crate::transport::{keys, TransportError};
 use common::telemetry::StepTelemetry;
 use serde::{Deserialize, Serialize};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 use zenoh::{Session, Wait};
@@ -41,9 +42,86 @@ pub struct LiveStats {
     /// Agents: the norm of the current tracking error `x_i - x_0` (the output's
     /// components, the units of the plant's position); the leader has none.
     pub tracking_error: Option<f64>,
+    /// Agents: the norm of the current local synchronisation error `e_i` (5.3) / (3.5).
+    #[serde(default)]
+    pub sync_error: Option<f64>,
+    /// Agents: the norm of the current control input `u_i` (the plant's input units).
+    #[serde(default)]
+    pub control_effort: Option<f64>,
     /// Samples lost so far by this process's queues (to the publisher, from the
     /// subscribers to the loop).
     pub queue_dropped: u64,
+    /// Agents: each incoming edge as the loop last saw it.
+    #[serde(default)]
+    pub edges: Vec<LiveEdge>,
+}
+
+/// One incoming edge of an agent, as its loop last saw it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LiveEdge {
+    /// Sending node (0 = leader).
+    pub source: u32,
+    /// Age of the latest sample the last step used, ms; `None` while the edge is not live
+    /// (nothing arrived yet, the sender is gone, or past the link timeout).
+    pub age_ms: Option<f64>,
+    /// Samples of this edge that never reached a step: dropped by netem or refused by
+    /// validation.
+    pub lost: u64,
+}
+
+/// The loop thread's end of its incoming edges' live view: per edge the age of the latest
+/// sample and the samples lost, in atomics (relaxed stores, no allocation, no lock).
+pub struct EdgeGauges {
+    /// `(source, age in s as f64 bits (NaN: not live), lost)` per edge, in the inbox's
+    /// order.
+    edges: Box<[(u32, AtomicU64, AtomicU64)]>,
+}
+
+impl EdgeGauges {
+    /// Gauges for edges from `sources`, in that order.
+    pub fn new(sources: &[u32]) -> EdgeGauges {
+        EdgeGauges {
+            edges: sources
+                .iter()
+                .map(|&s| (s, AtomicU64::new(f64::NAN.to_bits()), AtomicU64::new(0)))
+                .collect(),
+        }
+    }
+
+    /// Stores edge `k`'s state: the age (s) of its latest sample while it is live, and its
+    /// lost samples. Allocation-free; an index past the end is ignored.
+    pub fn set(&self, k: usize, age_s: Option<f64>, lost: u64) {
+        if let Some((_, age, l)) = self.edges.get(k) {
+            age.store(age_s.unwrap_or(f64::NAN).to_bits(), Ordering::Relaxed);
+            l.store(lost, Ordering::Relaxed);
+        }
+    }
+
+    /// What the gauges hold now.
+    pub fn snapshot(&self) -> Vec<LiveEdge> {
+        self.edges
+            .iter()
+            .map(|(source, age, lost)| {
+                let age = f64::from_bits(age.load(Ordering::Relaxed));
+                LiveEdge {
+                    source: *source,
+                    age_ms: (!age.is_nan()).then_some(age * 1e3),
+                    lost: lost.load(Ordering::Relaxed),
+                }
+            })
+            .collect()
+    }
+}
+
+/// Euclidean norms of one step's errors and input, for live viewers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepNorms {
+    /// `|x_i - x_0|` (position units).
+    pub tracking: f64,
+    /// `|e_i|` (position units).
+    pub sync: f64,
+    /// `|u_i|` (input units).
+    pub effort: f64,
 }
 
 /// The loop thread's end of the live view: the latest step's telemetry in a latest-value
@@ -70,15 +148,17 @@ impl StepGauge {
         (v.value, v.version)
     }
 
-    /// The norm of the latest step's tracking error `x_i - x_0` (0 before the first step).
-    pub fn tracking_norm(&self) -> f64 {
-        let (step, _) = self.latest();
+    /// The norms of the latest step's tracking error `x_i - x_0`, synchronisation error
+    /// `e_i` and control input `u_i`; `None` before the first step.
+    pub fn norms(&self) -> Option<StepNorms> {
+        let (step, version) = self.latest();
         let dim = (step.dim as usize).min(step.tracking.len());
-        step.tracking[..dim]
-            .iter()
-            .map(|e| e * e)
-            .sum::<f64>()
-            .sqrt()
+        let norm = |v: &[f64]| v[..dim].iter().map(|e| e * e).sum::<f64>().sqrt();
+        (version > 0).then(|| StepNorms {
+            tracking: norm(&step.tracking),
+            sync: norm(&step.e),
+            effort: norm(&step.u),
+        })
     }
 }
 
@@ -189,21 +269,44 @@ mod tests {
     #[test]
     fn the_gauge_holds_the_latest_step_and_stats_round_trip_as_json() {
         let g = StepGauge::default();
-        assert_eq!((g.tracking_norm(), g.latest().1), (0.0, 0));
+        assert_eq!((g.norms(), g.latest().1), (None, 0));
         let mut step = StepTelemetry::new(3, 2, 4);
         step.tracking[..2].copy_from_slice(&[3.0, 4.0]);
+        step.e[..2].copy_from_slice(&[0.0, 2.0]);
+        step.u[..2].copy_from_slice(&[6.0, 8.0]);
         g.set(&step);
-        assert_eq!(g.tracking_norm(), 5.0);
+        let n = g.norms().unwrap();
+        assert_eq!((n.tracking, n.sync, n.effort), (5.0, 2.0, 10.0));
         assert_eq!(g.latest().1, 1);
         assert_eq!(format!("{:?}", g.latest().0), format!("{step:?}"));
         let s = LiveStats {
             node: 3,
             t_s: 1.5,
-            tracking_error: Some(g.tracking_norm()),
+            tracking_error: Some(n.tracking),
+            edges: vec![LiveEdge {
+                source: 2,
+                age_ms: Some(1.5),
+                lost: 4,
+            }],
             queue_dropped: 2,
             ..Default::default()
         };
         let back: LiveStats = serde_json::from_slice(&serde_json::to_vec(&s).unwrap()).unwrap();
         assert_eq!(back, s);
+        // Edge gauges: what was stored, NaN-free.
+        let e = EdgeGauges::new(&[0, 2]);
+        e.set(1, Some(0.002), 7);
+        e.set(5, Some(1.0), 1);
+        let snap = e.snapshot();
+        assert_eq!(
+            snap[0],
+            LiveEdge {
+                source: 0,
+                age_ms: None,
+                lost: 0
+            }
+        );
+        assert_eq!((snap[1].source, snap[1].lost), (2, 7));
+        assert!((snap[1].age_ms.unwrap() - 2.0).abs() < 1e-12);
     }
 }
