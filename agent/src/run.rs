@@ -271,9 +271,7 @@ pub fn run(
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
                 let age = e.age(now_s).filter(|_| e.is_live());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
-                let c = e.counts();
-                let lost = c.dropped.iter().chain(&c.rejected).sum();
-                loop_edges.set(k, age, lost);
+                loop_edges.set(k, age, e.counts().lost());
             }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).

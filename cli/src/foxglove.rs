@@ -103,13 +103,17 @@ struct Counts {
 /// the server.
 pub struct FoxgloveLive {
     server: Option<WebSocketServerHandle>,
+    /// `ws://HOST:PORT` as bound.
+    url: String,
     counts: Arc<Counts>,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
     _session: zenoh::Session,
 }
 
-/// One kind of forwarded message: its key leaf, its channels by node, its check.
+/// One kind of forwarded message: its key expression for every node, the keys' last
+/// segment, its channels by node (named as each node's key), its check.
 struct Feed {
+    any: fn(&keys::Scenario) -> String,
     leaf: &'static str,
     channels: BTreeMap<u32, Arc<RawChannel>>,
     valid: fn(&[u8]) -> bool,
@@ -131,26 +135,30 @@ impl FoxgloveLive {
         let key = keys::Scenario::new(&scenario.spec.name)?;
         let n = scenario.spec.graph.nodes as u32;
         let ros2 = |name: &str, text: String| Schema::new(name, "ros2msg", text.into_bytes());
-        let channels =
-            |nodes: std::ops::RangeInclusive<u32>, leaf: &str, enc: &str, schema: Schema| {
-                nodes
-                    .map(|i| {
-                        let topic = format!("coop/{}/{i}/{leaf}", key.as_str());
-                        ChannelBuilder::new(topic.clone())
-                            .message_encoding(enc)
-                            .schema(schema.clone())
-                            .build_raw()
-                            .map(|c| (i, c))
-                            .with_context(|| format!("Foxglove channel {topic}"))
-                    })
-                    .collect::<anyhow::Result<BTreeMap<_, _>>>()
-            };
+        // The channel of node i is named as its Zenoh key and its MCAP topic are.
+        let channels = |nodes: std::ops::RangeInclusive<u32>,
+                        topic: fn(&keys::Scenario, u32) -> String,
+                        enc: &str,
+                        schema: Schema| {
+            nodes
+                .map(|i| {
+                    let topic = topic(&key, i);
+                    ChannelBuilder::new(topic.clone())
+                        .message_encoding(enc)
+                        .schema(schema.clone())
+                        .build_raw()
+                        .map(|c| (i, c))
+                        .with_context(|| format!("Foxglove channel {topic}"))
+                })
+                .collect::<anyhow::Result<BTreeMap<_, _>>>()
+        };
         let feeds = [
             Feed {
+                any: keys::state_any,
                 leaf: "state",
                 channels: channels(
                     0..=n,
-                    "state",
+                    keys::state,
                     "cdr",
                     ros2(NodeState::SCHEMA_NAME, NodeState::schema()),
                 )?,
@@ -158,10 +166,11 @@ impl FoxgloveLive {
                 min_gap_ns: 1_000_000_000 / STATE_RATE_HZ,
             },
             Feed {
+                any: keys::control_any,
                 leaf: "control",
                 channels: channels(
                     1..=n,
-                    "control",
+                    keys::control,
                     "cdr",
                     ros2(ControlStep::SCHEMA_NAME, ControlStep::SCHEMA.to_owned()),
                 )?,
@@ -169,10 +178,11 @@ impl FoxgloveLive {
                 min_gap_ns: 0,
             },
             Feed {
+                any: keys::stats_any,
                 leaf: "stats",
                 channels: channels(
                     0..=n,
-                    "stats",
+                    keys::stats,
                     "json",
                     Schema::new("coop.LiveStats", "jsonschema", LIVE_STATS_SCHEMA.as_bytes()),
                 )?,
@@ -190,7 +200,7 @@ impl FoxgloveLive {
         let epoch = Instant::now();
         let mut subscribers = Vec::new();
         for feed in feeds {
-            let expr = format!("coop/{}/*/{}", key.as_str(), feed.leaf);
+            let expr = (feed.any)(&key);
             let (key, counts) = (key.clone(), Arc::clone(&counts));
             let last: BTreeMap<u32, AtomicU64> = feed
                 .channels
@@ -207,13 +217,15 @@ impl FoxgloveLive {
                         counts.refused.fetch_add(1, Ordering::Relaxed);
                         return;
                     };
-                    // Offset by one gap, so that the first message always passes.
-                    let now = epoch.elapsed().as_nanos() as u64 + feed.min_gap_ns;
-                    if now < last.load(Ordering::Relaxed) + feed.min_gap_ns {
-                        counts.thinned.fetch_add(1, Ordering::Relaxed);
-                        return;
+                    if feed.min_gap_ns > 0 {
+                        // Offset by one gap, so that the first message always passes.
+                        let now = epoch.elapsed().as_nanos() as u64 + feed.min_gap_ns;
+                        if now < last.load(Ordering::Relaxed) + feed.min_gap_ns {
+                            counts.thinned.fetch_add(1, Ordering::Relaxed);
+                            return;
+                        }
+                        last.store(now, Ordering::Relaxed);
                     }
-                    last.store(now, Ordering::Relaxed);
                     channel.log(&payload);
                     counts.forwarded.fetch_add(1, Ordering::Relaxed);
                 })
@@ -222,6 +234,7 @@ impl FoxgloveLive {
             subscribers.push(sub);
         }
         Ok(FoxgloveLive {
+            url: format!("ws://{host}:{}", server.port()),
             server: Some(server),
             counts,
             _subscribers: subscribers,
@@ -229,9 +242,9 @@ impl FoxgloveLive {
         })
     }
 
-    /// The port the server listens on.
-    pub fn port(&self) -> u16 {
-        self.server.as_ref().map_or(0, WebSocketServerHandle::port)
+    /// `ws://HOST:PORT`, where the server listens.
+    pub fn url(&self) -> &str {
+        &self.url
     }
 
     /// Stops the server and says what was forwarded, thinned and refused.

@@ -306,9 +306,8 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
         Some(addr) => {
             let live = crate::foxglove::FoxgloveLive::start(addr, &observer_net, scenario)?;
             println!(
-                "coop launch: Foxglove live on ws://{}:{} (Foxglove app: Open connection)",
-                addr.rsplit_once(':').map_or("127.0.0.1", |(h, _)| h),
-                live.port()
+                "coop launch: Foxglove live on {} (Foxglove app: Open connection)",
+                live.url()
             );
             Some(live)
         }

@@ -17,8 +17,8 @@
 //! leader's, or one from a coop version before replay).
 
 use crate::record::{
-    topics, ControlStep, Decoded, InputKind, LoopInput, ProcessRole, RecordError, Recording,
-    PROCESS_METADATA, SCENARIO_ATTACHMENT, STATS_METADATA,
+    topics, ControlStep, Decoded, InputKind, LoopInput, ProcessRole, RecordError, RecorderStats,
+    Recording, PROCESS_METADATA, SCENARIO_ATTACHMENT, STATS_METADATA,
 };
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::sample::Sample;
@@ -183,32 +183,36 @@ impl ReplayInputs {
         let start_ns =
             start_ns.ok_or_else(|| unusable("no start announcement was received".into()))?;
 
-        let mut ticks: BTreeMap<u64, ReplayTick> = BTreeMap::new();
+        // The recorded steps (wall time, payload) and the inputs, by tick.
+        let mut steps: BTreeMap<u64, (i64, Vec<u8>)> = BTreeMap::new();
+        let mut entered: BTreeMap<u64, Entered> = BTreeMap::new();
         let (control, inputs) = (topics::control(&name, node), topics::inputs(&name, node));
         let mut start_period = None;
         for m in &rec.messages {
             if m.channel.topic == control {
-                let Decoded::ControlStep(step) = m.decode()? else {
-                    continue;
-                };
-                let index = (step.t / dt).round() as u64;
-                let t = entry(&mut ticks, index);
-                t.now_ns = m.log_time as i64;
-                t.recorded = m.data.clone();
+                if let Decoded::ControlStep(step) = m.decode()? {
+                    let index = (step.t / dt).round() as u64;
+                    steps.insert(index, (m.log_time as i64, m.data.clone()));
+                }
             } else if m.channel.topic == inputs {
                 let Decoded::LoopInput(i) = m.decode()? else {
                     continue;
                 };
+                let tick = i.period;
                 match i.kind() {
-                    Some(InputKind::Start) => start_period = Some(i.period),
+                    Some(InputKind::Start) => start_period = Some(tick),
                     Some(InputKind::Arrival) => {
-                        let arrival = arrival(&i, &received, shape).map_err(unusable)?;
-                        entry(&mut ticks, i.period).arrivals.push(arrival);
+                        let a = arrival(&i, &received, shape).map_err(unusable)?;
+                        entered.entry(tick).or_default().arrivals.push(a);
                     }
-                    Some(InputKind::Gone) => entry(&mut ticks, i.period)
+                    Some(InputKind::Gone) => entered
+                        .entry(tick)
+                        .or_default()
                         .liveliness
                         .push((i.source, false)),
-                    Some(InputKind::Back) => entry(&mut ticks, i.period)
+                    Some(InputKind::Back) => entered
+                        .entry(tick)
+                        .or_default()
                         .liveliness
                         .push((i.source, true)),
                     None => {}
@@ -221,45 +225,49 @@ impl ReplayInputs {
                  the loop never started)"
             ))
         })?;
-        // Ticks with inputs but no control step: the last one (the loop stopped there
-        // before stepping). Any other means a step record is missing.
-        let last = ticks
-            .values()
-            .filter(|t| !t.recorded.is_empty())
-            .map(|t| t.index)
-            .max();
-        if let Some(t) = ticks
-            .values()
-            .find(|t| t.recorded.is_empty() && Some(t.index) < last)
+        // Inputs of a tick without a control step: only the last tick may have them (the
+        // loop stopped there before stepping); before it, a step record is missing.
+        let last = steps.keys().next_back().copied();
+        if let Some(k) = entered
+            .keys()
+            .find(|k| !steps.contains_key(k) && Some(**k) < last)
         {
             return Err(unusable(format!(
-                "tick {} has loop inputs but no control step",
-                t.index
+                "tick {k} has loop inputs but no control step"
             )));
         }
+        let ticks = steps
+            .into_iter()
+            .map(|(index, (now_ns, recorded))| {
+                let Entered {
+                    arrivals,
+                    liveliness,
+                } = entered.remove(&index).unwrap_or_default();
+                ReplayTick {
+                    index,
+                    now_ns,
+                    arrivals,
+                    liveliness,
+                    recorded,
+                }
+            })
+            .collect();
         Ok(ReplayInputs {
             path: path.to_path_buf(),
             scenario,
             node,
             start_ns,
             start_period,
-            ticks: ticks
-                .into_values()
-                .filter(|t| !t.recorded.is_empty())
-                .collect(),
+            ticks,
         })
     }
 }
 
-/// The tick `index` of `ticks`, made empty when new.
-fn entry(ticks: &mut BTreeMap<u64, ReplayTick>, index: u64) -> &mut ReplayTick {
-    ticks.entry(index).or_insert_with(|| ReplayTick {
-        index,
-        now_ns: i64::MIN,
-        arrivals: Vec::new(),
-        liveliness: Vec::new(),
-        recorded: Vec::new(),
-    })
+/// The inputs recorded for one tick, as they are gathered.
+#[derive(Default)]
+struct Entered {
+    arrivals: Vec<ReplayArrival>,
+    liveliness: Vec<(u32, bool)>,
 }
 
 /// The received sample an arrival input names, validated as the receive callback did.
@@ -300,6 +308,7 @@ fn lost_records(rec: &Recording) -> u64 {
     let periodic = rec
         .messages
         .iter()
+        .filter(|m| m.schema_name() == RecorderStats::SCHEMA_NAME)
         .filter_map(|m| match m.decode() {
             Ok(Decoded::RecorderStats(s)) => Some(s.dropped()),
             _ => None,
@@ -318,9 +327,7 @@ pub fn replay(inputs: &ReplayInputs) -> Result<ReplayOutcome, ReplayError> {
             source,
         }
     })?;
-    if inputs.start_period > 0 {
-        node.join_at(inputs.start_period);
-    }
+    node.join_at(inputs.start_period);
     let seconds = |ns: i64| scenario_seconds(ns, inputs.start_ns);
     let mut alive: HashMap<u32, bool> = HashMap::new();
     let mut buf = Vec::new();

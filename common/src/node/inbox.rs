@@ -173,6 +173,12 @@ impl EdgeCounts {
         self.rejected[reason.index()]
     }
 
+    /// Samples that never reached a step because netem dropped them or validation refused
+    /// them (what a live view calls lost on this edge).
+    pub fn lost(&self) -> u64 {
+        self.dropped.iter().chain(&self.rejected).sum()
+    }
+
     /// Whether every offered sample is accounted for (see the type's doc).
     pub fn balanced(&self) -> bool {
         let dropped: u64 = self.dropped.iter().sum();

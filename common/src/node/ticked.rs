@@ -51,7 +51,8 @@ impl TickedFollower {
     }
 
     /// Enters a run under way at period `k` (a restarted agent): sequence numbers from
-    /// `k` on ([`Follower::join_at`]), the reference advanced to it period by period.
+    /// `k` on ([`Follower::join_at`]), the reference advanced to it period by period
+    /// (`k = 0`, the run's start: nothing changes).
     pub fn join_at(&mut self, k: u64) {
         self.follower.join_at(k);
         self.reference.advance_periods(k, self.dt);

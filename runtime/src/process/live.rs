@@ -193,7 +193,8 @@ pub fn publish_until_done(
         )?;
         Some((g, out))
     });
-    let (mut sent, mut buf) = (0, Vec::new());
+    // One message and one buffer, reused for every publication.
+    let (mut sent, mut msg, mut buf) = (0, ControlStep::default(), Vec::new());
     let mut next = Instant::now() + LIVE_INTERVAL;
     while !handle.is_finished() {
         std::thread::sleep(CONTROL_INTERVAL);
@@ -201,10 +202,8 @@ pub fn publish_until_done(
             let (step, version) = gauge.latest();
             if version > sent {
                 sent = version;
-                if ControlStep::from_telemetry(&step)
-                    .encode_into(&mut buf)
-                    .is_ok()
-                {
+                msg.fill_from(&step);
+                if msg.encode_into(&mut buf).is_ok() {
                     let _ = out.put(buf.as_slice()).wait();
                 }
             }

@@ -255,21 +255,21 @@ impl FileWriter {
     fn write_loop_record(&mut self, log: u64, rec: &LoopRecord) -> Result<(), RecordError> {
         match rec {
             LoopRecord::Step(s) => {
-                let ch = self.own_channel(OwnChannel::Control, s.node)?;
                 self.step.fill_from(s);
                 self.step
                     .encode_into(&mut self.buf)
                     .map_err(encode_err(ControlStep::SCHEMA_NAME))?;
-                self.write_buf(ch, log, log)
+                self.write_own(OwnChannel::Control, s.node, log)
             }
             LoopRecord::Rx(r, reason) => self.write_rx(log, r, reason),
             LoopRecord::Input(i) => {
-                let ch = self.own_channel(OwnChannel::Inputs, i.node)?;
-                let mut i = *i;
-                i.version = RECORD_VERSION;
+                let i = LoopInput {
+                    version: RECORD_VERSION,
+                    ..*i
+                };
                 i.encode_into(&mut self.buf)
                     .map_err(encode_err(LoopInput::SCHEMA_NAME))?;
-                self.write_buf(ch, log, log)
+                self.write_own(OwnChannel::Inputs, i.node, log)
             }
         }
     }
@@ -310,19 +310,24 @@ impl FileWriter {
         r: &super::messages::RxReport,
         reason: &str,
     ) -> Result<(), RecordError> {
-        let ch = self.own_channel(OwnChannel::Rx, r.node)?;
         RxEvent::from_report(r, reason)
             .encode_into(&mut self.buf)
             .map_err(encode_err(RxEvent::SCHEMA_NAME))?;
-        self.write_buf(ch, log, log)
+        self.write_own(OwnChannel::Rx, r.node, log)
     }
 
     fn write_loop_stats(&mut self, log: u64, s: &LoopStats) -> Result<(), RecordError> {
-        let ch = self.own_channel(OwnChannel::LoopStats, s.node)?;
         let mut s = *s;
         s.version = RECORD_VERSION;
         s.encode_into(&mut self.buf)
             .map_err(encode_err(LoopStats::SCHEMA_NAME))?;
+        self.write_own(OwnChannel::LoopStats, s.node, log)
+    }
+
+    /// Writes the encoded `self.buf` on the process's own channel `kind` of node `node`
+    /// (created on first use), log and publish time `log`.
+    fn write_own(&mut self, kind: OwnChannel, node: u32, log: u64) -> Result<(), RecordError> {
+        let ch = self.own_channel(kind, node)?;
         self.write_buf(ch, log, log)
     }
 
