@@ -44,7 +44,7 @@ pub const LIVE_STATS_SCHEMA: &str = r##"{
   "properties": {
     "node": { "type": "integer", "description": "node id, 0 = leader" },
     "t_s": { "type": "number", "description": "scenario time of the last tick, s" },
-    "tracking_error": { "type": ["number", "null"], "description": "norm of x_i - x_0" },
+    "tracking_error": { "type": ["number", "null"], "description": "norm of x_i - o_i - x_0 (o_i the formation offset, 0 without)" },
     "sync_error": { "type": ["number", "null"], "description": "norm of e_i" },
     "control_effort": { "type": ["number", "null"], "description": "norm of u_i" },
     "queue_dropped": { "type": "integer", "description": "samples lost by the process's queues" },

@@ -11,7 +11,7 @@ pub struct AgentSummary {
     /// Follower id.
     pub node: u32,
     /// RMS over the tail of `|position part of x_i - x_0|` (q for mechanical agents,
-    /// x_{i,1} for Brunovsky agents).
+    /// x_{i,1} for Brunovsky agents; `x_i - o_i - x_0` in a formation).
     pub tracking_error_rms_tail: f64,
     /// Max over the tail of the same.
     pub tracking_error_max_tail: f64,

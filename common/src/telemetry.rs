@@ -24,8 +24,9 @@ pub struct StepTelemetry {
     pub e: [f64; MAX_DIM],
     /// Sliding error (3.8) or IP-filtered error `r = g^T Z dH~/dx~` (4.17).
     pub r: [f64; MAX_DIM],
-    /// Position part of `x_i - x_0` when the leader's state is known to the node (the
-    /// simulator always knows it; an agent knows it when pinned), else NaN.
+    /// Position part of `x_i - o_i - x_0` (`o_i` the formation offset, 0 outside a
+    /// formation) when the leader's state is known to the node (the simulator always
+    /// knows it; an agent knows it when pinned), else NaN.
     pub tracking: [f64; MAX_DIM],
     /// Frobenius norms of the NN weight matrices (`W_f`, `W_g` in chapter 3; `W` and 0 in
     /// chapters 4-5; 0 where the controller has no NN).

@@ -4,6 +4,7 @@
 mod bad_scenarios;
 mod ch3;
 mod delay_margin;
+mod formation;
 mod link_cut;
 mod netem_scenario;
 mod network_runs;

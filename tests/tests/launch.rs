@@ -2,9 +2,12 @@
 //!
 //! One 4 s run of the main job (thesis 5.6, five arms) with a leader and five agent
 //! processes on loopback Zenoh, against the in-process simulator on the same scenario and
-//! horizon.
+//! horizon; and (issue 10) a 10 s run of the five arms in formation, which must hold
+//! their offsets in real time as they do in the simulator.
 
-use coop_tests::{control_steps, coop_analyze, coop_launch, coop_sim, read_json, serial, RunDir};
+use coop_tests::{
+    bin, control_steps, coop_analyze, coop_launch, coop_sim, read_json, serial, Output, RunDir,
+};
 use runtime::record::ProcessRole;
 use std::collections::HashMap;
 use std::time::Duration;
@@ -13,6 +16,73 @@ const SCENARIO: &str = "ch5_manipulators.toml";
 const NAME: &str = "ch5_manipulators";
 const DURATION_S: f64 = 4.0;
 const DT_S: f64 = 0.001;
+
+/// One scenario run both ways: what to run and how.
+struct Run<'a> {
+    /// File under `scenarios/`.
+    scenario: &'a str,
+    /// Its `name`.
+    name: &'a str,
+    /// Horizon, s.
+    duration_s: f64,
+    /// `--set` overrides for both the simulator and the launch.
+    sets: &'a [&'a str],
+}
+
+/// `coop sim` of `run` (summary JSON and CSV) and `coop launch` of it with the status line
+/// once a second: the launch's console output, its run directory, its summary and the
+/// simulator's tail RMS and positions.
+struct Ran {
+    out: Output,
+    dir: RunDir,
+    launched: serde_json::Value,
+    rt: HashMap<u64, f64>,
+    reference: HashMap<u64, f64>,
+    sim_q: HashMap<(u32, u64), [f64; 2]>,
+    /// Keeps the simulator's files until the end of the test.
+    _sim_dir: RunDir,
+}
+
+fn launch_and_simulate(run: &Run, label: &str) -> Ran {
+    let sets: Vec<&str> = run.sets.iter().flat_map(|s| ["--set", s]).collect();
+    let sim_dir = RunDir::new(&format!("{label}-sim"));
+    let sim_json = sim_dir.join("sim.json");
+    let sim_csv = sim_dir.join("sim.csv");
+    let mut sim_args: Vec<&std::ffi::OsStr> = sets.iter().map(|s| s.as_ref()).collect();
+    sim_args.extend([
+        "--summary-json".as_ref(),
+        sim_json.as_os_str(),
+        "--csv".as_ref(),
+        sim_csv.as_os_str(),
+    ]);
+    coop_sim(run.scenario, run.duration_s, &sim_args);
+
+    let dir = RunDir::new(label);
+    let json = dir.join("launch.json");
+    let mut args = sets.clone();
+    args.extend([
+        "--summary-json",
+        json.to_str().expect("utf-8 path"),
+        "--status-interval",
+        "1",
+    ]);
+    let out = coop_launch(run.scenario, run.duration_s, &dir, &args)
+        .wait(Duration::from_secs(90 + run.duration_s as u64));
+    assert!(out.status.success(), "coop launch failed:\n{}", out.text());
+    let launched = read_json(&json);
+    assert_eq!(launched, read_json(&dir.join("summary.json")));
+    assert_eq!(launched["scenario"], run.name);
+    assert_eq!(launched["duration_s"], run.duration_s);
+    Ran {
+        out,
+        rt: tail_rms(&launched),
+        reference: tail_rms(&read_json(&sim_json)),
+        sim_q: sim_positions(&std::fs::read_to_string(&sim_csv).expect("read the sim CSV")),
+        launched,
+        dir,
+        _sim_dir: sim_dir,
+    }
+}
 
 /// Per-agent `tracking_error_rms_tail` of a summary JSON, by node.
 fn tail_rms(summary: &serde_json::Value) -> HashMap<u64, f64> {
@@ -58,44 +128,20 @@ fn sim_positions(csv: &str) -> HashMap<(u32, u64), [f64; 2]> {
 #[test]
 fn launch_tracks_like_the_simulator() {
     let _serial = serial();
-    let sim_dir = RunDir::new("launch-sim");
-    let sim_json = sim_dir.join("sim.json");
-    let sim_csv = sim_dir.join("sim.csv");
-    coop_sim(
-        SCENARIO,
-        DURATION_S,
-        &[
-            "--summary-json".as_ref(),
-            sim_json.as_os_str(),
-            "--csv".as_ref(),
-            sim_csv.as_os_str(),
-        ],
+    let ran = launch_and_simulate(
+        &Run {
+            scenario: SCENARIO,
+            name: NAME,
+            duration_s: DURATION_S,
+            sets: &[],
+        },
+        "launch",
     );
-
-    let dir = RunDir::new("launch");
-    let json = dir.join("launch.json");
-    let out = coop_launch(
-        SCENARIO,
-        DURATION_S,
-        &dir,
-        &[
-            "--summary-json",
-            json.to_str().expect("utf-8 path"),
-            "--status-interval",
-            "1",
-        ],
-    )
-    .wait(Duration::from_secs(90));
-    assert!(out.status.success(), "coop launch failed:\n{}", out.text());
     // Issue 11: a console people can read. Not a terminal here, so no colour codes; the
     // processes' dependencies (Zenoh) log at warn only, and the lines before the summary
     // table (the launcher's and the processes', `[label]`-prefixed) stay few.
-    assert!(
-        !out.text().contains('\x1b'),
-        "escape codes:\n{}",
-        out.text()
-    );
-    let text = out.text();
+    let text = ran.out.text();
+    assert!(!text.contains('\x1b'), "escape codes:\n{text}");
     let status: Vec<&str> = text
         .lines()
         .filter(|l| l.starts_with("coop launch: t = "))
@@ -115,21 +161,66 @@ fn launch_tracks_like_the_simulator() {
         "status lines:\n{}",
         status.join("\n")
     );
+    agrees_with_the_simulator(&ran, NAME);
+}
 
-    // The launcher's JSON and <out>/summary.json are the same document.
-    let launched = read_json(&json);
-    assert_eq!(launched, read_json(&dir.join("summary.json")));
-    assert_eq!(launched["scenario"], NAME);
-    assert_eq!(launched["duration_s"], DURATION_S);
-    let (rt, reference) = (tail_rms(&launched), tail_rms(&read_json(&sim_json)));
-    assert_eq!(rt.len(), 5, "five agents in {launched}");
+/// Issue 10, formation tracking in real time: the five arms of `ch5_formation.toml` hold
+/// their joint-space offsets from the leader as in the simulator. 10 s with the learning
+/// rate raised from 10 to 100 (the thesis's 10 needs about 30 s to settle; with 100 the
+/// simulator's tail RMS of `q_i - o_i - q_0` is 0.084-0.145 rad at 10 s, against offsets
+/// of 0.5 rad), so that the test sees the formation settle without a 40 s run.
+#[test]
+fn launch_holds_the_formation_like_the_simulator() {
+    let _serial = serial();
+    let name = "ch5_formation";
+    let ran = launch_and_simulate(
+        &Run {
+            scenario: "ch5_formation.toml",
+            name,
+            duration_s: 10.0,
+            sets: &["controller.nn.learning_rate=100"],
+        },
+        "formation",
+    );
+    for (node, rms) in &ran.rt {
+        // Each arm in its place of the pentagon: well inside half the distance to the
+        // next place (0.59 rad), and a tracking error that ignored the offset would be
+        // about 0.5 rad.
+        assert!(*rms < 0.25, "agent {node}: formation tail RMS {rms} rad");
+    }
+    agrees_with_the_simulator(&ran, name);
+    // The top view from the MCAP files: `coop analyze` with its figures.
+    let plots = ran.dir.join("plots");
+    let out = std::process::Command::new(bin("coop"))
+        .arg("analyze")
+        .arg(ran.dir.path())
+        .arg("--out")
+        .arg(&plots)
+        .output()
+        .expect("run coop analyze");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "coop analyze: {stdout}");
+    assert!(stdout.contains("formation.png (1200x680)"), "{stdout}");
+    let png = std::fs::read(plots.join("formation.png")).expect("formation.png");
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 10_000,
+        "{} bytes",
+        png.len()
+    );
+}
 
+/// The launch's figures against the simulator's: tail RMS within 2 % and 2x, every
+/// step's joint angles within 0.05 rad, one ControlStep per executed tick, and `coop
+/// analyze` of the MCAP files finding the launcher's figures.
+fn agrees_with_the_simulator(ran: &Ran, name: &str) {
+    let (rt, reference) = (&ran.rt, &ran.reference);
+    assert_eq!(rt.len(), 5, "five agents in {}", ran.launched);
     // Every arm synchronises with the leader: tail RMS tracking error within 2x of the
     // simulator's. And the figures agree closely: the network delays a neighbour's state
     // by about one period (1 ms) against the simulator's exactly one step, which over a
     // 4 s run moves the tail RMS by 2e-5 to 1.5e-3 relative (measured on a quiet and on a
     // loaded machine); the 2 % bound is >10x the worst of those.
-    for (node, &sim_rms) in &reference {
+    for (node, &sim_rms) in reference {
         let real = rt[node];
         eprintln!(
             "agent {node}: tail RMS real time {real:.6}, sim {sim_rms:.6}, rel diff {:.2e}",
@@ -152,9 +243,9 @@ fn launch_tracks_like_the_simulator() {
     // sharing the two cores (samples arrive later and steps use older ones). The bound
     // 0.05 rad is 7x the loaded figure and 5 % of the ~1 rad tracking error scale of the
     // run: a controller, weight or start-time fault moves q by tenths of a radian.
-    let sim_q = sim_positions(&std::fs::read_to_string(&sim_csv).expect("read the sim CSV"));
+    let (dir, sim_q) = (&ran.dir, &ran.sim_q);
     for node in 1..=5u32 {
-        let rec = control_steps(&dir.join(&format!("agent-{node}.mcap")), NAME, node);
+        let rec = control_steps(&dir.join(&format!("agent-{node}.mcap")), name, node);
         // Every executed step is on the record (the last tick ends the loop without a step);
         // a loaded machine may skip ticks, which is counted, not asserted on.
         let report = coop_tests::read_report(dir.path(), ProcessRole::Agent, node);
@@ -186,9 +277,9 @@ fn launch_tracks_like_the_simulator() {
     // `coop analyze`, from the MCAP files alone, finds the launcher's figures: equal to
     // 1e-6 relative when no loop skipped a tick; with skipped ticks (a loaded machine,
     // 30-44 skipped per agent) they differed by 2.5e-5 relative, so the bound is 1e-3.
-    let (_, analysis) = coop_analyze(&dir);
+    let (_, analysis) = coop_analyze(dir);
     let analysed = tail_rms(&read_json(&analysis.join("summary.json")));
-    for (node, real) in &rt {
+    for (node, real) in rt {
         let a = analysed[node];
         assert!(
             (a - real).abs() <= 1e-3 * real.max(1e-9),

@@ -510,8 +510,75 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
             vec![panel],
         )?;
     }
+    if a.run.scenario.has_formation() && a.leader.dim >= 2 {
+        figure(
+            "formation.png",
+            format!("{name}: formation, components 1 and 2 of every position"),
+            formation_panels(a),
+        )?;
+    }
     figure("network.png", format!("{name}: network"), network_panels(a))?;
     Ok(written)
+}
+
+/// The plane of position components 1 and 2 seen from above (a top view for vehicles,
+/// the joint plane for arms): the leader's path and each follower's track over the whole
+/// run, then over the tail only, each panel closed by the formation's shape at its last
+/// instant (the followers' final positions joined in node order).
+fn formation_panels(a: &Analysis) -> Vec<Panel> {
+    let from_s = [0.0, a.summary.tail_start_s];
+    let captions = ["whole run", "tail"];
+    from_s
+        .iter()
+        .zip(captions)
+        .map(|(&from, caption)| {
+            let mut series = vec![Series {
+                label: "leader".into(),
+                style: Style::Reference,
+                points: a
+                    .leader
+                    .t
+                    .iter()
+                    .zip(&a.leader.x)
+                    .filter(|(&t, _)| t >= from)
+                    .map(|(_, x)| (x[0], x[1]))
+                    .collect(),
+            }];
+            let mut shape = Vec::new();
+            for (i, s) in a.agents.iter().enumerate() {
+                let track: Vec<(f64, f64)> =
+                    s.t.iter()
+                        .zip(&s.position)
+                        .filter(|(&t, _)| t >= from)
+                        .filter_map(|(_, p)| p.map(|x| (x[0], x[1])))
+                        .collect();
+                shape.extend(track.last().copied());
+                series.push(Series {
+                    label: format!("agent {}", s.node),
+                    style: Style::Line(i),
+                    points: track,
+                });
+            }
+            if let Some(&first) = shape.first() {
+                shape.push(first);
+            }
+            series.push(Series {
+                label: "formation at the end".into(),
+                style: Style::Marked(7),
+                points: shape,
+            });
+            Panel {
+                title: format!("component 2 against component 1, {caption} (t >= {from:.1} s)"),
+                x_desc: "x_1".into(),
+                x_categories: None,
+                y_desc: "x_2".into(),
+                log_y: false,
+                series,
+                empty_text: "no positions",
+                legend: Legend::Right,
+            }
+        })
+        .collect()
 }
 
 /// Latency against the sample's scenario time, and age-when-used against the scenario

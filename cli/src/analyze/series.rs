@@ -26,7 +26,8 @@ pub struct AgentSeries {
     pub dim: usize,
     /// Scenario time of each step, s.
     pub t: Vec<f64>,
-    /// Position part of `x_i - x_0` at the step, when known.
+    /// Position part of `x_i - o_i - x_0` at the step (`o_i` the formation offset, 0
+    /// outside a formation), when known.
     pub tracking: Vec<Option<Vector>>,
     /// Position part of the synchronisation error (ControlStep `e`).
     pub e: Vec<Vector>,
@@ -102,6 +103,7 @@ pub fn build(run: &RunData) -> (LeaderSeries, Vec<AgentSeries>) {
         .filter(|(&node, _)| node != 0)
         .map(|(&node, steps)| {
             let own = samples.get(&node).unwrap_or(&empty);
+            let offset = run.scenario.offset(node);
             let dim = steps.first().map_or(0, |s| s.value.u.len());
             let mut a = AgentSeries {
                 node,
@@ -129,8 +131,8 @@ pub fn build(run: &RunData) -> (LeaderSeries, Vec<AgentSeries>) {
                     (Some(x), Some(l)) => {
                         let l = position(l);
                         let mut d = [0.0; MAX_DIM];
-                        for ((d, x), l) in d.iter_mut().zip(&x).zip(&l).take(dim) {
-                            *d = x - l;
+                        for (c, d) in d.iter_mut().enumerate().take(dim) {
+                            *d = x[c] - offset[c] - l[c];
                         }
                         Some(d)
                     }

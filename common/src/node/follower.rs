@@ -10,7 +10,7 @@ use crate::metrics::{AgentSummary, SummaryAccumulator};
 use crate::network_report::NodeReport;
 use crate::node::inbox::{FateSink, Inbox};
 use crate::node::{Node, RxContext};
-use crate::sample::{Sample, NO_LEADER_PATH};
+use crate::sample::{Sample, MAX_DIM, NO_LEADER_PATH};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::telemetry::StepTelemetry;
 
@@ -38,6 +38,8 @@ pub struct Follower {
     path: NodeReport,
     /// Added to the node's sequence numbers: the period a restarted follower joined at.
     seq_offset: u64,
+    /// Formation offset `o_i`: the tracking error is `x_i - o_i - x_0`.
+    offset: [f64; MAX_DIM],
 }
 
 impl Follower {
@@ -67,6 +69,7 @@ impl Follower {
                 ..NodeReport::default()
             },
             seq_offset: 0,
+            offset: scenario.offset(id),
         })
     }
 
@@ -113,8 +116,8 @@ impl Follower {
 
     /// Phase "step" of the period starting at `t` (s), `dt` long: the control step on the
     /// neighbourhood of the last read (with the own state delayed as the policy says and
-    /// `p_i` on the live links), the tracking error against `reference` (the leader's
-    /// sample at `t`), the summary, the telemetry handed to `on_step` (borrowed: a step
+    /// `p_i` on the live links), the tracking error `x_i - o_i - x_0` against `reference`
+    /// (the leader's sample at `t`; `o_i` the formation offset, 0 outside a formation), the summary, the telemetry handed to `on_step` (borrowed: a step
     /// record is a few hundred bytes, not copied), then the new published sample, checked
     /// finite and kept for processing delay. `now_s` is the read's time (s). Allocation-free.
     ///
@@ -159,7 +162,7 @@ impl Follower {
         tel.leader_hops = hops;
         let dim = tel.dim as usize;
         for c in 0..dim {
-            tel.tracking[c] = self.published.x[0][c] - reference.x[0][c];
+            tel.tracking[c] = self.published.x[0][c] - self.offset[c] - reference.x[0][c];
         }
         self.acc
             .record(t, &tel.tracking[..dim], &tel.e[..dim], &tel.u[..dim]);

@@ -18,7 +18,7 @@
 //! delayed by the age of its neighbours' (processing delay).
 
 use crate::controllers::{Neighbour, Neighbourhood};
-use crate::sample::{Sample, MAX_ORDER, NO_LEADER_PATH};
+use crate::sample::{Sample, MAX_DIM, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
 use crate::wire::{check_state, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
@@ -207,6 +207,9 @@ pub struct InEdge {
     live: bool,
     link: Option<Link<Sample>>,
     counts: EdgeCounts,
+    /// Formation: `o_i - o_j`, added to the positions of what the law reads
+    /// ([`Inbox::with_formation`]); `None` outside a formation.
+    shift: Option<[f64; MAX_DIM]>,
 }
 
 impl InEdge {
@@ -223,6 +226,7 @@ impl InEdge {
             live: false,
             link,
             counts: EdgeCounts::default(),
+            shift: None,
         }
     }
 
@@ -527,6 +531,23 @@ impl Inbox {
         self
     }
 
+    /// The inbox of a node in formation (THEORY.md 5, thesis 6.3.1) with offset `own`
+    /// whose senders have offsets `of(j)` (the leader, 0, none): every sample read from
+    /// `j` has its positions moved by `own - of(j)` into this node's frame, so that the
+    /// laws, unchanged, form (3.5), (5.3) and the NLSR (5.8) on `x_j - o_j` against
+    /// `x_i - o_i`. Constant offsets leave the derivatives as they are.
+    pub fn with_formation(
+        mut self,
+        own: [f64; MAX_DIM],
+        of: impl Fn(u32) -> [f64; MAX_DIM],
+    ) -> Inbox {
+        for e in self.edges.iter_mut().chain(self.leader.as_mut()) {
+            let theirs = of(e.source);
+            e.shift = Some(std::array::from_fn(|c| own[c] - theirs[c]));
+        }
+        self
+    }
+
     /// The follower this inbox belongs to.
     pub fn node(&self) -> u32 {
         self.node
@@ -708,6 +729,11 @@ impl Inbox {
                 StalePolicy::Hold => e.latest,
                 StalePolicy::Extrapolate => extrapolate(&e.latest, age),
             };
+            if let Some(shift) = &e.shift {
+                for (x, s) in out.sample.x[0].iter_mut().zip(shift).take(dim) {
+                    *x += s;
+                }
+            }
             if e.live {
                 weight_sum += e.weight;
                 age_sum += e.weight * age;

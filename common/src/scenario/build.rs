@@ -18,6 +18,7 @@ use crate::node::inbox::{Inbox, Network};
 use crate::node::leader::{Leader, LeaderMotion, Sinusoid};
 use crate::node::mechanical::MechNode;
 use crate::node::Node;
+use crate::sample::MAX_DIM;
 use crate::seed;
 use crate::topology::Topology;
 use nalgebra::{SVector, Vector3};
@@ -180,6 +181,29 @@ impl Scenario {
                 initial
             },
         )
+    }
+
+    /// Formation offset `o_i` of node `id` (`[[agents]] offset`), zero-padded to
+    /// [`MAX_DIM`] components; zero for the leader (id 0) and for nodes without one.
+    pub fn offset(&self, id: u32) -> [f64; MAX_DIM] {
+        let mut o = [0.0; MAX_DIM];
+        if let Some(v) = self
+            .spec
+            .agents
+            .iter()
+            .find(|a| a.node == id)
+            .and_then(|a| a.offset.as_ref())
+        {
+            for (o, v) in o.iter_mut().zip(v) {
+                *o = *v;
+            }
+        }
+        o
+    }
+
+    /// Whether any node has a formation offset.
+    pub fn has_formation(&self) -> bool {
+        self.spec.agents.iter().any(|a| a.offset.is_some())
     }
 
     fn flnn(&self, nn: &NnSpec, id: u32, purpose: &[u8], inputs: usize) -> Flnn {
@@ -394,7 +418,14 @@ impl Scenario {
             self.network(),
             self.spec.robustness.policy(),
         )
-        .map(|inbox| inbox.with_weight_switches(topology.weight_switches(id)))
+        .map(|inbox| {
+            let inbox = inbox.with_weight_switches(topology.weight_switches(id));
+            if self.has_formation() {
+                inbox.with_formation(self.offset(id), |j| self.offset(j))
+            } else {
+                inbox
+            }
+        })
         .map_err(|e| ScenarioError::new(format!("netem.{}", e.field), e.to_string()))
     }
 

@@ -235,6 +235,11 @@ pub struct AgentSpec {
     /// Replaces the model's initial state for this node.
     #[serde(default)]
     pub initial: Option<Vec<f64>>,
+    /// Formation offset `o_i` (THEORY.md 5, thesis 6.3.1): the node tracks the leader's
+    /// position plus `o_i` (one value per position component, in the model's position
+    /// units, rad or m), its errors (3.5), (5.3) formed on `x_i - o_i`. Absent: 0.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub offset: Option<Vec<f64>>,
 }
 
 /// Shape and initialisation of the NNs.

@@ -139,6 +139,9 @@ pub fn check(s: &ScenarioSpec) -> Check {
         if let Some(init) = &a.initial {
             check_initial(&format!("{field}.initial"), init, family)?;
         }
+        if let Some(offset) = &a.offset {
+            check_offset(&format!("{field}.offset"), offset, family)?;
+        }
     }
     check_leader(&s.leader, family)?;
     check_controller(&s.controller, family)?;
@@ -151,6 +154,26 @@ pub fn check(s: &ScenarioSpec) -> Check {
         DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std),
         DisturbanceSpec::Uniform { amplitude } => non_negative("disturbance.amplitude", amplitude),
     }
+}
+
+fn check_offset(field: &str, offset: &[f64], family: Family) -> Check {
+    let want = family.dim();
+    if offset.len() != want {
+        return Err(ScenarioError::new(
+            field,
+            format!(
+                "has {} values; a {family} has {want} position component(s)",
+                offset.len()
+            ),
+        ));
+    }
+    if let Some(k) = offset.iter().position(|v| !v.is_finite()) {
+        return Err(ScenarioError::new(
+            field,
+            format!("value {k} is not finite ({})", offset[k]),
+        ));
+    }
+    Ok(())
 }
 
 fn check_initial(field: &str, init: &[f64], family: Family) -> Check {

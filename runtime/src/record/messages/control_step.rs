@@ -21,7 +21,8 @@ pub struct ControlStep {
     pub e: Vec<f64>,
     /// Sliding error (3.8) or IP-filtered error (4.17).
     pub r: Vec<f64>,
-    /// Position part of `x_i - x_0` (NaN where the leader is unknown).
+    /// Position part of `x_i - o_i - x_0`, `o_i` the formation offset (0 outside a
+    /// formation); NaN where the leader is unknown.
     pub tracking: Vec<f64>,
     /// Frobenius norms of the NN weight matrices.
     pub nn_norms: [f64; 2],
