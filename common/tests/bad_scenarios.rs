@@ -48,6 +48,9 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH4, "model.nominal.damping=-1.0", "model.nominal.damping", ">= 0"),
     (CH4, "model.uncertainty.mass=-1.0", "model.uncertainty.mass", "fraction > -1"),
     (CH5, "model.nominal.m1=-1.0", "model.nominal.m1", "positive finite"),
+    ("dc_motors.toml", "model.params.inductance=0.0", "model.params.inductance", "positive finite"),
+    ("dc_motors.toml", "model.params.friction=-0.1", "model.params.friction", ">= 0"),
+    ("dc_motors.toml", "model.initial=[1.0]", "model.initial", "has 1 values"),
     (CH5, "model.initial=[0.0,0.0]", "model.initial", "has 2 values"),
     // check_leader()
     (CH5, "leader.components=[{amplitude=1.0,omega=1.0,phase=0.0}]", "leader.components", "has 1 components"),

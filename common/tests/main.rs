@@ -3,6 +3,7 @@
 
 mod bad_scenarios;
 mod ch3;
+mod dc_motors;
 mod delay_margin;
 mod formation;
 mod link_cut;

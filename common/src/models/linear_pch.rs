@@ -19,7 +19,7 @@ pub struct LinearPch2 {
 }
 
 /// Permanent-magnet DC motor parameters.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DcMotorParams {
     /// Armature inductance, H.

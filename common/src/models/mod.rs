@@ -9,10 +9,12 @@
 //!   `H = p^T M^-1(q) p / 2 + V(q)`, integrated in Euler-Lagrange form
 //!   `M q'' + C(q, q') q' + D q' + dV/dq = G (u + xi)` with `p = M q'`.
 //!
-//! [`linear_pch`] holds generic linear PCH systems `x' = (J - R) Q x + g u` (thesis 2.3).
+//! [`linear_pch`] holds generic linear PCH systems `x' = (J - R) Q x + g u` (thesis 2.3);
+//! [`dc_motor`] writes the DC motor's PCH model in the Brunovsky form of its speed.
 
 pub mod bcf_ex1;
 pub mod cart_pole;
+pub mod dc_motor;
 pub mod integrator;
 pub mod linear_pch;
 pub mod mass_spring_damper;

@@ -6,6 +6,7 @@ use crate::controllers::pch_tracking::{PchAdaptive, PchLaw};
 use crate::disturbance::Disturbance;
 use crate::graph::Digraph;
 use crate::models::cart_pole::CartPole;
+use crate::models::dc_motor::DcMotor;
 use crate::models::integrator::Integrator;
 use crate::models::mass_spring_damper::MassSpringDamper;
 use crate::models::pendulum::Pendulum;
@@ -45,7 +46,9 @@ impl Family {
     pub fn of(m: &ModelSpec) -> Family {
         match m {
             ModelSpec::BcfEx1 { .. } => Family::Brunovsky { order: 3 },
-            ModelSpec::CartPole { .. } => Family::Brunovsky { order: 2 },
+            ModelSpec::CartPole { .. } | ModelSpec::DcMotor { .. } => {
+                Family::Brunovsky { order: 2 }
+            }
             ModelSpec::Integrator { order, .. } => Family::Brunovsky { order: *order },
             ModelSpec::Pendulum { .. } | ModelSpec::MassSpringDamper { .. } => {
                 Family::Mechanical { dof: 1 }
@@ -94,6 +97,7 @@ impl ModelSpec {
         match self {
             ModelSpec::BcfEx1 { initial, .. }
             | ModelSpec::CartPole { initial, .. }
+            | ModelSpec::DcMotor { initial, .. }
             | ModelSpec::Integrator { initial, .. }
             | ModelSpec::Pendulum { initial, .. }
             | ModelSpec::TwoLink { initial, .. }
@@ -245,6 +249,9 @@ impl Scenario {
             }
             ModelSpec::CartPole { params, .. } => {
                 self.brunovsky::<2>(id, Box::new(CartPole(*params)), &x0, substeps, disturbance)?
+            }
+            ModelSpec::DcMotor { params, .. } => {
+                self.brunovsky::<2>(id, Box::new(DcMotor(*params)), &x0, substeps, disturbance)?
             }
             ModelSpec::Integrator { order, .. } => match order {
                 1 => self.brunovsky::<1>(id, Box::new(Integrator), &x0, substeps, disturbance)?,

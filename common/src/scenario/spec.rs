@@ -6,6 +6,7 @@ use crate::controllers::pch_tracking::{NominalPchGains, PchGains};
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::{Edge, Pin};
 use crate::models::cart_pole::CartPoleParams;
+use crate::models::linear_pch::DcMotorParams;
 use crate::models::mass_spring_damper::MassSpringDamperParams;
 use crate::models::pendulum::PendulumParams;
 use crate::models::two_link::TwoLinkParams;
@@ -177,6 +178,17 @@ pub enum ModelSpec {
         /// Table 3.2 parameters.
         params: CartPoleParams,
         /// Initial state (2 values).
+        #[serde(default)]
+        initial: Vec<f64>,
+    },
+    /// Permanent-magnet DC motor, speed-controlled (state: speed rad/s, its derivative
+    /// rad/s^2; input the armature voltage, V), in the Brunovsky form of its linear PCH
+    /// model (`common::models::dc_motor`). The controller does not know these
+    /// parameters: the NN learns `f` and `g`.
+    DcMotor {
+        /// True motor parameters.
+        params: DcMotorParams,
+        /// Initial [w, w'] (default at rest, no current).
         #[serde(default)]
         initial: Vec<f64>,
     },

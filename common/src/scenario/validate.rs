@@ -217,6 +217,19 @@ fn check_params<T: serde::Serialize>(
     Ok(())
 }
 
+/// [`check_params`] of a model given by its true parameters alone (`params`, no nominal
+/// and uncertainty: a chapter-3 plant the controller does not know).
+fn check_true_params<T: serde::Serialize + Default>(
+    field: &str,
+    params: &T,
+    may_be_zero: &[&str],
+) -> Check {
+    check_params(field, params, &T::default(), may_be_zero).map_err(|e| ScenarioError {
+        field: e.field.replace(".nominal.", ".params."),
+        ..e
+    })
+}
+
 fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
     let family = Family::of(m);
     match m {
@@ -224,11 +237,8 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
             crate::models::bcf_ex1::follower(*variant)
                 .map_err(|e| ScenarioError::new(format!("{field}.variant"), e))?;
         }
-        ModelSpec::CartPole { params, .. } => check_params(field, params, &Default::default(), &[])
-            .map_err(|e| ScenarioError {
-                field: e.field.replace(".nominal.", ".params."),
-                ..e
-            })?,
+        ModelSpec::CartPole { params, .. } => check_true_params(field, params, &[])?,
+        ModelSpec::DcMotor { params, .. } => check_true_params(field, params, &["friction"])?,
         ModelSpec::Integrator { order, .. } => {
             if !(1..=3).contains(order) {
                 return Err(ScenarioError::new(
