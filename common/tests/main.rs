@@ -7,6 +7,7 @@ mod dc_motors;
 mod delay_margin;
 mod formation;
 mod link_cut;
+mod mixed_fleet;
 mod netem_scenario;
 mod network_runs;
 mod no_alloc;

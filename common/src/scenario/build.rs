@@ -57,6 +57,13 @@ impl Family {
         }
     }
 
+    /// What a sample carries, `(dim, orders)`: nodes of different families can be
+    /// neighbours when this is equal (a 1-DOF mechanical system's q, q', q'' and a
+    /// second-order Brunovsky system's x1, x2, x2').
+    pub fn shape(self) -> (usize, usize) {
+        (self.dim(), self.orders())
+    }
+
     /// Position components per sample.
     pub fn dim(self) -> usize {
         match self {
@@ -210,6 +217,16 @@ impl Scenario {
         self.spec.agents.iter().any(|a| a.offset.is_some())
     }
 
+    /// The controller node `id` runs: its `[[agents]] controller`, else the default.
+    fn controller_of(&self, id: u32) -> &ControllerSpec {
+        self.spec
+            .agents
+            .iter()
+            .find(|a| a.node == id)
+            .and_then(|a| a.controller.as_ref())
+            .unwrap_or(&self.spec.controller)
+    }
+
     fn flnn(&self, nn: &NnSpec, id: u32, purpose: &[u8], inputs: usize) -> Flnn {
         Flnn::new(
             inputs,
@@ -305,7 +322,7 @@ impl Scenario {
         substeps: u32,
         disturbance: Disturbance,
     ) -> Result<Box<dyn Node>, ScenarioError> {
-        let law = match &self.spec.controller {
+        let law = match self.controller_of(id) {
             ControllerSpec::BcfNeuroAdaptive { gains, nn } => {
                 let lyap = self
                     .graph()
@@ -353,7 +370,7 @@ impl Scenario {
         x0: &[f64],
         disturbance: Disturbance,
     ) -> Result<Box<dyn Node>, ScenarioError> {
-        let (law, nn) = match &self.spec.controller {
+        let (law, nn) = match self.controller_of(id) {
             ControllerSpec::PchNeuroAdaptive { gains, nn } => (PchLaw::<N>::new(gains), Some(nn)),
             ControllerSpec::PchNominal { gains } => (PchLaw::<N>::nominal(gains), None),
             _ => {

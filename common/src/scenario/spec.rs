@@ -235,7 +235,10 @@ pub enum ModelSpec {
     },
 }
 
-/// Per-node overrides.
+/// Per-node overrides. A node may have another model than the default, even of another
+/// family (a mixed fleet), provided its samples have the same shape (position components
+/// and derivative orders) so that neighbours can read each other, and a controller for
+/// its family.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AgentSpec {
@@ -247,6 +250,11 @@ pub struct AgentSpec {
     /// Replaces the model's initial state for this node.
     #[serde(default)]
     pub initial: Option<Vec<f64>>,
+    /// Replaces the default controller for this node: a mixed fleet, whose nodes run the
+    /// law their plant needs (a chapter-3 cart-pole beside a chapter-4 pendulum). Same
+    /// format as `[controller]`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ControllerSpec>,
     /// Formation offset `o_i` (THEORY.md 5, thesis 6.3.1): the node tracks the leader's
     /// position plus `o_i` (one value per position component, in the model's position
     /// units, rad or m), its errors (3.5), (5.3) formed on `x_i - o_i`. Absent: 0.

@@ -130,14 +130,37 @@ pub fn check(s: &ScenarioSpec) -> Check {
         }
         let model = a.model.as_ref().unwrap_or(&s.model);
         let f = check_model(&format!("{field}.model"), model)?;
-        if f != family {
+        if f.shape() != family.shape() {
             return Err(ScenarioError::new(
                 format!("{field}.model"),
-                format!("is a {f} but the default model is a {family}: neighbours must exchange states of one shape"),
+                format!(
+                    "is a {f}, whose samples carry {}, but the default model is a {family}, \
+                     whose samples carry {}: neighbours must exchange states of one shape",
+                    shape_text(f),
+                    shape_text(family)
+                ),
             ));
         }
+        match &a.controller {
+            Some(c) => check_controller(c, f).map_err(|e| ScenarioError {
+                field: e
+                    .field
+                    .replacen("controller", &format!("{field}.controller"), 1),
+                ..e
+            })?,
+            None if f != family => check_controller(&s.controller, f).map_err(|e| {
+                ScenarioError::new(
+                    format!("{field}.controller"),
+                    format!(
+                        "missing: the default controller does not fit this node's {f} ({})",
+                        e.message
+                    ),
+                )
+            })?,
+            None => {}
+        }
         if let Some(init) = &a.initial {
-            check_initial(&format!("{field}.initial"), init, family)?;
+            check_initial(&format!("{field}.initial"), init, f)?;
         }
         if let Some(offset) = &a.offset {
             check_offset(&format!("{field}.offset"), offset, family)?;
@@ -154,6 +177,12 @@ pub fn check(s: &ScenarioSpec) -> Check {
         DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std),
         DisturbanceSpec::Uniform { amplitude } => non_negative("disturbance.amplitude", amplitude),
     }
+}
+
+/// What a sample of `family` carries, in words.
+fn shape_text(family: Family) -> String {
+    let (dim, orders) = family.shape();
+    format!("{dim} position component(s) with {orders} derivative orders")
 }
 
 fn check_offset(field: &str, offset: &[f64], family: Family) -> Check {
