@@ -39,6 +39,21 @@ pub struct SimArgs {
     /// and every published NodeState, log time = scenario time; read it with `coop analyze`.
     #[arg(long, value_name = "DIR")]
     record: Option<PathBuf>,
+    /// How the neighbours' accelerations in the NLSR (5.8) are formed: `sampled` (the
+    /// latest published ones, one period old, as the distributed runtime does) or
+    /// `simultaneous` (the algebraic loop solved at every step by fixed-point iteration;
+    /// PCH laws on perfect links only).
+    #[arg(long, value_enum, default_value_t = Nlsr::Sampled)]
+    nlsr: Nlsr,
+}
+
+/// `--nlsr` values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Nlsr {
+    /// One period old, as in the runtime.
+    Sampled,
+    /// Solved at every step.
+    Simultaneous,
 }
 
 /// Writes one CSV row per node and step.
@@ -254,7 +269,11 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
         None => None,
     };
     let mut observers = Observers { csv, mcap };
-    let report = sim::run_report(scenario, &mut observers)?;
+    let mode = match args.nlsr {
+        Nlsr::Sampled => sim::NlsrMode::Sampled,
+        Nlsr::Simultaneous => sim::NlsrMode::Simultaneous,
+    };
+    let report = sim::run_report_with(scenario, mode, &mut observers)?;
     let summary = &report.summary;
     if let (Some(c), Some(path)) = (&mut observers.csv, &args.csv) {
         if let Some(e) = c.error.take() {
@@ -297,8 +316,14 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
     if impaired {
         print!("{}", report.network.table());
     }
+    if let Some(n) = &report.nlsr {
+        println!(
+            "simultaneous NLSR: {} steps solved, {:.1} fixed-point iterations per step on average, {} at most",
+            n.steps, n.mean_iterations, n.max_iterations
+        );
+    }
     if let Some(path) = &args.summary_json {
-        let json = if impaired {
+        let json = if impaired || report.nlsr.is_some() {
             serde_json::to_string_pretty(&report)?
         } else {
             serde_json::to_string_pretty(summary)?

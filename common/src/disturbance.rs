@@ -42,6 +42,12 @@ impl Disturbance {
         }
     }
 
+    /// The values the next `N` draws will give, without drawing them.
+    pub fn peek<const N: usize>(&self) -> [f64; N] {
+        let mut ahead = self.clone();
+        std::array::from_fn(|_| ahead.draw())
+    }
+
     /// The next held value for one channel.
     pub fn draw(&mut self) -> f64 {
         match self.spec {

@@ -7,6 +7,9 @@
 //! in-neighbours published at the end of step k-1, i.e. their states at `t_k` with the
 //! accelerations evaluated under their previous controls (one period old). This breaks
 //! the algebraic loop of (5.8) the way the distributed runtime does (THEORY.md 4).
+//! [`NlsrMode::Simultaneous`] solves the loop instead: at every step the accelerations
+//! every node's `q_di''` reads are iterated to the fixed point where each equals the
+//! acceleration its node gets under the control it then applies.
 //!
 //! Every follower receives through its [`Inbox`] (THEORY.md 5): each published sample is
 //! offered at its publish time to the inbox of every out-edge (through a netem link when
@@ -22,7 +25,7 @@ use crate::metrics::RunSummary;
 use crate::network_report::{EdgeReport, NetworkReport};
 use crate::node::follower::{Diverged, Follower};
 use crate::node::inbox::FateEvent;
-use crate::sample::Sample;
+use crate::sample::{Sample, MAX_DIM};
 use crate::scenario::Scenario;
 use crate::telemetry::StepTelemetry;
 use crate::wire::NodeState;
@@ -40,6 +43,40 @@ pub struct SimReport {
     pub summary: RunSummary,
     /// Every edge's sample fates and every follower's leader-path record.
     pub network: NetworkReport,
+    /// With [`NlsrMode::Simultaneous`], how the fixed points were found.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub nlsr: Option<NlsrReport>,
+}
+
+/// How the neighbours' accelerations in the NLSR (5.8) are formed (THEORY.md 4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum NlsrMode {
+    /// The latest published ones, one period old: what the distributed runtime does.
+    #[default]
+    Sampled,
+    /// The simultaneous solution of the algebraic loop at each step, by fixed-point
+    /// iteration over every node's [`Follower::acceleration_under`] from the published
+    /// accelerations, to [`NLSR_TOLERANCE`]. Needs every node under a PCH law, perfect
+    /// links (no `[netem]`) and no processing delay: it solves the loop at one instant.
+    Simultaneous,
+}
+
+/// Convergence test of [`NlsrMode::Simultaneous`]: the largest change of an acceleration
+/// over one iteration at most this times `1 + ` the largest acceleration.
+pub const NLSR_TOLERANCE: f64 = 1e-12;
+
+/// Iterations after which [`NlsrMode::Simultaneous`] gives up at a step.
+pub const NLSR_MAX_ITERATIONS: u32 = 500;
+
+/// What solving the NLSR's algebraic loop took over a run.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct NlsrReport {
+    /// Steps solved.
+    pub steps: u64,
+    /// Mean fixed-point iterations per step.
+    pub mean_iterations: f64,
+    /// Most iterations a step took.
+    pub max_iterations: u32,
 }
 
 /// What a caller may watch while the simulation runs (CSV or MCAP writers, tests).
@@ -66,6 +103,9 @@ pub enum SimError {
     /// A node's state became NaN or infinite.
     #[error(transparent)]
     Diverged(#[from] Diverged),
+    /// [`NlsrMode::Simultaneous`] cannot run this scenario, or found no fixed point.
+    #[error("simultaneous NLSR: {0}")]
+    Nlsr(String),
 }
 
 struct Driven {
@@ -112,7 +152,88 @@ pub fn run_report(
     scenario: &Scenario,
     observer: &mut dyn SimObserver,
 ) -> Result<SimReport, SimError> {
+    run_report_with(scenario, NlsrMode::Sampled, observer)
+}
+
+/// Iterates the accelerations every follower's NLSR reads to the fixed point of
+/// [`Follower::acceleration_under`] at `now_s` and leaves them in the inboxes; `acc` and
+/// `next` are scratch, one entry per follower. Returns the iterations taken.
+fn solve_nlsr(
+    followers: &mut [Driven],
+    now_s: f64,
+    (acc, next): (&mut [[f64; MAX_DIM]], &mut [[f64; MAX_DIM]]),
+) -> Result<u32, SimError> {
+    for (a, d) in acc.iter_mut().zip(followers.iter()) {
+        *a = d.follower.published().x[2];
+    }
+    for iteration in 1..=NLSR_MAX_ITERATIONS {
+        for d in followers.iter_mut() {
+            for &j in d.sources.iter().filter(|&&j| j != 0) {
+                d.follower
+                    .inbox_mut()
+                    .set_acceleration(j, &acc[j as usize - 1]);
+            }
+        }
+        let (mut change, mut scale) = (0.0f64, 0.0f64);
+        for (d, n) in followers.iter_mut().zip(next.iter_mut()) {
+            *n = d.follower.acceleration_under(now_s).ok_or_else(|| {
+                SimError::Nlsr(format!(
+                    "node {}'s law does not read its neighbours' accelerations (only the \
+                     PCH laws of chapters 4-5 have the algebraic loop)",
+                    d.follower.id()
+                ))
+            })?;
+        }
+        for (a, n) in acc.iter().zip(next.iter()) {
+            for (x, y) in a.iter().zip(n) {
+                change = change.max((x - y).abs());
+                scale = scale.max(y.abs());
+            }
+        }
+        acc.copy_from_slice(next);
+        if change <= NLSR_TOLERANCE * (1.0 + scale) {
+            for d in followers.iter_mut() {
+                for &j in d.sources.iter().filter(|&&j| j != 0) {
+                    d.follower
+                        .inbox_mut()
+                        .set_acceleration(j, &acc[j as usize - 1]);
+                }
+            }
+            return Ok(iteration);
+        }
+        if !change.is_finite() {
+            break;
+        }
+    }
+    Err(SimError::Nlsr(format!(
+        "no fixed point at t = {now_s:.4} s within {NLSR_MAX_ITERATIONS} iterations (the \
+         loop's gain is 1 or more)"
+    )))
+}
+
+/// [`run_report`] with the NLSR's accelerations formed as `nlsr` says.
+pub fn run_report_with(
+    scenario: &Scenario,
+    nlsr: NlsrMode,
+    observer: &mut dyn SimObserver,
+) -> Result<SimReport, SimError> {
     let spec = &scenario.spec;
+    if nlsr == NlsrMode::Simultaneous {
+        if spec.netem.is_some() {
+            return Err(SimError::Nlsr(
+                "the scenario has a [netem] section; the loop is solved at one instant, on \
+                 perfect links"
+                    .into(),
+            ));
+        }
+        if spec.robustness.processing_delay {
+            return Err(SimError::Nlsr(
+                "robustness.processing_delay reads old own states; the loop is solved at one \
+                 instant"
+                    .into(),
+            ));
+        }
+    }
     let graph = scenario.graph();
     let dt = spec.time.control_dt_s;
     let mut leader = scenario.build_leader();
@@ -140,6 +261,14 @@ pub fn run_report(
         .map(|s| NodeState::from_sample(s).encode().len())
         .collect();
     offer_all(&mut followers, &leader_sample, &bytes, 0.0, observer);
+    let mut acc = vec![[0.0; MAX_DIM]; followers.len()];
+    let mut next = acc.clone();
+    let mut solved = NlsrReport {
+        steps: 0,
+        mean_iterations: 0.0,
+        max_iterations: 0,
+    };
+    let mut iterations: u64 = 0;
 
     for k in 0..scenario.steps() {
         let t = k as f64 * dt;
@@ -149,6 +278,12 @@ pub fn run_report(
             let _ = d
                 .follower
                 .read(now_s, |_| true, &mut |ev| observer.on_fate(ev));
+        }
+        if nlsr == NlsrMode::Simultaneous {
+            let n = solve_nlsr(&mut followers, now_s, (&mut acc, &mut next))?;
+            solved.steps += 1;
+            solved.max_iterations = solved.max_iterations.max(n);
+            iterations += u64::from(n);
         }
         for d in followers.iter_mut() {
             d.follower
@@ -197,5 +332,9 @@ pub fn run_report(
             agents: followers.iter().map(|d| d.follower.summary()).collect(),
         },
         network,
+        nlsr: (nlsr == NlsrMode::Simultaneous).then(|| NlsrReport {
+            mean_iterations: iterations as f64 / solved.steps.max(1) as f64,
+            ..solved
+        }),
     })
 }

@@ -10,6 +10,7 @@ mod link_cut;
 mod mixed_fleet;
 mod netem_scenario;
 mod network_runs;
+mod nlsr;
 mod no_alloc;
 mod published;
 mod support;

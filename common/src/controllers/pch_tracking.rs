@@ -190,6 +190,21 @@ pub fn step<const N: usize, P: Mechanical<N>>(
     adaptive: Option<&mut PchAdaptive>,
     dt: f64,
 ) -> PchOutput<N> {
+    evaluate(law, model, (q, v), reference, adaptive, Some(dt))
+}
+
+/// The law's output at `(q, v)` for `reference`, the NN evaluated with its present
+/// weights and, with `tune_dt = Some(dt)`, tuned by (4.17) over `dt` (s) afterwards; with
+/// `None` the weights stay as they are (a trial, as the simultaneous NLSR solution
+/// iterates it, [`crate::node::Node::acceleration_under`]).
+pub fn evaluate<const N: usize, P: Mechanical<N>>(
+    law: &PchLaw<N>,
+    model: &P,
+    (q, v): (&SVector<f64, N>, &SVector<f64, N>),
+    reference: &Reference<N>,
+    adaptive: Option<&mut PchAdaptive>,
+    tune_dt: Option<f64>,
+) -> PchOutput<N> {
     let q_err = q - reference.q;
     let y_err = v - reference.v;
     let inertia = model.inertia(q);
@@ -230,8 +245,10 @@ pub fn step<const N: usize, P: Mechanical<N>>(
         for (k, (net, w)) in ad.nets.iter_mut().zip(ad.w.iter_mut()).enumerate() {
             let phi = net.features(x_n);
             f_hat[k] = w.dot(phi);
-            ip_rate(w, phi, r[k], r_norm, ad.gamma_gain, ad.kappa, &mut ad.rate);
-            w.axpy(dt, &ad.rate, 1.0);
+            if let Some(dt) = tune_dt {
+                ip_rate(w, phi, r[k], r_norm, ad.gamma_gain, ad.kappa, &mut ad.rate);
+                w.axpy(dt, &ad.rate, 1.0);
+            }
         }
     }
 

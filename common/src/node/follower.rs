@@ -141,17 +141,7 @@ impl Follower {
         reference: &Sample,
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
-        let hops = match self.inbox.leader_hops() {
-            h if h > self.hop_limit => NO_LEADER_PATH,
-            h => h,
-        };
-        let q = self.inbox.lyapunov_q();
-        let q = if hops != NO_LEADER_PATH && q.is_finite() && q > 0.0 {
-            q
-        } else {
-            0.0
-        };
-        let own = self.inbox.own_delayed(now_s).copied();
+        let (hops, q, own) = self.receive_context(now_s);
         let rx = RxContext {
             own: own.as_ref(),
             p_i: (q > 0.0).then(|| 1.0 / q),
@@ -179,6 +169,37 @@ impl Follower {
         }
         self.inbox.record_own(&self.published);
         Ok(())
+    }
+
+    /// What the step at `now_s` reads beside the neighbourhood: the live path's hop count
+    /// (`NO_LEADER_PATH` past the graph's size), `q_i` of Lemma 3.1 (0 without a path) and
+    /// the own sample under processing delay (see [`Follower::step`]).
+    fn receive_context(&mut self, now_s: f64) -> (u8, f64, Option<Sample>) {
+        let hops = match self.inbox.leader_hops() {
+            h if h > self.hop_limit => NO_LEADER_PATH,
+            h => h,
+        };
+        let q = self.inbox.lyapunov_q();
+        let q = if hops != NO_LEADER_PATH && q.is_finite() && q > 0.0 {
+            q
+        } else {
+            0.0
+        };
+        (hops, q, self.inbox.own_delayed(now_s).copied())
+    }
+
+    /// [`crate::node::Node::acceleration_under`] on the neighbourhood of the last read
+    /// (with the accelerations [`Inbox::set_acceleration`] put in it) and the receive
+    /// context the step at `now_s` will use: one evaluation of the simultaneous NLSR's
+    /// fixed-point map ([`crate::sim::NlsrMode::Simultaneous`]). Changes nothing.
+    pub fn acceleration_under(&mut self, now_s: f64) -> Option<[f64; MAX_DIM]> {
+        let (_, q, own) = self.receive_context(now_s);
+        let rx = RxContext {
+            own: own.as_ref(),
+            p_i: (q > 0.0).then(|| 1.0 / q),
+        };
+        self.node
+            .acceleration_under(&self.inbox.neighbourhood(), &rx)
     }
 
     /// The run's summary so far.

@@ -762,6 +762,20 @@ impl Inbox {
         self.neighbourhood()
     }
 
+    /// Replaces the acceleration (order 2) of what the last refresh handed over from
+    /// follower `source` by `acc` (a no-op for a source that does not send here): the
+    /// simulator's simultaneous NLSR solution puts its iterates here
+    /// ([`crate::sim::NlsrMode::Simultaneous`]).
+    pub fn set_acceleration(&mut self, source: u32, acc: &[f64; MAX_DIM]) {
+        if let Ok(k) = self.edges.binary_search_by_key(&source, |e| e.source) {
+            let sample = &mut self.neighbours[k].sample;
+            if sample.orders > 2 {
+                let dim = sample.dim as usize;
+                sample.x[2][..dim].copy_from_slice(&acc[..dim]);
+            }
+        }
+    }
+
     /// The node's distance from the leader over the links live at the last refresh, in
     /// links: `1 +` the least [`Sample::hops`] its live in-neighbours (weight > 0)
     /// published, [`NO_LEADER_PATH`] when none is live. Not clamped: a cycle that lost

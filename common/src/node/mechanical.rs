@@ -7,7 +7,7 @@ use crate::controllers::Neighbourhood;
 use crate::disturbance::Disturbance;
 use crate::integration::integrate;
 use crate::models::{MechState, Mechanical};
-use crate::sample::Sample;
+use crate::sample::{Sample, MAX_DIM};
 use crate::telemetry::StepTelemetry;
 use nalgebra::SVector;
 
@@ -63,7 +63,7 @@ impl<P: Mechanical<N>, const N: usize> MechNode<P, N> {
     /// desired velocity and acceleration (`q_d = q_d(t_lost)`, `q_d' = q_d'' = 0`): the
     /// law (4.25-4.26, 5.31-5.42) then regulates to a fixed point, damping and gravity
     /// compensation acting, instead of tracking its own drifting state.
-    fn reference(&mut self, nbh: &Neighbourhood) -> Reference<N> {
+    fn reference(&self, nbh: &Neighbourhood) -> Reference<N> {
         let mut r = Reference {
             q: self.held_q_d,
             v: SVector::zeros(),
@@ -73,9 +73,20 @@ impl<P: Mechanical<N>, const N: usize> MechNode<P, N> {
             r.q = SVector::from_column_slice(&x_d[0][..N]);
             r.v = SVector::from_column_slice(&x_d[1][..N]);
             r.a = SVector::from_column_slice(&x_d[2][..N]);
-            self.held_q_d = r.q;
         }
         r
+    }
+
+    /// The state the law reads: `rx.own` (processing delay, THEORY.md 6: `q_i(t - tau)`,
+    /// `q_i'(t - tau)`) in place of the current one when given.
+    fn read_state(&self, rx: &RxContext) -> (SVector<f64, N>, SVector<f64, N>) {
+        match rx.own {
+            Some(own) => (
+                SVector::from_fn(|c, _| own.get(0, c)),
+                SVector::from_fn(|c, _| own.get(1, c)),
+            ),
+            None => (self.x.q, self.x.v),
+        }
     }
 }
 
@@ -103,13 +114,8 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
     /// the true state.
     fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
         let reference = self.reference(nbh);
-        let (q_read, v_read) = match rx.own {
-            Some(own) => (
-                SVector::<f64, N>::from_fn(|c, _| own.get(0, c)),
-                SVector::<f64, N>::from_fn(|c, _| own.get(1, c)),
-            ),
-            None => (self.x.q, self.x.v),
-        };
+        self.held_q_d = reference.q;
+        let (q_read, v_read) = self.read_state(rx);
         let out = pch_tracking::step(
             &self.law,
             &self.nominal,
@@ -147,5 +153,28 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
         self.t = t + dt;
         self.seq += 1;
         tel
+    }
+
+    fn acceleration_under(
+        &mut self,
+        nbh: &Neighbourhood,
+        rx: &RxContext,
+    ) -> Option<[f64; MAX_DIM]> {
+        let reference = self.reference(nbh);
+        let (q_read, v_read) = self.read_state(rx);
+        let out = pch_tracking::evaluate(
+            &self.law,
+            &self.nominal,
+            (&q_read, &v_read),
+            &reference,
+            self.nn.as_mut(),
+            None,
+        );
+        let xi: [f64; N] = self.disturbance.peek();
+        let tau = out.u + SVector::from(xi);
+        let a = self.plant.acceleration(&self.x.q, &self.x.v, &tau);
+        let mut acc = [0.0; MAX_DIM];
+        acc[..N].copy_from_slice(a.as_slice());
+        Some(acc)
     }
 }

@@ -10,7 +10,7 @@ pub mod mechanical;
 pub mod ticked;
 
 use crate::controllers::Neighbourhood;
-use crate::sample::Sample;
+use crate::sample::{Sample, MAX_DIM};
 use crate::telemetry::StepTelemetry;
 
 /// One follower, advanced one control period at a time.
@@ -34,6 +34,22 @@ pub trait Node: Send {
     fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
         let _ = rx;
         self.step(t, dt, nbh)
+    }
+
+    /// The plant's acceleration now, at the start of the next step, under the control
+    /// the law would apply with `nbh` and `rx` and the disturbance that step will draw,
+    /// without changing the node (no tuning, no integration, no draw). Over all nodes its
+    /// fixed point is the simultaneous solution of the algebraic loop of the NLSR (5.8),
+    /// whose `q_di''` holds the neighbours' accelerations (THEORY.md 4). `None` for laws
+    /// that do not read the neighbours' accelerations (chapter 3, consensus), where there
+    /// is no loop.
+    fn acceleration_under(
+        &mut self,
+        nbh: &Neighbourhood,
+        rx: &RxContext,
+    ) -> Option<[f64; MAX_DIM]> {
+        let _ = (nbh, rx);
+        None
     }
 }
 
