@@ -1,7 +1,7 @@
 //! Formation tracking (THEORY.md 5, thesis 6.3.1) on `scenarios/ch5_formation.toml`: the
 //! five arms of example 5.6 each hold a joint-space offset `o_i` from the leader.
 
-use crate::published::at_most_worse;
+use crate::published::{at_most_worse, ratio_at_least};
 use crate::support::load;
 use common::sim::{run, SimObserver};
 use common::telemetry::StepTelemetry;
@@ -84,6 +84,36 @@ fn no_offset_is_the_example_without_formation() {
         assert_eq!(
             x.sync_error_rms_tail.to_bits(),
             y.sync_error_rms_tail.to_bits()
+        );
+    }
+}
+
+/// README's `auv_formation` figures: tail RMS of `eta_i - o_i - eta_0` per vehicle, with
+/// the NNs and with them off.
+const AUV_TAIL_RMS: [f64; 3] = [0.00546, 0.00911, 0.01048];
+const AUV_TAIL_RMS_NO_NN: [f64; 3] = [0.1000, 0.1992, 0.2495];
+
+#[test]
+fn three_underwater_vehicles_hold_their_line() {
+    let s = load("auv_formation.toml", &[]).unwrap_or_else(|e| panic!("{e}"));
+    let with = run(&s, &mut common::sim::NoObserver).unwrap_or_else(|e| panic!("{e}"));
+    let s = load("auv_formation.toml", &["controller.nn.learning_rate=0"]).unwrap();
+    let without = run(&s, &mut common::sim::NoObserver).unwrap_or_else(|e| panic!("{e}"));
+    for (k, (a, b)) in with.agents.iter().zip(&without.agents).enumerate() {
+        eprintln!(
+            "vehicle {}: tail RMS {:.5} with the NNs, {:.5} without",
+            a.node, a.tracking_error_rms_tail, b.tracking_error_rms_tail
+        );
+        // Every vehicle in its place of the line to a few centimetres, against 15 m
+        // between places.
+        assert!(a.tracking_error_rms_tail < 0.05, "{a:?}");
+        let figure = format!("README: auv_formation tail RMS, vehicle {}", a.node);
+        at_most_worse(a.tracking_error_rms_tail, AUV_TAIL_RMS[k], &figure);
+        ratio_at_least(
+            b.tracking_error_rms_tail,
+            a.tracking_error_rms_tail,
+            AUV_TAIL_RMS_NO_NN[k] / AUV_TAIL_RMS[k],
+            &figure,
         );
     }
 }

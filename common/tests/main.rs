@@ -1,6 +1,7 @@
 //! The integration tests of `common`, in one test binary (one link instead of one per
 //! file: BENCHMARKS.md, "Build and CI time"). One module per concern.
 
+mod auv;
 mod bad_scenarios;
 mod ch3;
 mod dc_motors;

@@ -2,8 +2,8 @@
 //!
 //! One 4 s run of the main job (thesis 5.6, five arms) with a leader and five agent
 //! processes on loopback Zenoh, against the in-process simulator on the same scenario and
-//! horizon; and (issue 10) a 10 s run of the five arms in formation, which must hold
-//! their offsets in real time as they do in the simulator.
+//! horizon; and (issue 10) formations, which must hold their offsets in real time as
+//! they do in the simulator: the five arms for 10 s, three underwater vehicles for 20 s.
 
 use coop_tests::{
     bin, control_steps, coop_analyze, coop_launch, coop_sim, read_json, serial, Output, RunDir,
@@ -168,28 +168,49 @@ fn launch_tracks_like_the_simulator() {
 /// their joint-space offsets from the leader as in the simulator. 10 s with the learning
 /// rate raised from 10 to 100 (the thesis's 10 needs about 30 s to settle; with 100 the
 /// simulator's tail RMS of `q_i - o_i - q_0` is 0.084-0.145 rad at 10 s, against offsets
-/// of 0.5 rad), so that the test sees the formation settle without a 40 s run.
+/// of 0.5 rad), so that the test sees the formation settle without a 40 s run. Each arm
+/// must be well inside half the distance to the next place of the pentagon (0.59 rad); a
+/// tracking error that ignored the offset would be about 0.5 rad.
 #[test]
 fn launch_holds_the_formation_like_the_simulator() {
-    let _serial = serial();
-    let name = "ch5_formation";
-    let ran = launch_and_simulate(
+    holds_its_formation(
         &Run {
             scenario: "ch5_formation.toml",
-            name,
+            name: "ch5_formation",
             duration_s: 10.0,
             sets: &["controller.nn.learning_rate=100"],
         },
-        "formation",
+        0.25,
     );
+}
+
+/// The same for three underwater vehicles (`auv_formation.toml`, 6-DOF, 200 Hz) in a
+/// north-south line 15 m apart: 20 s of the start of the circle, where the simulator's
+/// tail RMS of `eta_i - o_i - eta_0` is 0.06-0.08 (m and rad together), far below the
+/// 15 m a vehicle that ignored its offset would show.
+#[test]
+fn underwater_vehicles_hold_their_line_like_the_simulator() {
+    holds_its_formation(
+        &Run {
+            scenario: "auv_formation.toml",
+            name: "auv_formation",
+            duration_s: 20.0,
+            sets: &[],
+        },
+        1.0,
+    );
+}
+
+/// Launches and simulates `run`, a formation: every agent's tail RMS of `x_i - o_i - x_0`
+/// below `bound`, the launch as the simulator, and `coop analyze` of the MCAP files drawing
+/// the formation.
+fn holds_its_formation(run: &Run, bound: f64) {
+    let _serial = serial();
+    let ran = launch_and_simulate(run, run.name);
     for (node, rms) in &ran.rt {
-        // Each arm in its place of the pentagon: well inside half the distance to the
-        // next place (0.59 rad), and a tracking error that ignored the offset would be
-        // about 0.5 rad.
-        assert!(*rms < 0.25, "agent {node}: formation tail RMS {rms} rad");
+        assert!(*rms < bound, "agent {node}: formation tail RMS {rms}");
     }
-    agrees_with_the_simulator(&ran, name);
-    // The top view from the MCAP files: `coop analyze` with its figures.
+    agrees_with_the_simulator(&ran, run.name);
     let plots = ran.dir.join("plots");
     let out = std::process::Command::new(bin("coop"))
         .arg("analyze")
@@ -214,7 +235,12 @@ fn launch_holds_the_formation_like_the_simulator() {
 /// analyze` of the MCAP files finding the launcher's figures.
 fn agrees_with_the_simulator(ran: &Ran, name: &str) {
     let (rt, reference) = (&ran.rt, &ran.reference);
-    assert_eq!(rt.len(), 5, "five agents in {}", ran.launched);
+    assert_eq!(
+        rt.len(),
+        ran.reference.len(),
+        "every agent in {}",
+        ran.launched
+    );
     // Every arm synchronises with the leader: tail RMS tracking error within 2x of the
     // simulator's. And the figures agree closely: the network delays a neighbour's state
     // by about one period (1 ms) against the simulator's exactly one step, which over a
@@ -244,7 +270,7 @@ fn agrees_with_the_simulator(ran: &Ran, name: &str) {
     // 0.05 rad is 7x the loaded figure and 5 % of the ~1 rad tracking error scale of the
     // run: a controller, weight or start-time fault moves q by tenths of a radian.
     let (dir, sim_q) = (&ran.dir, &ran.sim_q);
-    for node in 1..=5u32 {
+    for node in 1..=rt.len() as u32 {
         let rec = control_steps(&dir.join(&format!("agent-{node}.mcap")), name, node);
         // Every executed step is on the record (the last tick ends the loop without a step);
         // a loaded machine may skip ticks, which is counted, not asserted on.

@@ -5,7 +5,8 @@
 //!
 //! Error coordinates (4.49-4.63): `q~ = q - q_d`, `p~ = p - M(q) q_d'`,
 //! `H~ = p~^T M^-1 p~ / 2 + V~(q~)`, `y~ = M^-1 p~ = q' - q_d'`. The control
-//! `u = M q_d'' + C(q, q_d') q_d' + D q_d' + dV/dq - dV~/dq~ + u~` turns the plant into the
+//! `u = M q_d'' + C(q, q_d') q_d' + D q_d' + dV/dq - dV~/dq~ + u~` (with a state-dependent
+//! dissipation, such as the AUV's drag, `R(q, q_d') q_d'` for `D q_d'`) turns the plant into the
 //! error PCH system (4.59) `p~' = -dH~/dq~ + (J2 - D) y~ + u~`, `J2 = N^T - N`,
 //! `N = d(M(q) q_d')/dq`, with (4.11, 4.25, 4.26)
 //! `u~ = -C y~ + theta`, `theta = -K dH~/dx~ - g^+ Z g F^`, `K dH~/dx~ = (1/2)(1/gamma^2 + h^T h) y~`;
@@ -255,7 +256,7 @@ pub fn evaluate<const N: usize, P: Mechanical<N>>(
     let u_err = -law.c.component_mul(&y_err) - y_err * k_l2 - f_hat;
     let u = mass * reference.a
         + inertia.coriolis(&reference.v, &reference.v)
-        + model.damping() * reference.v
+        + model.dissipation(q, &reference.v)
         + model.potential_gradient(q)
         - grad_v_err
         + u_err;

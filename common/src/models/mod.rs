@@ -12,6 +12,7 @@
 //! [`linear_pch`] holds generic linear PCH systems `x' = (J - R) Q x + g u` (thesis 2.3);
 //! [`dc_motor`] writes the DC motor's PCH model in the Brunovsky form of its speed.
 
+pub mod auv;
 pub mod bcf_ex1;
 pub mod cart_pole;
 pub mod dc_motor;
@@ -62,8 +63,17 @@ pub trait Mechanical<const N: usize>: Send + Sync {
     fn potential(&self, q: &SVector<f64, N>) -> f64;
     /// `dV/dq`, N m or N.
     fn potential_gradient(&self, q: &SVector<f64, N>) -> SVector<f64, N>;
-    /// Dissipation `D` of `R = diag(0, D)` (N m s/rad or N s/m).
+    /// Dissipation `D` of `R = diag(0, D)` (N m s/rad or N s/m): the linear part of
+    /// [`Mechanical::dissipation`].
     fn damping(&self) -> SMatrix<f64, N, N>;
+
+    /// The dissipative generalised force at `(q, q')`, `R(q, q') q'` with `q'^T R q' >= 0`
+    /// (N or N m): `D q'` for the linear dissipation of most examples; the AUV's
+    /// quadratic drag `J^-T D(nu) nu` depends on the state.
+    #[inline]
+    fn dissipation(&self, _q: &SVector<f64, N>, v: &SVector<f64, N>) -> SVector<f64, N> {
+        self.damping() * v
+    }
     /// Extra term of the error potential `V~(q~)` beyond `q~^T Kp q~ / 2`, and its
     /// gradient: zero except where the thesis shapes it (the pendulum's (4.66)).
     fn shaped_potential(&self, _q_err: &SVector<f64, N>) -> (f64, SVector<f64, N>) {
@@ -98,8 +108,8 @@ pub trait Mechanical<const N: usize>: Send + Sync {
     }
 
     /// `q''` under generalised force `tau` (input plus disturbance, `G = I`), from (4.49)
-    /// in Euler-Lagrange form: `M q'' = tau - C(q, q') q' - D q' - dV/dq`; NaN when `M(q)`
-    /// is singular.
+    /// in Euler-Lagrange form: `M q'' = tau - C(q, q') q' - R(q, q') q' - dV/dq`; NaN when
+    /// `M(q)` is singular.
     #[inline]
     fn acceleration(
         &self,
@@ -108,7 +118,8 @@ pub trait Mechanical<const N: usize>: Send + Sync {
         tau: &SVector<f64, N>,
     ) -> SVector<f64, N> {
         let inertia = self.inertia(q);
-        let rhs = tau - inertia.coriolis(v, v) - self.damping() * v - self.potential_gradient(q);
+        let rhs =
+            tau - inertia.coriolis(v, v) - self.dissipation(q, v) - self.potential_gradient(q);
         inertia
             .solve(&rhs)
             .unwrap_or_else(|| SVector::from_element(f64::NAN))

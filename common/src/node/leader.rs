@@ -8,7 +8,7 @@ use crate::sample::{Sample, MAX_ORDER};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-/// One component `offset + amplitude sin(omega t + phase)`.
+/// One component `offset + rate t + amplitude sin(omega t + phase)`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Sinusoid {
@@ -24,16 +24,23 @@ pub struct Sinusoid {
     /// Constant offset (position units).
     #[serde(default)]
     pub offset: f64,
+    /// Constant rate (position units per s): a ramp, such as the heading of a vehicle
+    /// going round a circle.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub rate: f64,
+}
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
 }
 
 impl Sinusoid {
     /// k-th time derivative at `t`: `A omega^k sin(omega t + phase + k pi/2)`, plus the
-    /// offset for `k = 0`.
+    /// offset and the ramp for `k = 0` and the rate for `k = 1`.
     pub fn derivative(&self, k: usize, t: f64) -> f64 {
-        let (sin, cos) = math::sin_cos(self.omega * t + self.phase);
-        let scale = self.amplitude * self.omega.powi(k as i32);
-        let offset = if k == 0 { self.offset } else { 0.0 };
-        scale * quarter_turns(sin, cos, k) + offset
+        let mut out = [0.0; MAX_ORDER + 1];
+        self.derivatives(t, &mut out[..=k]);
+        out[k]
     }
 
     /// Derivatives `0..out.len()` at `t` from one `sin_cos` of `omega t + phase`: the
@@ -47,6 +54,12 @@ impl Sinusoid {
         }
         if let Some(d0) = out.first_mut() {
             *d0 += self.offset;
+        }
+        if self.rate != 0.0 {
+            out[0] += self.rate * t;
+            if let Some(d1) = out.get_mut(1) {
+                *d1 += self.rate;
+            }
         }
     }
 }
@@ -158,12 +171,18 @@ mod tests {
             omega: 3.0,
             phase: 0.1,
             offset: 0.5,
+            rate: 0.0,
         };
         let t = 0.7;
         let h = 1e-5;
         let fd = (c.derivative(0, t + h) - c.derivative(0, t - h)) / (2.0 * h);
         assert!((fd - c.derivative(1, t)).abs() < 1e-6);
         assert!((c.derivative(2, t) + 9.0 * (c.derivative(0, t) - 0.5)).abs() < 1e-12);
+        // A ramp adds `rate t` to the position and `rate` to the velocity only.
+        let ramp = Sinusoid { rate: 0.25, ..c };
+        assert_eq!(ramp.derivative(0, t), c.derivative(0, t) + 0.25 * t);
+        assert_eq!(ramp.derivative(1, t), c.derivative(1, t) + 0.25);
+        assert_eq!(ramp.derivative(2, t), c.derivative(2, t));
     }
 
     #[test]

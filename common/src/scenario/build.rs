@@ -1,10 +1,11 @@
 //! Turning a validated scenario into nodes, a leader and a graph.
 
-use super::{ControllerSpec, LeaderSpec, ModelSpec, NnSpec, Scenario, ScenarioError};
+use super::{AuvNominal, ControllerSpec, LeaderSpec, ModelSpec, NnSpec, Scenario, ScenarioError};
 use crate::controllers::bcf::BcfAdaptive;
 use crate::controllers::pch_tracking::{PchAdaptive, PchLaw};
 use crate::disturbance::Disturbance;
 use crate::graph::Digraph;
+use crate::models::auv::Auv;
 use crate::models::cart_pole::CartPole;
 use crate::models::dc_motor::DcMotor;
 use crate::models::integrator::Integrator;
@@ -54,6 +55,7 @@ impl Family {
                 Family::Mechanical { dof: 1 }
             }
             ModelSpec::TwoLink { .. } => Family::Mechanical { dof: 2 },
+            ModelSpec::Auv { .. } => Family::Mechanical { dof: 6 },
         }
     }
 
@@ -108,6 +110,7 @@ impl ModelSpec {
             | ModelSpec::Integrator { initial, .. }
             | ModelSpec::Pendulum { initial, .. }
             | ModelSpec::TwoLink { initial, .. }
+            | ModelSpec::Auv { initial, .. }
             | ModelSpec::MassSpringDamper { initial, .. } => initial,
         }
     }
@@ -311,6 +314,15 @@ impl Scenario {
                 &x0,
                 disturbance,
             )?,
+            ModelSpec::Auv {
+                params, nominal, ..
+            } => {
+                let known = match nominal {
+                    AuvNominal::RigidBody => params.rigid_body(),
+                    AuvNominal::Exact => *params,
+                };
+                self.mechanical::<6, _>(id, (Auv::new(*params), Auv::new(known)), &x0, disturbance)?
+            }
         })
     }
 
@@ -466,6 +478,7 @@ impl Scenario {
                         omega: 0.0,
                         phase: 0.0,
                         offset,
+                        rate: 0.0,
                     })
                     .collect(),
             ),

@@ -5,6 +5,7 @@ use crate::controllers::consensus::ConsensusGains;
 use crate::controllers::pch_tracking::{NominalPchGains, PchGains};
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::{Edge, Pin};
+use crate::models::auv::AuvParams;
 use crate::models::cart_pole::CartPoleParams;
 use crate::models::linear_pch::DcMotorParams;
 use crate::models::mass_spring_damper::MassSpringDamperParams;
@@ -222,6 +223,19 @@ pub enum ModelSpec {
         #[serde(default)]
         initial: Vec<f64>,
     },
+    /// 6-DOF underwater vehicle (4.7) in earth-fixed coordinates: state
+    /// `eta = (x, y, z, phi, theta, psi)` (m, rad; NED, z down) and `eta'`; input the
+    /// earth-frame generalised force `tau_eta` (N, N m), see `common::models::auv`.
+    Auv {
+        /// The true vehicle (REMUS 100: `common::models::auv::AuvParams::remus100`).
+        params: AuvParams,
+        /// What the controller's model of it is.
+        #[serde(default)]
+        nominal: AuvNominal,
+        /// Initial `[eta, eta']` (12 values).
+        #[serde(default)]
+        initial: Vec<f64>,
+    },
     /// Mass-spring-damper (2.3). State q (m), q' (m/s).
     MassSpringDamper {
         /// Controller's parameters.
@@ -233,6 +247,20 @@ pub enum ModelSpec {
         #[serde(default)]
         initial: Vec<f64>,
     },
+}
+
+/// The model an AUV's controller uses for the canonical transformation's feedback
+/// `beta` (section 4.7).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AuvNominal {
+    /// The rigid body and its hydrostatics only, no added mass, no drag: the NN learns
+    /// `F_beta`, which holds the rest of `beta` (section 4.7's NN-based canonical
+    /// transformation).
+    #[default]
+    RigidBody,
+    /// The vehicle exactly.
+    Exact,
 }
 
 /// Per-node overrides. A node may have another model than the default, even of another

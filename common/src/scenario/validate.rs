@@ -268,6 +268,14 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
         }
         ModelSpec::CartPole { params, .. } => check_true_params(field, params, &[])?,
         ModelSpec::DcMotor { params, .. } => check_true_params(field, params, &["friction"])?,
+        ModelSpec::Auv { params, .. } => check_true_params(
+            field,
+            params,
+            &[
+                "zg", "added_u", "added_v", "added_w", "added_p", "added_q", "added_r", "added_vr",
+                "added_wq", "drag_u", "drag_v", "drag_w", "drag_p", "drag_q", "drag_r",
+            ],
+        )?,
         ModelSpec::Integrator { order, .. } => {
             if !(1..=3).contains(order) {
                 return Err(ScenarioError::new(
