@@ -55,6 +55,11 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     // check_leader()
     (CH5, "leader.components=[{amplitude=1.0,omega=1.0,phase=0.0}]", "leader.components", "has 1 components"),
     (CH5, "leader.components=[{amplitude=inf,omega=1.0,phase=0.0},{amplitude=1.0,omega=1.0,phase=0.0}]", "leader.components.0.amplitude", "finite"),
+    (CH5, "leader.components=[{amplitude=1.0,omega=1.0,phase=0.0},{rate=inf}]", "leader.components.1.rate", "finite"),
+    ("ch4_auv.toml", "model.params.mass=0.0", "model.params.mass", "positive finite"),
+    ("ch4_auv.toml", "model.params.drag_v=-131.0", "model.params.drag_v", ">= 0"),
+    ("ch4_auv.toml", "model.nominal=\"guessed\"", "model", "unknown variant `guessed`, expected `rigid_body` or `exact`"),
+    ("ch4_auv.toml", "model.initial=[0.0,0.0,0.0,0.0,0.0,0.0]", "model.initial", "has 6 values; a 6-DOF mechanical system has 12 states"),
     (CH4, "leader.value=[1.0,2.0]", "leader.value", "has 2 components"),
     (CH4, "leader.value=[inf]", "leader.value", "finite"),
     (CH5, "leader={kind=\"ex1\",initial=[0.0,0.0,0.0]}", "leader.kind", "third-order Brunovsky"),

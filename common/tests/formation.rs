@@ -95,10 +95,15 @@ const AUV_TAIL_RMS_NO_NN: [f64; 3] = [0.1000, 0.1992, 0.2495];
 
 #[test]
 fn three_underwater_vehicles_hold_their_line() {
-    let s = load("auv_formation.toml", &[]).unwrap_or_else(|e| panic!("{e}"));
-    let with = run(&s, &mut common::sim::NoObserver).unwrap_or_else(|e| panic!("{e}"));
-    let s = load("auv_formation.toml", &["controller.nn.learning_rate=0"]).unwrap();
-    let without = run(&s, &mut common::sim::NoObserver).unwrap_or_else(|e| panic!("{e}"));
+    // The two 800 s runs side by side (each about 7 s in the test profile).
+    let sim = |overrides: &'static [&'static str]| {
+        std::thread::spawn(move || {
+            let s = load("auv_formation.toml", overrides).unwrap_or_else(|e| panic!("{e}"));
+            run(&s, &mut common::sim::NoObserver).unwrap_or_else(|e| panic!("{e}"))
+        })
+    };
+    let (with, without) = (sim(&[]), sim(&["controller.nn.learning_rate=0"]));
+    let (with, without) = (with.join().unwrap(), without.join().unwrap());
     for (k, (a, b)) in with.agents.iter().zip(&without.agents).enumerate() {
         eprintln!(
             "vehicle {}: tail RMS {:.5} with the NNs, {:.5} without",

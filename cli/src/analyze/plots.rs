@@ -438,20 +438,8 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
     let mut states = per_component(a, "position", "x_i", |s, k, c| s.position[k].map(|x| x[c]));
     for (c, p) in states.iter_mut().enumerate() {
         if c < a.leader.dim {
-            p.series.insert(
-                0,
-                Series {
-                    label: "leader".into(),
-                    style: Style::Reference,
-                    points: a
-                        .leader
-                        .t
-                        .iter()
-                        .zip(&a.leader.x)
-                        .map(|(&t, x)| (t, x[c]))
-                        .collect(),
-                },
-            );
+            p.series
+                .insert(0, leader_series(a, f64::NEG_INFINITY, |t, x| (t, x[c])));
         }
     }
     figure(
@@ -521,6 +509,27 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
     Ok(written)
 }
 
+/// The leader's samples from `from_s` (s) on, drawn as the reference line at
+/// `point(t, x)`.
+fn leader_series(
+    a: &Analysis,
+    from_s: f64,
+    point: impl Fn(f64, &super::series::Vector) -> (f64, f64),
+) -> Series {
+    Series {
+        label: "leader".into(),
+        style: Style::Reference,
+        points: a
+            .leader
+            .t
+            .iter()
+            .zip(&a.leader.x)
+            .filter(|(&t, _)| t >= from_s)
+            .map(|(&t, x)| point(t, x))
+            .collect(),
+    }
+}
+
 /// The plane of position components 1 and 2 seen from above (a top view for vehicles,
 /// the joint plane for arms): the leader's path and each follower's track over the whole
 /// run, then over the tail only, each panel closed by the formation's shape at its last
@@ -532,18 +541,7 @@ fn formation_panels(a: &Analysis) -> Vec<Panel> {
         .iter()
         .zip(captions)
         .map(|(&from, caption)| {
-            let mut series = vec![Series {
-                label: "leader".into(),
-                style: Style::Reference,
-                points: a
-                    .leader
-                    .t
-                    .iter()
-                    .zip(&a.leader.x)
-                    .filter(|(&t, _)| t >= from)
-                    .map(|(_, x)| (x[0], x[1]))
-                    .collect(),
-            }];
+            let mut series = vec![leader_series(a, from, |_, x| (x[0], x[1]))];
             let mut shape = Vec::new();
             for (i, s) in a.agents.iter().enumerate() {
                 let track: Vec<(f64, f64)> =

@@ -325,6 +325,7 @@ fn check_leader(l: &LeaderSpec, family: Family) -> Check {
                     ("omega", c.omega),
                     ("phase", c.phase),
                     ("offset", c.offset),
+                    ("rate", c.rate),
                 ] {
                     finite(&format!("leader.components.{k}.{name}"), v)?;
                 }
