@@ -8,48 +8,83 @@ use common::scenario::ModelSpec;
 use common::sim::{run, SimObserver};
 use common::telemetry::StepTelemetry;
 
-/// README's "Underwater vehicle" figures: tail (600-800 s) RMS of the horizontal position
-/// error 0.0045 m with the NN, 0.100 m without.
-const TAIL_XY_RMS: f64 = 0.0045;
-const TAIL_XY_RMS_NO_NN: f64 = 0.100;
+/// README's "Underwater vehicle" figures, RMS of the horizontal position error with the NN
+/// and without, over 50-100 s (settled) and 600-800 s (the tail); and with the NN the tail
+/// RMS of the depth error and of the worst of roll, pitch and yaw.
+const XY_50_100: [f64; 2] = [0.0066, 0.100];
+const XY_TAIL: [f64; 2] = [0.0045, 0.100];
+const DEPTH_TAIL: f64 = 0.0028;
+const ATTITUDE_TAIL: f64 = 0.0008;
 
-/// RMS of the horizontal position error `|(x, y) - (x_d, y_d)|` from `from_s` on.
-struct HorizontalError {
+/// Sums of squared errors over a window `[from_s, to_s)`: horizontal, depth, and each of
+/// roll, pitch, yaw.
+#[derive(Default)]
+struct Window {
     from_s: f64,
-    sum_sq: f64,
+    to_s: f64,
+    sq: [f64; 5],
     n: u32,
 }
 
-impl SimObserver for HorizontalError {
+impl Window {
+    fn rms(&self, i: usize) -> f64 {
+        (self.sq[i] / f64::from(self.n)).sqrt()
+    }
+}
+
+struct Windows([Window; 2]);
+
+impl SimObserver for Windows {
     fn on_step(&mut self, tel: &StepTelemetry) {
-        if tel.t >= self.from_s {
-            self.sum_sq += tel.tracking[0].powi(2) + tel.tracking[1].powi(2);
-            self.n += 1;
+        let e = &tel.tracking;
+        for w in self
+            .0
+            .iter_mut()
+            .filter(|w| (w.from_s..w.to_s).contains(&tel.t))
+        {
+            w.sq[0] += e[0] * e[0] + e[1] * e[1];
+            for (c, sq) in w.sq.iter_mut().enumerate().skip(1) {
+                *sq += e[c + 1] * e[c + 1];
+            }
+            w.n += 1;
         }
     }
 }
 
-fn tail_xy_rms(overrides: &[&str]) -> (f64, f64) {
-    let s = load("ch4_auv.toml", overrides).unwrap_or_else(|e| panic!("{e}"));
-    let mut h = HorizontalError {
-        from_s: 600.0,
-        sum_sq: 0.0,
-        n: 0,
-    };
-    let summary = run(&s, &mut h).unwrap_or_else(|e| panic!("ch4_auv {overrides:?}: {e}"));
-    (
-        (h.sum_sq / f64::from(h.n)).sqrt(),
-        summary.agents[0].tracking_error_rms_tail,
-    )
+/// The settled and the tail window of `ch4_auv.toml` with `overrides`, in a thread.
+fn windows(overrides: &'static [&'static str]) -> std::thread::JoinHandle<Windows> {
+    std::thread::spawn(move || {
+        let s = load("ch4_auv.toml", overrides).unwrap_or_else(|e| panic!("{e}"));
+        let mut w = Windows([
+            Window {
+                from_s: 50.0,
+                to_s: 100.0,
+                ..Window::default()
+            },
+            Window {
+                from_s: 600.0,
+                to_s: f64::INFINITY,
+                ..Window::default()
+            },
+        ]);
+        run(&s, &mut w).unwrap_or_else(|e| panic!("ch4_auv {overrides:?}: {e}"));
+        w
+    })
 }
 
 #[test]
 fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
-    let (nn, nn_all) = tail_xy_rms(&[]);
-    let (off, off_all) = tail_xy_rms(&["controller.nn.learning_rate=0"]);
+    let (nn, off) = (windows(&[]), windows(&["controller.nn.learning_rate=0"]));
+    let (Windows([nn_50, nn_tail]), Windows([off_50, off_tail])) =
+        (nn.join().unwrap(), off.join().unwrap());
+    let (nn, off) = (nn_tail.rms(0), off_tail.rms(0));
+    let attitude = (2..5).map(|i| nn_tail.rms(i)).fold(0.0, f64::max);
     eprintln!(
-        "tail RMS horizontal error: {nn:.5} m with the NN, {off:.5} m without \
-         (all six components: {nn_all:.5}, {off_all:.5})"
+        "horizontal error RMS, 50-100 s: {:.5} m with the NN, {:.5} m without; tail: {nn:.5} m, \
+         {off:.5} m; tail depth {:.5} m, attitude {attitude:.5} rad",
+        nn_50.rms(0),
+        off_50.rms(0),
+        nn_tail.rms(1)
     );
     // Thesis level (Fig. 4.6): on the circle to within a few centimetres, and the NN
     // clearly better than beta from the rigid body alone (whose error is the uncompensated
@@ -59,9 +94,22 @@ fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
         off > 5.0 * nn,
         "{off} m without the NN against {nn} m with it"
     );
-    let figure = "README: ch4_auv tail RMS horizontal error 0.0045 m with the NN, 0.100 m without";
-    at_most_worse(nn, TAIL_XY_RMS, figure);
-    ratio_at_least(off, nn, TAIL_XY_RMS_NO_NN / TAIL_XY_RMS, figure);
+    let figure = "README: ch4_auv horizontal error RMS";
+    at_most_worse(nn_50.rms(0), XY_50_100[0], figure);
+    at_most_worse(off_50.rms(0), XY_50_100[1], figure);
+    at_most_worse(nn, XY_TAIL[0], figure);
+    at_most_worse(off, XY_TAIL[1], figure);
+    ratio_at_least(off, nn, XY_TAIL[1] / XY_TAIL[0], figure);
+    at_most_worse(
+        nn_tail.rms(1),
+        DEPTH_TAIL,
+        "README: ch4_auv depth error below 4 mm RMS",
+    );
+    at_most_worse(
+        attitude,
+        ATTITUDE_TAIL,
+        "README: ch4_auv attitude errors below 2e-3 rad RMS",
+    );
 }
 
 #[test]

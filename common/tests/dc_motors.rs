@@ -22,6 +22,8 @@ fn five_motors_track_the_speed_reference_and_the_nn_helps() {
     // The NNs frozen at their initial weights (no tuning, W_f = 0, W_g = 1): the law is
     // then a fixed high-gain feedback.
     let frozen = sim(&["controller.f_gain=0.0", "controller.g_gain=0.0"]);
+    // The thesis's lambda_1 = 1: README, 0.089-0.17 rad/s, about ten times the shipped.
+    let thesis_lambda = sim(&["controller.lambda=[1.0]"]);
     for (k, (a, b)) in nn.agents.iter().zip(&frozen.agents).enumerate() {
         let node = k + 1;
         eprintln!(
@@ -43,6 +45,11 @@ fn five_motors_track_the_speed_reference_and_the_nn_helps() {
             a.tracking_error_rms_tail,
             TAIL_RMS_NO_NN[k] / TAIL_RMS[k],
             &figure,
+        );
+        let slow = &thesis_lambda.agents[k];
+        assert!(
+            slow.tracking_error_rms_tail > 5.0 * a.tracking_error_rms_tail,
+            "motor {node}: lambda_1 = 1 gives {slow:?}"
         );
     }
 }

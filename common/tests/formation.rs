@@ -55,6 +55,11 @@ fn five_arms_hold_their_joint_space_offsets() {
             mean[0].hypot(mean[1]) < 0.1,
             "arm {node}: tail mean of q - o - q_0 is {mean:?}"
         );
+        // README: "below 0.03 rad on each joint" (measured at most 0.027), within 2x.
+        assert!(
+            mean.iter().all(|m| m.abs() < 0.06),
+            "arm {node}: tail mean of q - o - q_0 is {mean:?}"
+        );
         at_most_worse(
             a.tracking_error_rms_tail,
             TAIL_RMS[k],

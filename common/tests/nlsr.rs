@@ -1,30 +1,63 @@
 //! The NLSR's algebraic loop (THEORY.md 4): the sampled default (neighbours'
 //! accelerations one period old, as in the runtime) against its simultaneous solution
-//! (`coop sim --nlsr simultaneous`), on example 5.6.
+//! (`coop sim --nlsr simultaneous`), on example 5.6 over its 40 s, the figures of README's
+//! "`--nlsr`".
 
 use crate::support::load;
-use common::sim::{run_report_with, NlsrMode, NoObserver, SimError, SimReport};
+use common::sim::{run_report_with, NlsrMode, NoObserver, SimError, SimObserver, SimReport};
+use common::telemetry::StepTelemetry;
 
-fn sim(name: &str, overrides: &[&str], mode: NlsrMode) -> Result<SimReport, SimError> {
-    let s = load(name, overrides).unwrap_or_else(|e| panic!("{e}"));
-    run_report_with(&s, mode, &mut NoObserver)
+/// Joint angles of every arm at every step, `q[k * 5 + node - 1]`.
+struct Angles {
+    dt: f64,
+    q: Vec<[f64; 2]>,
 }
 
-const TEN_S: &str = "time.duration_s=10";
+impl SimObserver for Angles {
+    fn on_step(&mut self, tel: &StepTelemetry) {
+        let k = (tel.t / self.dt).round() as usize;
+        let i = k * 5 + tel.node as usize - 1;
+        if i >= self.q.len() {
+            self.q.resize(i + 1, [f64::NAN; 2]);
+        }
+        self.q[i] = [tel.state[0], tel.state[1]];
+    }
+}
+
+/// `name` run both ways at once (two threads), with the joint angles of both.
+fn both(name: &'static str) -> [(SimReport, Angles); 2] {
+    let run = |mode| {
+        std::thread::spawn(move || {
+            let s = load(name, &[]).unwrap_or_else(|e| panic!("{e}"));
+            let mut angles = Angles {
+                dt: s.spec.time.control_dt_s,
+                q: Vec::new(),
+            };
+            let report = run_report_with(&s, mode, &mut angles)
+                .unwrap_or_else(|e| panic!("{name} {mode:?}: {e}"));
+            (report, angles)
+        })
+    };
+    let (a, b) = (run(NlsrMode::Sampled), run(NlsrMode::Simultaneous));
+    [a.join().unwrap(), b.join().unwrap()]
+}
 
 /// With exact parameters and no noise (the nominal law, Corollary 5.1) the one-period-old
-/// accelerations are the only thing between the arms: solved simultaneously, an arm whose
-/// only neighbours are followers (2, 3, 5) moves exactly as they do, while the sampled
-/// loop leaves a synchronisation error of 1.3e-4 to 4e-4 rad (README, `--nlsr`).
+/// accelerations are the only thing between the arms. Solved, an arm whose only
+/// neighbours are followers (2, 3, 5) moves exactly as they do and every arm's tail
+/// tracking error is 7.3e-5 rad; sampled, the synchronisation error is 1.5e-4 to 2.9e-4
+/// rad and the tracking error 4.4e-4 to 8.0e-4 rad. The solution takes 89 iterations per
+/// step.
 #[test]
 fn solving_the_loop_removes_the_nominal_synchronisation_error() {
-    let name = "ch5_manipulators_nominal.toml";
-    let sampled = sim(name, &[TEN_S], NlsrMode::Sampled).unwrap();
-    let solved = sim(name, &[TEN_S], NlsrMode::Simultaneous).unwrap();
+    let [(sampled, _), (solved, _)] = both("ch5_manipulators_nominal.toml");
     let n = solved.nlsr.expect("the report of the iterations");
     eprintln!("{n:?}");
-    assert_eq!(n.steps, 10_000);
-    assert!(n.max_iterations < 200, "{n:?}");
+    assert_eq!(n.steps, 40_000);
+    assert!(
+        n.mean_iterations <= 2.0 * 89.0 && n.max_iterations < 300,
+        "{n:?}"
+    );
     assert!(sampled.nlsr.is_none());
     for (a, b) in sampled.summary.agents.iter().zip(&solved.summary.agents) {
         eprintln!(
@@ -35,11 +68,9 @@ fn solving_the_loop_removes_the_nominal_synchronisation_error() {
             a.tracking_error_rms_tail,
             b.tracking_error_rms_tail
         );
-        assert!(a.sync_error_rms_tail > 1e-4, "{a:?}");
-        assert!(
-            b.tracking_error_rms_tail < a.tracking_error_rms_tail,
-            "{b:?}"
-        );
+        assert!(a.sync_error_rms_tail > 1.5e-4 / 2.0, "{a:?}");
+        assert!(a.tracking_error_rms_tail > 4.4e-4 / 2.0, "{a:?}");
+        assert!(b.tracking_error_rms_tail < 2.0 * 7.3e-5, "{b:?}");
         if [2, 3, 5].contains(&b.node) {
             assert!(b.sync_error_rms_tail < 1e-9, "{b:?}");
         }
@@ -47,39 +78,59 @@ fn solving_the_loop_removes_the_nominal_synchronisation_error() {
 }
 
 /// On the thesis example itself (uncertain arms, unit noise, NNs) the sampled default is
-/// the solution to within a fraction of a percent: the tail RMS moves by less than 0.1 %
-/// relative (measured 1e-5 to 8e-5 over 10 s, at most 1e-3 over 40 s).
+/// the solution to within the noise: the tail RMS moves by at most 1e-3 relative, the
+/// joint angles by 4.7e-4 to 9.4e-4 rad over the run, and the solution takes 26
+/// iterations per step.
 #[test]
 fn on_example_5_6_the_sampled_loop_is_close_to_the_solved_one() {
-    let name = "ch5_manipulators.toml";
-    let sampled = sim(name, &[TEN_S], NlsrMode::Sampled).unwrap();
-    let solved = sim(name, &[TEN_S], NlsrMode::Simultaneous).unwrap();
+    let [(sampled, qa), (solved, qb)] = both("ch5_manipulators.toml");
     let n = solved.nlsr.unwrap();
-    assert!(n.mean_iterations < 40.0, "{n:?}");
-    for (a, b) in sampled.summary.agents.iter().zip(&solved.summary.agents) {
+    assert!(n.mean_iterations <= 2.0 * 26.0, "{n:?}");
+    assert_eq!(qa.q.len(), qb.q.len());
+    for (i, (a, b)) in sampled
+        .summary
+        .agents
+        .iter()
+        .zip(&solved.summary.agents)
+        .enumerate()
+    {
         let rel = (a.tracking_error_rms_tail - b.tracking_error_rms_tail).abs()
             / a.tracking_error_rms_tail;
-        eprintln!("arm {}: tail RMS relative difference {rel:.2e}", a.node);
+        let dq =
+            qa.q.iter()
+                .zip(&qb.q)
+                .skip(i)
+                .step_by(5)
+                .map(|(x, y)| (x[0] - y[0]).abs().max((x[1] - y[1]).abs()))
+                .fold(0.0f64, f64::max);
+        eprintln!(
+            "arm {}: tail RMS relative difference {rel:.2e}, max |dq| {dq:.2e} rad",
+            a.node
+        );
         assert!(rel > 0.0 && rel < 2e-3, "arm {}: {a:?} vs {b:?}", a.node);
+        assert!(
+            dq > 0.0 && dq < 2.0 * 9.4e-4,
+            "arm {}: max |dq| {dq}",
+            a.node
+        );
     }
 }
 
 #[test]
 fn the_solution_is_refused_where_it_has_no_meaning() {
+    let sim = |name: &str, overrides: &[&str]| -> Result<SimReport, SimError> {
+        let s = load(name, overrides).unwrap_or_else(|e| panic!("{e}"));
+        run_report_with(&s, NlsrMode::Simultaneous, &mut NoObserver)
+    };
     let netem = sim(
         "ch5_manipulators.toml",
-        &[TEN_S, "netem.default.delay_ms=5"],
-        NlsrMode::Simultaneous,
+        &["time.duration_s=1", "netem.default.delay_ms=5"],
     );
     assert!(
         matches!(&netem, Err(SimError::Nlsr(m)) if m.contains("[netem]")),
         "{netem:?}"
     );
-    let bcf = sim(
-        "ch3_ex2.toml",
-        &["time.duration_s=0.01"],
-        NlsrMode::Simultaneous,
-    );
+    let bcf = sim("ch3_ex2.toml", &["time.duration_s=0.01"]);
     assert!(
         matches!(&bcf, Err(SimError::Nlsr(m)) if m.contains("node 1's law does not read")),
         "{bcf:?}"
