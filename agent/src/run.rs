@@ -238,6 +238,11 @@ pub fn run(
                 (tick.index >= steps).then_some(Ended::Completed)
             };
             if let Some(ended) = ended {
+                // The run is over for this loop: from here on, a neighbour whose token goes
+                // is ending its own run, not lost (one atomic store). Closing only after
+                // the loop thread is joined left a window of up to a main-thread poll in
+                // which neighbours finishing at the same deadline counted as losses.
+                loop_watch.close();
                 finish(
                     follower.follower_mut(),
                     &ages,

@@ -443,8 +443,14 @@ fn a_lost_leader_is_held_then_resumed_when_it_returns() {
             s.tracking_error_rms_tail,
             virt.tracking_error_rms_tail
         );
-        if let Some(pin) = r.edges.iter().find(|e| e.source == 0) {
-            assert_eq!(pin.left, 1, "agent {i} saw the leader leave once: {pin:?}");
+        // The pinned agents saw the leader leave once, and nobody saw a follower leave:
+        // neighbours ending their runs at the same deadline are not losses (the loop
+        // closes its liveliness watch at its last tick; when the watch was closed only
+        // after the loop thread was joined, one agent in three runs counted the leader's
+        // or a neighbour's end as a second loss).
+        for e in &r.edges {
+            let want = u64::from(e.source == 0);
+            assert_eq!(e.left, want, "agent {i}, edge from {}: {e:?}", e.source);
         }
     }
     assert!(

@@ -117,9 +117,10 @@ impl Follower {
     /// Phase "step" of the period starting at `t` (s), `dt` long: the control step on the
     /// neighbourhood of the last read (with the own state delayed as the policy says and
     /// `p_i` on the live links), the tracking error `x_i - o_i - x_0` against `reference`
-    /// (the leader's sample at `t`; `o_i` the formation offset, 0 outside a formation), the summary, the telemetry handed to `on_step` (borrowed: a step
-    /// record is a few hundred bytes, not copied), then the new published sample, checked
-    /// finite and kept for processing delay. `now_s` is the read's time (s). Allocation-free.
+    /// (the leader's sample at `t`; `o_i` the formation offset, 0 outside a formation),
+    /// the summary, the telemetry handed to `on_step` (borrowed: a step record is a few
+    /// hundred bytes, not copied), then the new published sample, checked finite and kept
+    /// for processing delay. `now_s` is the read's time (s). Allocation-free.
     ///
     /// The step also settles what the node knows of the live digraph from its
     /// in-neighbours alone (THEORY.md 5), both carried in its published sample:

@@ -143,7 +143,7 @@ impl NeighbourLiveness {
         self.appeared.load(Ordering::Relaxed)
     }
 
-    /// Times its token was deleted.
+    /// Times its token went from present to deleted.
     pub fn losses(&self) -> u64 {
         self.losses.load(Ordering::Relaxed)
     }
@@ -201,15 +201,19 @@ impl NeighbourWatch {
                                 tracing::info!(node = n.node, "neighbour back (liveliness token)");
                             }
                         }
+                        // A loss is the token going from present to absent: a deletion
+                        // repeated while it is absent (the mesh reporting one death over
+                        // two routes) is not a second loss.
                         SampleKind::Delete => {
-                            n.alive.store(false, Ordering::Release);
-                            n.lost.store(true, Ordering::Release);
-                            n.losses.fetch_add(1, Ordering::Relaxed);
-                            losses_cb.fetch_add(1, Ordering::Release);
-                            tracing::warn!(
-                                node = n.node,
-                                "neighbour lost (liveliness token deleted)"
-                            );
+                            if n.alive.swap(false, Ordering::AcqRel) {
+                                n.lost.store(true, Ordering::Release);
+                                n.losses.fetch_add(1, Ordering::Relaxed);
+                                losses_cb.fetch_add(1, Ordering::Release);
+                                tracing::warn!(
+                                    node = n.node,
+                                    "neighbour lost (liveliness token deleted)"
+                                );
+                            }
                         }
                     }
                 })
