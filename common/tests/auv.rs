@@ -1,7 +1,7 @@
 //! Thesis 4.7 on `scenarios/ch4_auv.toml`: the NN-based canonical transformation steering
 //! a REMUS 100 round a 100 m circle, against the same law with the NN switched off.
 
-use crate::published::{at_most_worse, ratio_at_least};
+use crate::published::{at_most_worse, with_and_without};
 use crate::support::load;
 use common::models::auv::AuvParams;
 use common::scenario::ModelSpec;
@@ -97,9 +97,8 @@ fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
     let figure = "README: ch4_auv horizontal error RMS";
     at_most_worse(nn_50.rms(0), XY_50_100[0], figure);
     at_most_worse(off_50.rms(0), XY_50_100[1], figure);
-    at_most_worse(nn, XY_TAIL[0], figure);
     at_most_worse(off, XY_TAIL[1], figure);
-    ratio_at_least(off, nn, XY_TAIL[1] / XY_TAIL[0], figure);
+    with_and_without(nn, off, (XY_TAIL[0], XY_TAIL[1]), figure);
     at_most_worse(
         nn_tail.rms(1),
         DEPTH_TAIL,

@@ -1,7 +1,7 @@
 //! The DC motor scenario kind (issue 10): `scenarios/dc_motors.toml`, five different
 //! motors tracking a speed reference under the chapter-3 law at 1 kHz.
 
-use crate::published::{at_most_worse, ratio_at_least};
+use crate::published::with_and_without;
 use crate::support::load;
 use common::metrics::RunSummary;
 use common::sim::{run, NoObserver};
@@ -39,11 +39,10 @@ fn five_motors_track_the_speed_reference_and_the_nn_helps() {
             "motor {node}: tuned {a:?} vs frozen {b:?}"
         );
         let figure = format!("README: dc_motors tail RMS 0.0078-0.016 rad/s, motor {node}");
-        at_most_worse(a.tracking_error_rms_tail, TAIL_RMS[k], &figure);
-        ratio_at_least(
-            b.tracking_error_rms_tail,
+        with_and_without(
             a.tracking_error_rms_tail,
-            TAIL_RMS_NO_NN[k] / TAIL_RMS[k],
+            b.tracking_error_rms_tail,
+            (TAIL_RMS[k], TAIL_RMS_NO_NN[k]),
             &figure,
         );
         let slow = &thesis_lambda.agents[k];

@@ -1,7 +1,7 @@
 //! Formation tracking (THEORY.md 5, thesis 6.3.1) on `scenarios/ch5_formation.toml`: the
 //! five arms of example 5.6 each hold a joint-space offset `o_i` from the leader.
 
-use crate::published::{at_most_worse, ratio_at_least};
+use crate::published::{at_most_worse, with_and_without};
 use crate::support::load;
 use common::sim::{run, SimObserver};
 use common::telemetry::StepTelemetry;
@@ -118,11 +118,10 @@ fn three_underwater_vehicles_hold_their_line() {
         // between places.
         assert!(a.tracking_error_rms_tail < 0.05, "{a:?}");
         let figure = format!("README: auv_formation tail RMS, vehicle {}", a.node);
-        at_most_worse(a.tracking_error_rms_tail, AUV_TAIL_RMS[k], &figure);
-        ratio_at_least(
-            b.tracking_error_rms_tail,
+        with_and_without(
             a.tracking_error_rms_tail,
-            AUV_TAIL_RMS_NO_NN[k] / AUV_TAIL_RMS[k],
+            b.tracking_error_rms_tail,
+            (AUV_TAIL_RMS[k], AUV_TAIL_RMS_NO_NN[k]),
             &figure,
         );
     }

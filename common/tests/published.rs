@@ -46,7 +46,7 @@ pub fn at_least_fraction(value: f64, published: f64, figure: &str) {
 
 /// `without / with >= RATIO_FLOOR * published_ratio`, naming the figure it guards.
 #[track_caller]
-pub fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &str) {
+fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &str) {
     let ratio = without / with;
     let bound = RATIO_FLOOR * published_ratio;
     assert!(
@@ -54,4 +54,13 @@ pub fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &st
         "{figure}: without / with IP = {without:.4e} / {with:.4e} = {ratio:.1}, below the \
          regression bound {bound:.1} ({RATIO_FLOOR} x the published ratio {published_ratio:.1})"
     );
+}
+
+/// A result published with and without a feature (the IP filter, the NN): `with` may grow
+/// to at most [`WORSE`] times its published value, and the advantage `without / with` must
+/// keep [`RATIO_FLOOR`] of the published one (`published = (with, without)`).
+#[track_caller]
+pub fn with_and_without(with: f64, without: f64, published: (f64, f64), figure: &str) {
+    at_most_worse(with, published.0, figure);
+    ratio_at_least(without, with, published.1 / published.0, figure);
 }

@@ -4,7 +4,7 @@
 //! Each test keeps its thesis-level bound and adds a regression bound near the figure
 //! README.md publishes for it (`crate::published`).
 
-use crate::published::{at_most_worse, ratio_at_least};
+use crate::published::{at_most_worse, with_and_without};
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
 use common::sim::{run, NoObserver};
@@ -35,11 +35,10 @@ fn ch4_pendulum_ip_removes_the_steady_error_and_no_ip_keeps_it() {
     assert!(ip.tracking_error_max_tail < 0.05, "{ip:?}");
     assert!(no_ip.tracking_error_max_tail > 0.3, "{no_ip:?}");
     let figure = "README: ch4_pendulum tail max error 1.7e-4 rad with IP, 1.556 rad without";
-    at_most_worse(ip.tracking_error_max_tail, 1.7e-4, figure);
-    ratio_at_least(
-        no_ip.tracking_error_max_tail,
+    with_and_without(
         ip.tracking_error_max_tail,
-        1.556 / 1.7e-4,
+        no_ip.tracking_error_max_tail,
+        (1.7e-4, 1.556),
         figure,
     );
 }
@@ -58,11 +57,10 @@ fn ch4_two_link_tracks_with_ip_and_not_without() {
         "{no_ip:?}"
     );
     let figure = "README: ch4_twolink tail RMS 1.8e-3 rad with IP, 1.33 rad without";
-    at_most_worse(ip.tracking_error_rms_tail, 1.8e-3, figure);
-    ratio_at_least(
-        no_ip.tracking_error_rms_tail,
+    with_and_without(
         ip.tracking_error_rms_tail,
-        1.33 / 1.8e-3,
+        no_ip.tracking_error_rms_tail,
+        (1.8e-3, 1.33),
         figure,
     );
 }
@@ -87,18 +85,10 @@ fn ch5_every_arm_synchronises_with_ip_and_lags_without() {
             b.tracking_error_rms_tail >= 3.0 * a.tracking_error_rms_tail,
             "{a:?} vs {b:?}"
         );
-        at_most_worse(
+        with_and_without(
             a.tracking_error_rms_tail,
-            CH5_TAIL_RMS_IP[k],
-            &format!(
-                "README: ch5 tail RMS with IP 0.033-0.057 rad, arm {}",
-                a.node
-            ),
-        );
-        ratio_at_least(
             b.tracking_error_rms_tail,
-            a.tracking_error_rms_tail,
-            CH5_TAIL_RMS_NO_IP[k] / CH5_TAIL_RMS_IP[k],
+            (CH5_TAIL_RMS_IP[k], CH5_TAIL_RMS_NO_IP[k]),
             &format!(
                 "README: ch5 tail RMS 0.033-0.057 rad with IP, 0.27-0.41 rad without, arm {}",
                 a.node
@@ -143,8 +133,7 @@ fn ch5_ip_beats_no_ip_for_other_feature_seeds() {
         eprintln!("feature seed {seed}: mean tail RMS IP {ip:.4}, no IP {no_ip:.4}");
         assert!(ip < no_ip, "seed {seed}: IP {ip} not below no-IP {no_ip}");
         let figure = format!("{figure}, seed {seed}");
-        at_most_worse(ip, ref_ip, &figure);
-        ratio_at_least(no_ip, ip, ref_no_ip / ref_ip, &figure);
+        with_and_without(ip, no_ip, (ref_ip, ref_no_ip), &figure);
         spread.push(ip);
     }
     let (lo, hi) = spread
