@@ -238,12 +238,8 @@ pub fn run(
                 (tick.index >= steps).then_some(Ended::Completed)
             };
             if let Some(ended) = ended {
-                // The run is over for this loop: from here on, a neighbour whose token goes
-                // is ending its own run, not lost (one atomic store). Closing only after
-                // the loop thread is joined left a window of up to a main-thread poll in
-                // which neighbours finishing at the same deadline counted as losses.
-                loop_watch.close();
                 finish(
+                    &loop_watch,
                     follower.follower_mut(),
                     &ages,
                     &outcome_w,
@@ -290,7 +286,8 @@ pub fn run(
             if follower.step(tick.index, now_s, log).is_err() {
                 // Reported as the run's end; the state it reached is in the log.
                 let end = (t, now_s, Ended::Diverged);
-                finish(follower.follower_mut(), &ages, &outcome_w, end, &mut sink);
+                let follower = follower.follower_mut();
+                finish(&loop_watch, follower, &ages, &outcome_w, end, &mut sink);
                 return Flow::Stop;
             }
             if let Some(slow) = &mut slow_step {
@@ -307,7 +304,6 @@ pub fn run(
         &state_out,
         || arrivals.dropped(),
     )?;
-    watch.close();
     let (steal, cpu_latency) = host.finish();
     let (published, publish_dropped) = state_out.shutdown();
     let outcome = outcome
@@ -365,16 +361,21 @@ pub fn run(
     Ok(Some(report))
 }
 
-/// The loop's last act: every sample still unread or on a link gets its fate, and the
-/// outcome (summary, per-edge counts) is handed to the main thread. Allocates (the
-/// outcome), once.
+/// The loop's last act: the liveliness watch closes (from here on a neighbour whose token
+/// goes is ending its own run, not lost: closing only once the loop thread was joined left
+/// a window of up to a main-thread poll in which neighbours finishing at the same
+/// deadline counted as losses), every sample still unread or on a link gets its fate,
+/// and the outcome (summary, per-edge counts) is handed to the main thread. Allocates
+/// (the outcome), once.
 fn finish(
+    watch: &NeighbourWatch,
     follower: &mut Follower,
     ages: &AgeStats,
     outcome: &Mutex<Option<LoopOutcome>>,
     (t, now_s, ended): (f64, f64, Ended),
     sink: &mut dyn FnMut(&FateEvent),
 ) {
+    watch.close();
     follower.inbox_mut().finish(now_s, sink);
     let to = follower.id();
     let inbox = follower.inbox();

@@ -155,6 +155,17 @@ pub fn run_report(
     run_report_with(scenario, NlsrMode::Sampled, observer)
 }
 
+/// Puts follower `j`'s acceleration `acc[j - 1]` into every inbox that hears `j`.
+fn hand_over(followers: &mut [Driven], acc: &[[f64; MAX_DIM]]) {
+    for d in followers.iter_mut() {
+        for &j in d.sources.iter().filter(|&&j| j != 0) {
+            d.follower
+                .inbox_mut()
+                .set_acceleration(j, &acc[j as usize - 1]);
+        }
+    }
+}
+
 /// Iterates the accelerations every follower's NLSR reads to the fixed point of
 /// [`Follower::acceleration_under`] at `now_s` and leaves them in the inboxes; `acc` and
 /// `next` are scratch, one entry per follower. Returns the iterations taken.
@@ -167,13 +178,7 @@ fn solve_nlsr(
         *a = d.follower.published().x[2];
     }
     for iteration in 1..=NLSR_MAX_ITERATIONS {
-        for d in followers.iter_mut() {
-            for &j in d.sources.iter().filter(|&&j| j != 0) {
-                d.follower
-                    .inbox_mut()
-                    .set_acceleration(j, &acc[j as usize - 1]);
-            }
-        }
+        hand_over(followers, acc);
         let (mut change, mut scale) = (0.0f64, 0.0f64);
         for (d, n) in followers.iter_mut().zip(next.iter_mut()) {
             *n = d.follower.acceleration_under(now_s).ok_or_else(|| {
@@ -192,13 +197,7 @@ fn solve_nlsr(
         }
         acc.copy_from_slice(next);
         if change <= NLSR_TOLERANCE * (1.0 + scale) {
-            for d in followers.iter_mut() {
-                for &j in d.sources.iter().filter(|&&j| j != 0) {
-                    d.follower
-                        .inbox_mut()
-                        .set_acceleration(j, &acc[j as usize - 1]);
-                }
-            }
+            hand_over(followers, acc);
             return Ok(iteration);
         }
         if !change.is_finite() {

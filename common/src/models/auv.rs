@@ -212,6 +212,11 @@ impl Rotation {
     }
 }
 
+/// `J(eta)^-1` at `q = eta` (its attitude part `q[3..6]`).
+fn j_inv(q: &Vector6<f64>) -> Matrix6<f64> {
+    Rotation::new(q[3], q[4], q[5]).j_inv()
+}
+
 fn block_diag(a: &Matrix3<f64>, b: &Matrix3<f64>) -> Matrix6<f64> {
     let mut m = Matrix6::zeros();
     m.fixed_view_mut::<3, 3>(0, 0).copy_from(a);
@@ -247,7 +252,7 @@ impl Auv {
 
     /// Body velocities `nu = J^-1(eta) eta'`.
     pub fn body_velocity(&self, q: &Vector6<f64>, v: &Vector6<f64>) -> Vector6<f64> {
-        Rotation::new(q[3], q[4], q[5]).j_inv() * v
+        j_inv(q) * v
     }
 
     /// `R(Theta)` (body to NED) at attitude `(phi, theta, psi)` (rad).
@@ -275,7 +280,7 @@ impl Auv {
 
 impl Mechanical<6> for Auv {
     fn mass(&self, q: &Vector6<f64>) -> Matrix6<f64> {
-        let j_inv = Rotation::new(q[3], q[4], q[5]).j_inv();
+        let j_inv = j_inv(q);
         j_inv.transpose() * self.mass * j_inv
     }
 
@@ -312,7 +317,7 @@ impl Mechanical<6> for Auv {
 
     /// `J^-T D(nu) nu` with `nu = J^-1 q'`.
     fn dissipation(&self, q: &Vector6<f64>, v: &Vector6<f64>) -> Vector6<f64> {
-        let j_inv = Rotation::new(q[3], q[4], q[5]).j_inv();
+        let j_inv = j_inv(q);
         j_inv.transpose() * self.drag(&(j_inv * v))
     }
 
@@ -396,7 +401,7 @@ mod tests {
             zw * t.sin(),
             0.0,
         );
-        let j_inv = Rotation::new(q[3], q[4], q[5]).j_inv();
+        let j_inv = j_inv(&q);
         let g_body = crate::linalg::solve(&j_inv.transpose(), &auv.potential_gradient(&q)).unwrap();
         assert!((g_body - fossen).norm() < 1e-9, "{g_body} vs {fossen}");
     }

@@ -143,10 +143,7 @@ impl Follower {
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
         let (hops, q, own) = self.receive_context(now_s);
-        let rx = RxContext {
-            own: own.as_ref(),
-            p_i: (q > 0.0).then(|| 1.0 / q),
-        };
+        let rx = rx_context(q, own.as_ref());
         let before = self.published.hops != NO_LEADER_PATH;
         self.path.record_path(hops != NO_LEADER_PATH, before);
         let mut tel = self.node.step_rx(t, dt, &self.inbox.neighbourhood(), &rx);
@@ -195,12 +192,8 @@ impl Follower {
     /// fixed-point map ([`crate::sim::NlsrMode::Simultaneous`]). Changes nothing.
     pub fn acceleration_under(&mut self, now_s: f64) -> Option<[f64; MAX_DIM]> {
         let (_, q, own) = self.receive_context(now_s);
-        let rx = RxContext {
-            own: own.as_ref(),
-            p_i: (q > 0.0).then(|| 1.0 / q),
-        };
         self.node
-            .acceleration_under(&self.inbox.neighbourhood(), &rx)
+            .acceleration_under(&self.inbox.neighbourhood(), &rx_context(q, own.as_ref()))
     }
 
     /// The run's summary so far.
@@ -215,5 +208,14 @@ impl Follower {
             own_history_short: self.inbox.own_history_short(),
             ..self.path
         }
+    }
+}
+
+/// What a step reads beside the neighbourhood, from [`Follower::receive_context`]'s
+/// `q_i` (0: no live path, the static `p_i` stays) and delayed own sample.
+fn rx_context(q: f64, own: Option<&Sample>) -> RxContext<'_> {
+    RxContext {
+        own,
+        p_i: (q > 0.0).then(|| 1.0 / q),
     }
 }

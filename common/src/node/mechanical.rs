@@ -2,7 +2,7 @@
 //! its neighbourhood (5.8) as desired trajectory.
 
 use super::{Node, RxContext};
-use crate::controllers::pch_tracking::{self, PchAdaptive, PchLaw, Reference};
+use crate::controllers::pch_tracking::{self, PchAdaptive, PchLaw, PchOutput, Reference};
 use crate::controllers::Neighbourhood;
 use crate::disturbance::Disturbance;
 use crate::integration::integrate;
@@ -77,6 +77,28 @@ impl<P: Mechanical<N>, const N: usize> MechNode<P, N> {
         r
     }
 
+    /// The law's output on `nbh` and `rx` with its reference, the NN tuned over
+    /// `tune_dt` (s) when given ([`pch_tracking::evaluate`]): what a step applies, and,
+    /// without tuning, what the simultaneous NLSR iterates.
+    fn control(
+        &mut self,
+        nbh: &Neighbourhood,
+        rx: &RxContext,
+        tune_dt: Option<f64>,
+    ) -> (Reference<N>, PchOutput<N>) {
+        let reference = self.reference(nbh);
+        let (q, v) = self.read_state(rx);
+        let out = pch_tracking::evaluate(
+            &self.law,
+            &self.nominal,
+            (&q, &v),
+            &reference,
+            self.nn.as_mut(),
+            tune_dt,
+        );
+        (reference, out)
+    }
+
     /// The state the law reads: `rx.own` (processing delay, THEORY.md 6: `q_i(t - tau)`,
     /// `q_i'(t - tau)`) in place of the current one when given.
     fn read_state(&self, rx: &RxContext) -> (SVector<f64, N>, SVector<f64, N>) {
@@ -113,18 +135,8 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
     /// `q_i'(t - tau)`) in place of the current state in (5.3); the plant integrates from
     /// the true state.
     fn step_rx(&mut self, t: f64, dt: f64, nbh: &Neighbourhood, rx: &RxContext) -> StepTelemetry {
-        let reference = self.reference(nbh);
+        let (reference, out) = self.control(nbh, rx, Some(dt));
         self.held_q_d = reference.q;
-        let (q_read, v_read) = self.read_state(rx);
-        let out = pch_tracking::step(
-            &self.law,
-            &self.nominal,
-            &q_read,
-            &v_read,
-            &reference,
-            self.nn.as_mut(),
-            dt,
-        );
         let mut tel = StepTelemetry::new(self.id, N, 2 * N);
         tel.t = t;
         let d_plus_b = nbh.total_weight();
@@ -138,10 +150,8 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
         }
         tel.nn_norms[0] = self.nn.as_ref().map_or(0.0, PchAdaptive::weight_norm);
 
-        let mut tau = out.u;
-        for c in 0..N {
-            tau[c] += self.disturbance.draw();
-        }
+        let xi: [f64; N] = std::array::from_fn(|_| self.disturbance.draw());
+        let tau = out.u + SVector::from(xi);
         let plant = &self.plant;
         self.x = integrate(t, &self.x, dt, self.substeps, |_, s: &MechState<N>| {
             MechState {
@@ -160,16 +170,7 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
         nbh: &Neighbourhood,
         rx: &RxContext,
     ) -> Option<[f64; MAX_DIM]> {
-        let reference = self.reference(nbh);
-        let (q_read, v_read) = self.read_state(rx);
-        let out = pch_tracking::evaluate(
-            &self.law,
-            &self.nominal,
-            (&q_read, &v_read),
-            &reference,
-            self.nn.as_mut(),
-            None,
-        );
+        let (_, out) = self.control(nbh, rx, None);
         let xi: [f64; N] = self.disturbance.peek();
         let tau = out.u + SVector::from(xi);
         let a = self.plant.acceleration(&self.x.q, &self.x.v, &tau);
