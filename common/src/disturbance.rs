@@ -42,10 +42,14 @@ impl Disturbance {
         }
     }
 
-    /// The values the next `N` draws will give, without drawing them.
+    /// The next `N` held values, one per channel in order (a step's draw for `N` inputs).
+    pub fn draws<const N: usize>(&mut self) -> [f64; N] {
+        std::array::from_fn(|_| self.draw())
+    }
+
+    /// What [`Disturbance::draws`] will give next, without drawing it.
     pub fn peek<const N: usize>(&self) -> [f64; N] {
-        let mut ahead = self.clone();
-        std::array::from_fn(|_| ahead.draw())
+        self.clone().draws()
     }
 
     /// The next held value for one channel.

@@ -150,7 +150,7 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
         }
         tel.nn_norms[0] = self.nn.as_ref().map_or(0.0, PchAdaptive::weight_norm);
 
-        let xi: [f64; N] = std::array::from_fn(|_| self.disturbance.draw());
+        let xi: [f64; N] = self.disturbance.draws();
         let tau = out.u + SVector::from(xi);
         let plant = &self.plant;
         self.x = integrate(t, &self.x, dt, self.substeps, |_, s: &MechState<N>| {
