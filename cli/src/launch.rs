@@ -315,8 +315,9 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     };
     // Scenario t = 0 comes this long after every follower is alive: enough for the
     // announcement and the initial states to reach all of them even when many processes
-    // start at once on few cores.
-    let delay_ms = 1000 + 40 * scenario.spec.graph.nodes;
+    // start at once on few cores (on 2 cores, the five agents of ch5 have their loops set
+    // up within 130 ms of the leader seeing them all; each launch of the tests waits this).
+    let delay_ms = 500 + 40 * scenario.spec.graph.nodes;
     let leader_args = vec!["--start-delay-ms".to_string(), delay_ms.to_string()];
     let log = if args.quiet {
         Some("warn".to_owned())

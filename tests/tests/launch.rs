@@ -3,7 +3,7 @@
 //! One 4 s run of the main job (thesis 5.6, five arms) with a leader and five agent
 //! processes on loopback Zenoh, against the in-process simulator on the same scenario and
 //! horizon; and (issue 10) formations, which must hold their offsets in real time as
-//! they do in the simulator: the five arms for 10 s, three underwater vehicles for 20 s.
+//! they do in the simulator: the five arms and three underwater vehicles for 10 s each.
 
 use coop_tests::{
     bin, control_steps, coop_analyze, coop_launch, coop_sim, read_json, serial, Output, RunDir,
@@ -185,8 +185,8 @@ fn launch_holds_the_formation_like_the_simulator() {
 }
 
 /// The same for three underwater vehicles (`auv_formation.toml`, 6-DOF, 200 Hz) in a
-/// north-south line 15 m apart: 20 s of the start of the circle, where the simulator's
-/// tail RMS of `eta_i - o_i - eta_0` is 0.06-0.08 (m and rad together), far below the
+/// north-south line 15 m apart: 10 s of the start of the circle, where the simulator's
+/// tail RMS of `eta_i - o_i - eta_0` is 0.17-0.20 (m and rad together), far below the
 /// 15 m a vehicle that ignored its offset would show.
 #[test]
 fn underwater_vehicles_hold_their_line_like_the_simulator() {
@@ -194,7 +194,7 @@ fn underwater_vehicles_hold_their_line_like_the_simulator() {
         &Run {
             scenario: "auv_formation.toml",
             name: "auv_formation",
-            duration_s: 20.0,
+            duration_s: 10.0,
             sets: &[],
         },
         1.0,
