@@ -304,7 +304,7 @@ pub fn run(
         &state_out,
         || arrivals.dropped(),
     )?;
-    let (steal, cpu_latency) = host.finish();
+    let host = host.finish();
     let (published, publish_dropped) = state_out.shutdown();
     let outcome = outcome
         .lock()
@@ -354,8 +354,7 @@ pub fn run(
         rx_queue_dropped: arrivals.dropped(),
         edges,
         leader_path: Some(outcome.leader_path),
-        steal,
-        cpu_latency,
+        host,
     };
     process.close(args, &report, (&stats, outcome.age))?;
     Ok(Some(report))

@@ -65,19 +65,14 @@ fn bench_bcf(c: &mut Criterion) {
         g_gain: gains.g_gain,
         kappa: gains.kappa,
     };
-    let net = |seed| {
-        Flnn::new(
-            3,
-            &FlnnConfig {
-                neurons: 6,
-                basis: Basis::Sigmoid,
-                v_scale: 1.0,
-                bias: true,
-                seed,
-            },
-        )
+    let net = |seed| FlnnConfig {
+        neurons: 6,
+        basis: Basis::Sigmoid,
+        v_scale: 1.0,
+        bias: true,
+        seed,
     };
-    let mut ad = BcfAdaptive::new(net(1), net(2), 0.0, 1.0);
+    let mut ad = BcfAdaptive::new(Flnn::stacked(3, &[net(1), net(2)]), 0.0, 1.0);
     let neighbours = [link(1.0, sample(2, 1, 4, 0.3))];
     let leader = link(1.0, sample(0, 1, 4, 0.0));
     let nbh = Neighbourhood {
@@ -119,21 +114,17 @@ fn bench_pch(c: &mut Criterion) {
     c.bench_function("pch_tracking::step (two-link, nominal, no NN)", |b| {
         b.iter(|| pch_tracking::step(&law, &arm, black_box(&q), &v, &reference, None, 1e-3))
     });
-    let nets = (0..2)
-        .map(|k| {
-            Flnn::new(
-                PchAdaptive::input_len(2, false),
-                &FlnnConfig {
-                    neurons: 6,
-                    basis: Basis::Tanh,
-                    v_scale: 0.5,
-                    bias: true,
-                    seed: 9 + k,
-                },
-            )
+    let nets: Vec<FlnnConfig> = (0..2)
+        .map(|k| FlnnConfig {
+            neurons: 6,
+            basis: Basis::Tanh,
+            v_scale: 0.5,
+            bias: true,
+            seed: 9 + k,
         })
         .collect();
-    let mut ad = PchAdaptive::new(nets, 10.0, 0.001, false);
+    let net = Flnn::stacked(PchAdaptive::input_len(2, false), &nets);
+    let mut ad = PchAdaptive::new((net, 2), 10.0, 0.001, false);
     c.bench_function("pch_tracking::step (two-link, 2 x 6 tanh neurons)", |b| {
         b.iter(|| {
             pch_tracking::step(

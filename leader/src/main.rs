@@ -140,7 +140,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         },
     )?;
     let stats = process.wait_for_loop(handle, (dt, None, None), &state_out, || 0)?;
-    let (steal, cpu_latency) = host.finish();
+    let host = host.finish();
     beacon.stop();
     let (published, publish_dropped) = state_out.shutdown();
     let t_end_s = f64::from_bits(t_end.load(Ordering::Relaxed));
@@ -161,8 +161,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         rx_queue_dropped: 0,
         edges: Vec::new(),
         leader_path: None,
-        steal,
-        cpu_latency,
+        host,
     };
     // The leader receives nothing: no neighbour ages.
     process.close(common, &report, (&stats, HistogramSummary::default()))?;

@@ -280,6 +280,12 @@ fn agrees_with_the_simulator(ran: &Ran, name: &str) {
             report.loop_stats.ticks_run,
             "agent {node}: one ControlStep per executed tick"
         );
+        // The host conditions beside the overruns: Linux's RT throttling as /proc has it.
+        assert_eq!(
+            report.host.rt_throttling,
+            runtime::rt::throttling::RtThrottling::read(),
+            "agent {node}"
+        );
         let mut max_dq = 0.0f64;
         for (_, t, state) in &rec {
             let k = (t / DT_S).round() as u64;

@@ -4,7 +4,7 @@
 use super::Neighbourhood;
 use crate::nn::flnn::Flnn;
 use crate::nn::tuning::{bcf_f_rate, bcf_g_rate, BcfTuning};
-use nalgebra::{DVector, SVector};
+use nalgebra::{DVector, DVectorView, SVector};
 use serde::{Deserialize, Serialize};
 
 /// Design constants of the chapter-3 controller (defaults are example 3.4.1's).
@@ -36,10 +36,9 @@ pub struct BcfGains {
 /// The adaptive state of one node: two FLNNs and their output weights.
 #[derive(Clone, Debug)]
 pub struct BcfAdaptive {
-    /// Hidden layer of `f^` (input: own state).
-    pub net_f: Flnn,
-    /// Hidden layer of `g^`.
-    pub net_g: Flnn,
+    /// The hidden layers of `f^` and `g^` (both read the own state), stacked
+    /// ([`Flnn::stacked`]): `f^`'s neurons first, then `g^`'s, as many each.
+    pub net: Flnn,
     /// Output weights `W_f`.
     pub w_f: DVector<f64>,
     /// Output weights `W_g`.
@@ -48,15 +47,15 @@ pub struct BcfAdaptive {
 }
 
 impl BcfAdaptive {
-    /// Initial weights `W_f(0) = w_f0 1`, `W_g(0) = w_g0 1` (example 3.4.1: 0 and 1).
-    pub fn new(net_f: Flnn, net_g: Flnn, w_f0: f64, w_g0: f64) -> Self {
-        let n = net_f.neurons();
+    /// The nets of `f^` and `g^` stacked in `net`, with initial weights
+    /// `W_f(0) = w_f0 1`, `W_g(0) = w_g0 1` (example 3.4.1: 0 and 1).
+    pub fn new(net: Flnn, w_f0: f64, w_g0: f64) -> Self {
+        let n = net.neurons() / 2;
         BcfAdaptive {
             w_f: DVector::from_element(n, w_f0),
-            w_g: DVector::from_element(net_g.neurons(), w_g0),
-            rate: DVector::zeros(n.max(net_g.neurons())),
-            net_f,
-            net_g,
+            w_g: DVector::from_element(n, w_g0),
+            rate: DVector::zeros(n),
+            net,
         }
     }
 }
@@ -132,9 +131,15 @@ pub fn step<const M: usize>(
             0.0
         };
 
-    let xs = x.as_slice();
-    let f_hat = ad.w_f.dot(ad.net_f.features(xs));
-    let g_hat = ad.w_g.dot(ad.net_g.features(xs));
+    // Both nets in one pass: phi_f, then phi_g.
+    let n = ad.w_f.len();
+    let (phi_f, phi_g) = ad.net.features(x.as_slice()).as_slice().split_at(n);
+    let (phi_f, phi_g) = (
+        DVectorView::from_slice(phi_f, n),
+        DVectorView::from_slice(phi_g, n),
+    );
+    let f_hat = ad.w_f.dot(&phi_f);
+    let g_hat = ad.w_g.dot(&phi_g);
     let u_c = (-f_hat + nu) / g_hat;
     let indicator = if g_hat >= gains.g_lower && u_c.abs() <= gains.s {
         1.0
@@ -148,18 +153,10 @@ pub fn step<const M: usize>(
         d_plus_b,
         ..*tuning
     };
-    let n_f = ad.w_f.len();
-    bcf_f_rate(&tuning, &ad.w_f, ad.net_f.last_features(), r, &mut ad.rate);
-    ad.w_f.axpy(dt, &ad.rate.rows(0, n_f), 1.0);
-    let n_g = ad.w_g.len();
-    bcf_g_rate(
-        &tuning,
-        &ad.w_g,
-        ad.net_g.last_features(),
-        (u_c, r, indicator),
-        &mut ad.rate,
-    );
-    ad.w_g.axpy(dt, &ad.rate.rows(0, n_g), 1.0);
+    bcf_f_rate(&tuning, &ad.w_f, &phi_f, r, &mut ad.rate);
+    ad.w_f.axpy(dt, &ad.rate, 1.0);
+    bcf_g_rate(&tuning, &ad.w_g, &phi_g, (u_c, r, indicator), &mut ad.rate);
+    ad.w_g.axpy(dt, &ad.rate, 1.0);
 
     BcfOutput {
         u,

@@ -21,7 +21,7 @@ use crate::models::Mechanical;
 use crate::nn::flnn::Flnn;
 use crate::nn::tuning::ip_rate;
 use crate::sample::MAX_DIM;
-use nalgebra::{DVector, SVector};
+use nalgebra::{DVector, DVectorView, SVector};
 use serde::{Deserialize, Serialize};
 
 /// The L2 penalty weight `h` of the performance output `z = h y~`.
@@ -120,9 +120,11 @@ pub struct Reference<const N: usize> {
 /// NN part of the law: one FLNN per input channel and its tuning constants.
 #[derive(Clone, Debug)]
 pub struct PchAdaptive {
-    /// One hidden layer per input channel.
-    pub nets: Vec<Flnn>,
-    /// Output weights per channel.
+    /// The hidden layers of every input channel's net, stacked ([`Flnn::stacked`]):
+    /// channel `k`'s features are neurons `k n .. (k + 1) n` of one evaluation, `n` the
+    /// neurons per net.
+    pub net: Flnn,
+    /// Output weights per channel (`n` each).
     pub w: Vec<DVector<f64>>,
     /// `Gamma = gamma_gain I` of (4.17).
     pub gamma_gain: f64,
@@ -135,12 +137,18 @@ pub struct PchAdaptive {
 }
 
 impl PchAdaptive {
-    /// NN with zero initial weights (`W(0) = 0` in every example).
-    pub fn new(nets: Vec<Flnn>, gamma_gain: f64, kappa: f64, include_acc: bool) -> Self {
-        let neurons = nets.first().map_or(0, Flnn::neurons);
+    /// NN of `channels` nets of equal size stacked in `net`, with zero initial weights
+    /// (`W(0) = 0` in every example).
+    pub fn new(
+        (net, channels): (Flnn, usize),
+        gamma_gain: f64,
+        kappa: f64,
+        include_acc: bool,
+    ) -> Self {
+        let neurons = net.neurons() / channels.max(1);
         PchAdaptive {
-            w: nets.iter().map(|n| DVector::zeros(n.neurons())).collect(),
-            nets,
+            w: vec![DVector::zeros(neurons); channels],
+            net,
             gamma_gain,
             kappa,
             include_reference_acceleration: include_acc,
@@ -243,11 +251,14 @@ pub fn evaluate<const N: usize, P: Mechanical<N>>(
         }
         let x_n = &input[..used * N];
         let r_norm = r.norm();
-        for (k, (net, w)) in ad.nets.iter_mut().zip(ad.w.iter_mut()).enumerate() {
-            let phi = net.features(x_n);
-            f_hat[k] = w.dot(phi);
+        // Every channel's net in one pass, then each channel's slice of the features.
+        let features = ad.net.features(x_n).as_slice();
+        let n = ad.rate.len();
+        for (k, (w, phi)) in ad.w.iter_mut().zip(features.chunks_exact(n)).enumerate() {
+            let phi = DVectorView::from_slice(phi, n);
+            f_hat[k] = w.dot(&phi);
             if let Some(dt) = tune_dt {
-                ip_rate(w, phi, r[k], r_norm, ad.gamma_gain, ad.kappa, &mut ad.rate);
+                ip_rate(w, &phi, r[k], r_norm, ad.gamma_gain, ad.kappa, &mut ad.rate);
                 w.axpy(dt, &ad.rate, 1.0);
             }
         }

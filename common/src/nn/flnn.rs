@@ -99,33 +99,49 @@ pub struct Flnn {
 impl Flnn {
     /// Draws the hidden layer for `inputs` inputs.
     pub fn new(inputs: usize, cfg: &FlnnConfig) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
-        let s = cfg.v_scale;
-        // Draw order (V column by column, then the biases) fixes the features of a seed.
-        let v = DMatrix::from_fn(cfg.neurons, inputs, |_, _| rng.random_range(-s..=s));
-        let bias = DVector::from_fn(cfg.neurons, |_, _| {
-            if cfg.bias {
-                rng.random_range(-s..=s)
-            } else {
-                0.0
-            }
-        });
-        let blocks = cfg.neurons.div_ceil(BLOCK);
+        Self::stacked(inputs, std::slice::from_ref(cfg))
+    }
+
+    /// The hidden layers of several nets that read the same `inputs` inputs (one per input
+    /// channel of a law), drawn each from its own config exactly as [`Flnn::new`] draws it
+    /// and stacked into one layer: net `n`'s neurons follow those of nets `0..n`. One [`Flnn::features`] pass then evaluates every net, with
+    /// no half-empty neuron block per net; each neuron's arithmetic is the same as alone,
+    /// so the features are bit-identical. Every config must have the same basis.
+    pub fn stacked(inputs: usize, cfgs: &[FlnnConfig]) -> Self {
+        let basis = cfgs.first().map_or(Basis::Tanh, |c| c.basis);
+        debug_assert!(cfgs.iter().all(|c| c.basis == basis));
+        let neurons: usize = cfgs.iter().map(|c| c.neurons).sum();
+        let blocks = neurons.div_ceil(BLOCK);
         let mut packed = vec![[0.0; BLOCK]; blocks * inputs];
         let mut padded_bias = vec![[0.0; BLOCK]; blocks];
-        for k in 0..cfg.neurons {
-            let (b, i) = (k / BLOCK, k % BLOCK);
-            for j in 0..inputs {
-                packed[b * inputs + j][i] = v[(k, j)];
+        let mut first = 0;
+        for cfg in cfgs {
+            let mut rng = ChaCha8Rng::seed_from_u64(cfg.seed);
+            let s = cfg.v_scale;
+            // Draw order (V column by column, then the biases) fixes the features of a seed.
+            let v = DMatrix::from_fn(cfg.neurons, inputs, |_, _| rng.random_range(-s..=s));
+            let bias = DVector::from_fn(cfg.neurons, |_, _| {
+                if cfg.bias {
+                    rng.random_range(-s..=s)
+                } else {
+                    0.0
+                }
+            });
+            for k in 0..cfg.neurons {
+                let (b, i) = ((first + k) / BLOCK, (first + k) % BLOCK);
+                for j in 0..inputs {
+                    packed[b * inputs + j][i] = v[(k, j)];
+                }
+                padded_bias[b][i] = bias[k];
             }
-            padded_bias[b][i] = bias[k];
+            first += cfg.neurons;
         }
         Flnn {
-            basis: cfg.basis,
+            basis,
             inputs,
             v: packed,
             bias: padded_bias,
-            phi: DVector::zeros(cfg.neurons),
+            phi: DVector::zeros(neurons),
         }
     }
 
@@ -165,11 +181,6 @@ impl Flnn {
                 *o = a;
             }
         }
-        &self.phi
-    }
-
-    /// The features of the last [`Flnn::features`] call.
-    pub fn last_features(&self) -> &DVector<f64> {
         &self.phi
     }
 }
@@ -227,6 +238,28 @@ mod tests {
             let want = (&v * DVector::from_column_slice(&x) + b).map(|z| Basis::Sigmoid.apply(z));
             let got = Flnn::new(5, &c).features(&x).clone();
             assert!((got - want).amax() < 1e-15, "{neurons} neurons");
+        }
+    }
+
+    /// A stacked layer's features are each net's own features, bit for bit, in order,
+    /// whether or not a net fills whole neuron blocks.
+    #[test]
+    fn stacked_nets_give_each_nets_features_exactly() {
+        let x = [0.3, -1.2, 2.0, 0.1, -0.4, 0.7, 1.5, -2.2];
+        for neurons in [3, 4, 6] {
+            let cfgs: Vec<_> = (0..3)
+                .map(|k| FlnnConfig {
+                    neurons,
+                    basis: Basis::Tanh,
+                    ..cfg(20 + k)
+                })
+                .collect();
+            let stacked = Flnn::stacked(x.len(), &cfgs).features(&x).clone();
+            assert_eq!(stacked.len(), 3 * neurons);
+            for (c, part) in cfgs.iter().zip(stacked.as_slice().chunks(neurons)) {
+                let alone = Flnn::new(x.len(), c).features(&x).clone();
+                assert_eq!(part, alone.as_slice(), "{neurons} neurons, seed {}", c.seed);
+            }
         }
     }
 

@@ -1,7 +1,7 @@
 //! Weight-update laws as pure functions: each returns `W^'` (per second) from the current
 //! weights and signals; the caller integrates it (explicit Euler over one control period).
 
-use nalgebra::DVector;
+use nalgebra::{DVector, DVectorView};
 
 /// The constants of the chapter-3 tuning laws for one node.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -22,7 +22,7 @@ pub struct BcfTuning {
 pub fn bcf_f_rate(
     c: &BcfTuning,
     w: &DVector<f64>,
-    phi: &DVector<f64>,
+    phi: &DVectorView<f64>,
     r: f64,
     out: &mut DVector<f64>,
 ) {
@@ -37,7 +37,7 @@ pub fn bcf_f_rate(
 pub fn bcf_g_rate(
     c: &BcfTuning,
     w: &DVector<f64>,
-    phi: &DVector<f64>,
+    phi: &DVectorView<f64>,
     (u_c, r, indicator): (f64, f64, f64),
     out: &mut DVector<f64>,
 ) {
@@ -52,7 +52,7 @@ pub fn bcf_g_rate(
 /// channel's component of `r = g^T Z dH~/dx~` and `|r|` the Euclidean norm of all of `r`.
 pub fn ip_rate(
     w: &DVector<f64>,
-    phi: &DVector<f64>,
+    phi: &DVectorView<f64>,
     r_k: f64,
     r_norm: f64,
     gamma_gain: f64,
@@ -74,7 +74,7 @@ mod tests {
         let w = DVector::zeros(3);
         let phi = DVector::from_vec(vec![0.5, -0.2, 0.1]);
         let mut out = DVector::zeros(3);
-        ip_rate(&w, &phi, 2.0, 2.0, 10.0, 0.001, &mut out);
+        ip_rate(&w, &phi.as_view(), 2.0, 2.0, 10.0, 0.001, &mut out);
         assert!((phi.dot(&out) - 10.0 * phi.norm_squared() * 2.0).abs() < 1e-12);
     }
 
@@ -83,7 +83,7 @@ mod tests {
         let w = DVector::from_element(2, 1.0);
         let phi = DVector::zeros(2);
         let mut out = DVector::zeros(2);
-        ip_rate(&w, &phi, 0.0, 3.0, 10.0, 0.1, &mut out);
+        ip_rate(&w, &phi.as_view(), 0.0, 3.0, 10.0, 0.1, &mut out);
         assert!(out.iter().all(|v| (*v + 3.0).abs() < 1e-12));
         let c = BcfTuning {
             p_i: 1.0,
@@ -92,7 +92,7 @@ mod tests {
             g_gain: 1.0,
             kappa: 0.5,
         };
-        bcf_f_rate(&c, &w, &phi, 1.0, &mut out);
+        bcf_f_rate(&c, &w, &phi.as_view(), 1.0, &mut out);
         assert!(out.iter().all(|v| (*v + 1.0).abs() < 1e-12));
     }
 
@@ -108,9 +108,9 @@ mod tests {
             g_gain: 1.0,
             kappa: 0.001,
         };
-        bcf_g_rate(&c, &w, &phi, (3.0, 1.0, 0.0), &mut out);
+        bcf_g_rate(&c, &w, &phi.as_view(), (3.0, 1.0, 0.0), &mut out);
         assert!(out.iter().all(|v| *v == 0.0));
-        bcf_g_rate(&c, &w, &phi, (3.0, 1.0, 1.0), &mut out);
+        bcf_g_rate(&c, &w, &phi.as_view(), (3.0, 1.0, 1.0), &mut out);
         assert!(out.iter().all(|v| (*v + (3.0 + 0.001)).abs() < 1e-12));
     }
 }

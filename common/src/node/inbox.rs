@@ -725,10 +725,11 @@ impl Inbox {
                 sink(&e.latest_event(node, SampleFate::Used { age_s: age }, now_s));
             }
             out.weight = if e.live { e.weight } else { 0.0 };
-            out.sample = match policy.stale {
-                StalePolicy::Hold => e.latest,
-                StalePolicy::Extrapolate => extrapolate(&e.latest, age),
-            };
+            // Assigned in each arm: one copy of the sample, not two through a temporary.
+            match policy.stale {
+                StalePolicy::Hold => out.sample = e.latest,
+                StalePolicy::Extrapolate => out.sample = extrapolate(&e.latest, age),
+            }
             if let Some(shift) = &e.shift {
                 for (x, s) in out.sample.x[0].iter_mut().zip(shift).take(dim) {
                     *x += s;

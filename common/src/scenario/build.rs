@@ -230,17 +230,15 @@ impl Scenario {
             .unwrap_or(&self.spec.controller)
     }
 
-    fn flnn(&self, nn: &NnSpec, id: u32, purpose: &[u8], inputs: usize) -> Flnn {
-        Flnn::new(
-            inputs,
-            &FlnnConfig {
-                neurons: nn.neurons,
-                basis: nn.basis,
-                v_scale: nn.v_scale,
-                bias: nn.bias,
-                seed: seed::derive(nn.feature_seed, id, purpose),
-            },
-        )
+    /// The draw of node `id`'s net for `purpose` (its seed derived from both).
+    fn flnn_config(nn: &NnSpec, id: u32, purpose: &[u8]) -> FlnnConfig {
+        FlnnConfig {
+            neurons: nn.neurons,
+            basis: nn.basis,
+            v_scale: nn.v_scale,
+            bias: nn.bias,
+            seed: seed::derive(nn.feature_seed, id, purpose),
+        }
     }
 
     /// Builds follower `id` (1..=N): true plant, controller with its nominal model and NN,
@@ -350,8 +348,13 @@ impl Scenario {
                         kappa: gains.kappa,
                     },
                     adaptive: Box::new(BcfAdaptive::new(
-                        self.flnn(nn, id, b"bcf_f", M),
-                        self.flnn(nn, id, b"bcf_g", M),
+                        Flnn::stacked(
+                            M,
+                            &[
+                                Self::flnn_config(nn, id, b"bcf_f"),
+                                Self::flnn_config(nn, id, b"bcf_g"),
+                            ],
+                        ),
                         nn.w_f0,
                         nn.w_g0,
                     )),
@@ -395,11 +398,11 @@ impl Scenario {
         let law = law.map_err(|e| ScenarioError::new("controller", e))?;
         let adaptive = nn.map(|nn| {
             let inputs = PchAdaptive::input_len(N, nn.include_reference_acceleration);
-            let nets = (0..N)
-                .map(|k| self.flnn(nn, id, format!("pch_{k}").as_bytes(), inputs))
+            let nets: Vec<FlnnConfig> = (0..N)
+                .map(|k| Self::flnn_config(nn, id, format!("pch_{k}").as_bytes()))
                 .collect();
             PchAdaptive::new(
-                nets,
+                (Flnn::stacked(inputs, &nets), N),
                 nn.learning_rate,
                 nn.kappa,
                 nn.include_reference_acceleration,

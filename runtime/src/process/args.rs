@@ -1,9 +1,11 @@
 //! The command line common to `agent` and `leader`.
 
+use crate::process::report::HostReport;
 use crate::record::{Clock, ProcessRole, Recorder, RecorderConfig, RecorderMeta};
 use crate::rt::sched::{CpuLatencyHold, Grant};
 use crate::rt::sleep_policy::SleepPolicy;
-use crate::rt::steal::{StealMonitor, StealStats};
+use crate::rt::steal::StealMonitor;
+use crate::rt::throttling::RtThrottling;
 use crate::rt::LoopConfig;
 use crate::transport::publisher::PublishOptions;
 use crate::transport::session::TransportConfig;
@@ -66,14 +68,19 @@ pub struct ProcessArgs {
 pub struct LoopHost {
     cpu_latency: Option<CpuLatencyHold>,
     steal: StealMonitor,
+    rt_throttling: Option<RtThrottling>,
 }
 
 impl LoopHost {
     /// Stops the steal monitor and drops the CPU-latency request; returns what the report
-    /// carries: the steal time of the run and the request's bound (us) with its grant.
-    pub fn finish(self) -> (StealStats, Option<(u32, Grant)>) {
-        let steal = self.steal.stop();
-        (steal, self.cpu_latency.map(|h| (h.max_us, h.grant)))
+    /// carries: the steal time of the run, the request's bound (us) with its grant, and
+    /// the real-time throttling read at the start.
+    pub fn finish(self) -> HostReport {
+        HostReport {
+            steal: self.steal.stop(),
+            cpu_latency: self.cpu_latency.map(|h| (h.max_us, h.grant)),
+            rt_throttling: self.rt_throttling,
+        }
     }
 }
 
@@ -109,9 +116,14 @@ impl ProcessArgs {
         if let Some(Grant::Refused { error, hint, .. }) = cpu_latency.as_ref().map(|h| &h.grant) {
             tracing::warn!("CPU latency request refused ({error}); {hint}");
         }
+        let rt_throttling = RtThrottling::read();
+        if let Some(t) = rt_throttling.filter(|_| self.rt_priority > 0) {
+            tracing::debug!("{t}");
+        }
         LoopHost {
             cpu_latency,
             steal: StealMonitor::start(),
+            rt_throttling,
         }
     }
 

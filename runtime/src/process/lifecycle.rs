@@ -130,7 +130,7 @@ impl Process {
                 true,
                 stats,
                 &rx_totals(report),
-                &report.steal,
+                &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
             ls.set_edges(

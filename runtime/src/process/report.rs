@@ -4,6 +4,7 @@
 use crate::record::ProcessRole;
 use crate::rt::sched::Grant;
 use crate::rt::steal::StealStats;
+use crate::rt::throttling::RtThrottling;
 use crate::rt::LoopStatsSnapshot;
 use common::metrics::AgentSummary;
 use serde::{Deserialize, Serialize};
@@ -81,11 +82,23 @@ pub struct ProcessReport {
     /// The "no live path to the leader" warning, counted (agents only): steps without a
     /// path and losses, as the node learnt them from its in-neighbours (THEORY.md 5).
     pub leader_path: Option<common::network_report::NodeReport>,
-    /// The host's steal time during the run (machine-wide), to tell a stalled VM from a
-    /// slow step when reading `loop_stats.overruns`.
+    /// What the host did beside the loop (its fields sit at the top level of the JSON).
+    #[serde(flatten)]
+    pub host: HostReport,
+}
+
+/// The host conditions of a run, to tell a stalled host from a slow step when reading
+/// `loop_stats.overruns`.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct HostReport {
+    /// The host's steal time during the run (machine-wide): a stalled VM.
     pub steal: StealStats,
     /// The `--cpu-latency-us` request: its bound (us) and whether it was granted.
     pub cpu_latency: Option<(u32, Grant)>,
+    /// Linux's real-time throttling at the start (`None` where `/proc` lacks it): while it
+    /// is on, a busy machine can hold a SCHED_FIFO loop off for up to 50 ms per second.
+    #[serde(default)]
+    pub rt_throttling: Option<RtThrottling>,
 }
 
 impl ProcessReport {

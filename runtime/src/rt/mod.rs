@@ -21,6 +21,7 @@ pub mod sched;
 pub mod sleep_policy;
 pub mod slot;
 pub mod steal;
+pub mod throttling;
 pub mod ticker;
 
 pub use ticker::{spawn_loop, Flow, LoopConfig, LoopHandle, LoopStats, LoopStatsSnapshot, Tick};
