@@ -230,7 +230,7 @@ pub fn run(
                     };
                     s.push_input(log_ns, &input);
                 }
-                follower.offer(a.sample, a.bytes, scenario_s(a.rx_wall_ns), &mut sink);
+                follower.offer(&a.sample, a.bytes, scenario_s(a.rx_wall_ns), &mut sink);
             }
             let ended = if loop_stop.raised() {
                 Some(Ended::Signal)

@@ -115,7 +115,8 @@ struct Driven {
 }
 
 /// Offers every follower the samples its in-edges' sources published at `now_s` (the
-/// latest sample of follower j, `leader` for the pin), `bytes[j]` long on the wire.
+/// latest sample of follower j, `leader` for the pin), `bytes[j]` long on the wire,
+/// borrowed from where they were published: the inbox copies what it keeps.
 fn offer_all(
     followers: &mut [Driven],
     leader: &Sample,
@@ -126,19 +127,33 @@ fn offer_all(
     for i in 0..followers.len() {
         for k in 0..followers[i].sources.len() {
             let j = followers[i].sources[k];
-            let s = if j == 0 {
-                *leader
-            } else {
-                *followers[j as usize - 1].follower.published()
+            // No self-loops (the graph refuses them): a follower never hears itself.
+            let (to, s) = match j {
+                0 => (&mut followers[i], leader),
+                j => {
+                    let (to, from) = pair_mut(followers, i, j as usize - 1);
+                    (to, from.follower.published())
+                }
             };
-            let _ = followers[i].follower.inbox_mut().offer(
-                j,
-                s,
-                bytes[j as usize],
-                now_s,
-                &mut |ev| observer.on_fate(ev),
-            );
+            let _ = to
+                .follower
+                .inbox_mut()
+                .offer(j, s, bytes[j as usize], now_s, &mut |ev| {
+                    observer.on_fate(ev)
+                });
         }
+    }
+}
+
+/// `v[i]` mutably beside `v[j]`, for `i != j`.
+fn pair_mut<T>(v: &mut [T], i: usize, j: usize) -> (&mut T, &T) {
+    debug_assert_ne!(i, j);
+    if i < j {
+        let (head, tail) = v.split_at_mut(j);
+        (&mut head[i], &tail[0])
+    } else {
+        let (head, tail) = v.split_at_mut(i);
+        (&mut tail[0], &head[j])
     }
 }
 

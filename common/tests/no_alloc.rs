@@ -297,7 +297,7 @@ fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
             for &(from, to, _) in &links {
                 let _ = followers[to as usize - 1].inbox_mut().offer(
                     from,
-                    published[from as usize],
+                    &published[from as usize],
                     bytes,
                     t,
                     &mut sink,
@@ -354,7 +354,7 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
         for (twin, bits) in twins.iter_mut().zip(&mut last) {
             let (allocs, ()) = allocations_during(|| {
                 let mut sink = |_: &FateEvent| {};
-                twin.offer(leader.sample(), 100, now_s - 1e-4, &mut sink);
+                twin.offer(&leader.sample(), 100, now_s - 1e-4, &mut sink);
                 twin.read(now_s, |_| true, &mut sink);
                 twin.step(k, now_s, |tel| {
                     assert_eq!(tel.t, k as f64 * dt);

@@ -333,7 +333,7 @@ pub fn replay(inputs: &ReplayInputs) -> Result<ReplayOutcome, ReplayError> {
     let mut buf = Vec::new();
     for (k, tick) in inputs.ticks.iter().enumerate() {
         for a in &tick.arrivals {
-            node.offer(a.sample, a.bytes, seconds(a.rx_wall_ns), &mut |_| {});
+            node.offer(&a.sample, a.bytes, seconds(a.rx_wall_ns), &mut |_| {});
         }
         alive.extend(tick.liveliness.iter().copied());
         let now_s = seconds(tick.now_ns);

@@ -278,10 +278,11 @@ impl InEdge {
 
     /// Stores a released sample (`seq` as the transport carried it, `delay_s` added by
     /// netem), unless it is older than the one held ([`SampleFate::Stale`]); the one it
-    /// replaces is superseded if nobody read it.
+    /// replaces is superseded if nobody read it. The only copy of the sample on its way
+    /// into the slot.
     fn store(
         &mut self,
-        (s, seq): (Sample, u64),
+        (s, seq): (&Sample, u64),
         (arrived_s, delay_s): (f64, f64),
         node: u32,
         sink: FateSink,
@@ -307,7 +308,7 @@ impl InEdge {
             sink(&event);
         }
         self.counts.accepted += 1;
-        self.latest = s;
+        self.latest = *s;
         self.latest_seq = seq;
         self.latest_delay_s = delay_s;
         self.arrived_s = arrived_s;
@@ -625,7 +626,7 @@ impl Inbox {
     pub fn offer(
         &mut self,
         source: u32,
-        sample: Sample,
+        sample: &Sample,
         bytes: usize,
         now_s: f64,
         sink: FateSink,
@@ -643,7 +644,7 @@ impl Inbox {
         }
         Some(match &mut edge.link {
             Some(link) => {
-                let verdict = link.offer(now_s, bytes, sample);
+                let verdict = link.offer(now_s, bytes, *sample);
                 if let Verdict::Dropped(reason) = verdict {
                     sink(&FateEvent {
                         node,
@@ -845,7 +846,7 @@ fn drain(e: &mut InEdge, now_s: f64, (node, dim, orders): (u32, usize, usize), s
             }
         };
         match sample {
-            Ok(s) => e.store((s, seq), (d.release_s, d.delay_s()), node, &mut *sink),
+            Ok(s) => e.store((&s, seq), (d.release_s, d.delay_s()), node, &mut *sink),
             Err(reason) => {
                 e.counts.rejected[reason.index()] += 1;
                 sink(&FateEvent {
@@ -916,10 +917,13 @@ mod tests {
             0.0,
             "nothing arrived"
         );
-        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
-        ib.offer(1, sample(1, 0.01, 2.0), 60, 0.01, &mut |_| {});
-        ib.offer(0, sample(0, 0.01, 5.0), 60, 0.01, &mut |_| {});
-        assert_eq!(ib.offer(4, sample(4, 0.0, 0.0), 60, 0.0, &mut |_| {}), None);
+        ib.offer(1, &sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
+        ib.offer(1, &sample(1, 0.01, 2.0), 60, 0.01, &mut |_| {});
+        ib.offer(0, &sample(0, 0.01, 5.0), 60, 0.01, &mut |_| {});
+        assert_eq!(
+            ib.offer(4, &sample(4, 0.0, 0.0), 60, 0.0, &mut |_| {}),
+            None
+        );
         let nbh = ib.refresh(0.01, |_| true, &mut |_| {});
         assert_eq!(nbh.total_weight(), 2.0);
         assert_eq!(nbh.neighbours[0].sample.x[0][0], 2.0);
@@ -938,7 +942,7 @@ mod tests {
             processing_delay: false,
         };
         let mut ib = inbox(None, policy);
-        ib.offer(1, sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
+        ib.offer(1, &sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});
         let nbh = ib.refresh(0.04, |_| true, &mut |_| {});
         assert_eq!(nbh.total_weight(), 1.0);
         assert!((nbh.neighbours[0].sample.x[0][0] - (1.0 + 2.0 * 0.04)).abs() < 1e-12);
@@ -947,7 +951,7 @@ mod tests {
             0.0,
             "timed out"
         );
-        ib.offer(1, sample(1, 0.06, 1.0), 60, 0.06, &mut |_| {});
+        ib.offer(1, &sample(1, 0.06, 1.0), 60, 0.06, &mut |_| {});
         assert_eq!(
             ib.refresh(0.06, |s| s != 1, &mut |_| {}).total_weight(),
             0.0,
@@ -970,7 +974,7 @@ mod tests {
         for k in 0..2000 {
             let t = k as f64 * 0.01;
             for j in [0, 1, 2] {
-                let _ = ib.offer(j, sample(j, t, t), bytes, t, &mut sink);
+                let _ = ib.offer(j, &sample(j, t, t), bytes, t, &mut sink);
             }
             ib.record_own(&sample(3, t, t));
             let _ = ib.refresh(t, |_| true, &mut sink);

@@ -71,7 +71,7 @@ impl TickedFollower {
 
     /// Offers a sample of `sample.node` that arrived at `at_s` (scenario s), `bytes` long
     /// on the wire, to its edge ([`crate::node::inbox::Inbox::offer`]). Allocation-free.
-    pub fn offer(&mut self, sample: Sample, bytes: u32, at_s: f64, sink: FateSink) {
+    pub fn offer(&mut self, sample: &Sample, bytes: u32, at_s: f64, sink: FateSink) {
         let _ = self
             .follower
             .inbox_mut()
