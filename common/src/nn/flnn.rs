@@ -104,9 +104,10 @@ impl Flnn {
 
     /// The hidden layers of several nets that read the same `inputs` inputs (one per input
     /// channel of a law), drawn each from its own config exactly as [`Flnn::new`] draws it
-    /// and stacked into one layer: net `n`'s neurons follow those of nets `0..n`. One [`Flnn::features`] pass then evaluates every net, with
-    /// no half-empty neuron block per net; each neuron's arithmetic is the same as alone,
-    /// so the features are bit-identical. Every config must have the same basis.
+    /// and stacked into one layer: net `n`'s neurons follow those of nets `0..n`. One
+    /// [`Flnn::features`] pass then evaluates every net, with no half-empty neuron block
+    /// per net; each neuron's arithmetic is the same as alone, so the features are
+    /// bit-identical. Every config must have the same basis.
     pub fn stacked(inputs: usize, cfgs: &[FlnnConfig]) -> Self {
         let basis = cfgs.first().map_or(Basis::Tanh, |c| c.basis);
         debug_assert!(cfgs.iter().all(|c| c.basis == basis));

@@ -1,10 +1,10 @@
 //! Linux's real-time throttling, as the host has it set: `SCHED_FIFO` threads may run at
 //! most `kernel.sched_rt_runtime_us` of every `kernel.sched_rt_period_us`. Past that, while
 //! normal tasks wait for a CPU, the kernel preempts the real-time threads for the rest of
-//! the period, so a loop on a busy machine can stall for up to `period - runtime` (50 ms
-//! with the defaults of 950 000 of 1 000 000 us) without being slow itself and without any
-//! steal time (BENCHMARKS.md, "Build and CI time": stalls of 50 to 250 ms, gone with the
-//! throttling off). Each process reads it at start and writes it into its report, next to
+//! the period: up to `period - runtime` (50 ms with the defaults of 950 000 of 1 000 000
+//! us) at a time, in every period the starvation lasts. A loop on a busy machine then
+//! stalls without being slow itself and without any steal time (BENCHMARKS.md, "Build and
+//! CI time": steps of 50 to 250 ms, gone with the throttling off). Each process reads it at start and writes it into its report, next to
 //! the steal time, so that a reader can tell such a stall from a slow step.
 
 use std::fmt;
