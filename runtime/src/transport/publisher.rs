@@ -1,7 +1,9 @@
 //! The publish path: a dedicated thread drains the loop's hand-off queue, encodes each
 //! [`Sample`] as CDR `NodeState` and puts it on the node's state key with the 16-byte
-//! [attachment](super::attachment) and a Zenoh timestamp. The loop thread only pushes into the
-//! [`Handoff`] (lock-free, never blocks); it never touches Zenoh.
+//! [attachment](super::attachment), which carries the sender's sequence number and wall-clock
+//! stamp (no Zenoh timestamp: no receiver reads one, and each cost a clock read and a
+//! timestamp extension on the wire). The loop thread only pushes into the [`Handoff`] (lock-free, never
+//! blocks); it never touches Zenoh.
 //!
 //! Congestion control is [`CongestionControl::Block`] by default, deliberately: if Zenoh
 //! cannot send (a slow or stalled link), the publisher thread waits, the hand-off queue
@@ -117,7 +119,6 @@ impl StatePublisher {
         let thread = {
             let queue = Arc::clone(&queue);
             let stats = Arc::clone(&stats);
-            let session = session.clone();
             std::thread::Builder::new()
                 .name(format!("coop-pub-{node}"))
                 .spawn(move || {
@@ -155,7 +156,6 @@ impl StatePublisher {
                         let put = publisher
                             .put(payload.clone())
                             .attachment(Attachment::of(&s).encode())
-                            .timestamp(session.new_timestamp())
                             .wait();
                         match put {
                             Ok(()) => {
