@@ -72,7 +72,7 @@ fn bench_bcf(c: &mut Criterion) {
         bias: true,
         seed,
     };
-    let mut ad = BcfAdaptive::new(Flnn::stacked(3, &[net(1), net(2)]), 0.0, 1.0);
+    let mut ad = BcfAdaptive::new(3, (&net(1), &net(2)), (0.0, 1.0));
     let neighbours = [link(1.0, sample(2, 1, 4, 0.3))];
     let leader = link(1.0, sample(0, 1, 4, 0.0));
     let nbh = Neighbourhood {
@@ -123,8 +123,7 @@ fn bench_pch(c: &mut Criterion) {
             seed: 9 + k,
         })
         .collect();
-    let net = Flnn::stacked(PchAdaptive::input_len(2, false), &nets);
-    let mut ad = PchAdaptive::new((net, 2), 10.0, 0.001, false);
+    let mut ad = PchAdaptive::new(&nets, 10.0, 0.001, false);
     c.bench_function("pch_tracking::step (two-link, 2 x 6 tanh neurons)", |b| {
         b.iter(|| {
             pch_tracking::step(

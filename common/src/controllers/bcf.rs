@@ -2,7 +2,7 @@
 //! indicator and smooth switching between the NN control and a robustifying term.
 
 use super::Neighbourhood;
-use crate::nn::flnn::Flnn;
+use crate::nn::flnn::{Flnn, FlnnConfig};
 use crate::nn::tuning::{bcf_f_rate, bcf_g_rate, BcfTuning};
 use nalgebra::{DVector, DVectorView, SVector};
 use serde::{Deserialize, Serialize};
@@ -47,15 +47,21 @@ pub struct BcfAdaptive {
 }
 
 impl BcfAdaptive {
-    /// The nets of `f^` and `g^` stacked in `net`, with initial weights
-    /// `W_f(0) = w_f0 1`, `W_g(0) = w_g0 1` (example 3.4.1: 0 and 1).
-    pub fn new(net: Flnn, w_f0: f64, w_g0: f64) -> Self {
-        let n = net.neurons() / 2;
+    /// The nets of `f^` and `g^` for `inputs` states, drawn as `f` and `g` say (of the same
+    /// size) and stacked, with initial weights `W_f(0) = w_f0 1`, `W_g(0) = w_g0 1`
+    /// (example 3.4.1: 0 and 1).
+    pub fn new(
+        inputs: usize,
+        (f, g): (&FlnnConfig, &FlnnConfig),
+        (w_f0, w_g0): (f64, f64),
+    ) -> Self {
+        debug_assert_eq!(f.neurons, g.neurons);
+        let n = f.neurons;
         BcfAdaptive {
             w_f: DVector::from_element(n, w_f0),
             w_g: DVector::from_element(n, w_g0),
             rate: DVector::zeros(n),
-            net,
+            net: Flnn::stacked(inputs, &[*f, *g]),
         }
     }
 }

@@ -18,7 +18,7 @@
 //! terms dominate `M_dot(q_d')/2` (they do in every shipped scenario).
 
 use crate::models::Mechanical;
-use crate::nn::flnn::Flnn;
+use crate::nn::flnn::{Flnn, FlnnConfig};
 use crate::nn::tuning::ip_rate;
 use crate::sample::MAX_DIM;
 use nalgebra::{DVector, DVectorView, SVector};
@@ -137,18 +137,15 @@ pub struct PchAdaptive {
 }
 
 impl PchAdaptive {
-    /// NN of `channels` nets of equal size stacked in `net`, with zero initial weights
-    /// (`W(0) = 0` in every example).
-    pub fn new(
-        (net, channels): (Flnn, usize),
-        gamma_gain: f64,
-        kappa: f64,
-        include_acc: bool,
-    ) -> Self {
-        let neurons = net.neurons() / channels.max(1);
+    /// NN of one net per input channel, drawn as `nets` say (all of the same size) and
+    /// stacked, reading `x_N` with or without `q_d''` (`include_acc`), with zero initial
+    /// weights (`W(0) = 0` in every example).
+    pub fn new(nets: &[FlnnConfig], gamma_gain: f64, kappa: f64, include_acc: bool) -> Self {
+        let neurons = nets.first().map_or(0, |c| c.neurons);
+        debug_assert!(nets.iter().all(|c| c.neurons == neurons));
         PchAdaptive {
-            w: vec![DVector::zeros(neurons); channels],
-            net,
+            w: vec![DVector::zeros(neurons); nets.len()],
+            net: Flnn::stacked(Self::input_len(nets.len(), include_acc), nets),
             gamma_gain,
             kappa,
             include_reference_acceleration: include_acc,

@@ -13,7 +13,7 @@ use crate::models::mass_spring_damper::MassSpringDamper;
 use crate::models::pendulum::Pendulum;
 use crate::models::two_link::TwoLink;
 use crate::models::{bcf_ex1, Brunovsky, MechState, Mechanical};
-use crate::nn::flnn::{Flnn, FlnnConfig};
+use crate::nn::flnn::FlnnConfig;
 use crate::nn::tuning::BcfTuning;
 use crate::node::brunovsky::{BrunovskyLaw, BrunovskyNode};
 use crate::node::inbox::{Inbox, Network};
@@ -348,15 +348,12 @@ impl Scenario {
                         kappa: gains.kappa,
                     },
                     adaptive: Box::new(BcfAdaptive::new(
-                        Flnn::stacked(
-                            M,
-                            &[
-                                Self::flnn_config(nn, id, b"bcf_f"),
-                                Self::flnn_config(nn, id, b"bcf_g"),
-                            ],
+                        M,
+                        (
+                            &Self::flnn_config(nn, id, b"bcf_f"),
+                            &Self::flnn_config(nn, id, b"bcf_g"),
                         ),
-                        nn.w_f0,
-                        nn.w_g0,
+                        (nn.w_f0, nn.w_g0),
                     )),
                 }
             }
@@ -397,12 +394,11 @@ impl Scenario {
         };
         let law = law.map_err(|e| ScenarioError::new("controller", e))?;
         let adaptive = nn.map(|nn| {
-            let inputs = PchAdaptive::input_len(N, nn.include_reference_acceleration);
             let nets: Vec<FlnnConfig> = (0..N)
                 .map(|k| Self::flnn_config(nn, id, format!("pch_{k}").as_bytes()))
                 .collect();
             PchAdaptive::new(
-                (Flnn::stacked(inputs, &nets), N),
+                &nets,
                 nn.learning_rate,
                 nn.kappa,
                 nn.include_reference_acceleration,

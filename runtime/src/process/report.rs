@@ -96,7 +96,8 @@ pub struct HostReport {
     /// The `--cpu-latency-us` request: its bound (us) and whether it was granted.
     pub cpu_latency: Option<(u32, Grant)>,
     /// Linux's real-time throttling at the start (`None` where `/proc` lacks it): while it
-    /// is on, a busy machine can hold a SCHED_FIFO loop off for up to 50 ms per second.
+    /// is on, a busy machine can hold a SCHED_FIFO loop off for up to
+    /// [`RtThrottling::max_stall_us`] per period (50 ms per second by default).
     #[serde(default)]
     pub rt_throttling: Option<RtThrottling>,
 }

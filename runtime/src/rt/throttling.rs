@@ -4,8 +4,9 @@
 //! the period: up to `period - runtime` (50 ms with the defaults of 950 000 of 1 000 000
 //! us) at a time, in every period the starvation lasts. A loop on a busy machine then
 //! stalls without being slow itself and without any steal time (BENCHMARKS.md, "Build and
-//! CI time": steps of 50 to 250 ms, gone with the throttling off). Each process reads it at start and writes it into its report, next to
-//! the steal time, so that a reader can tell such a stall from a slow step.
+//! CI time": steps of 50 to 250 ms, gone with the throttling off). Each process reads it
+//! at start and writes it into its report, next to the steal time, so that a reader can
+//! tell such a stall from a slow step.
 
 use std::fmt;
 

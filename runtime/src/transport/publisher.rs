@@ -1,9 +1,9 @@
 //! The publish path: a dedicated thread drains the loop's hand-off queue, encodes each
 //! [`Sample`] as CDR `NodeState` and puts it on the node's state key with the 16-byte
-//! [attachment](super::attachment), which carries the sender's sequence number and wall-clock
-//! stamp (no Zenoh timestamp: no receiver reads one, and each cost a clock read and a
-//! timestamp extension on the wire). The loop thread only pushes into the [`Handoff`] (lock-free, never
-//! blocks); it never touches Zenoh.
+//! [attachment](super::attachment), which carries the sender's sequence number and
+//! wall-clock stamp (no Zenoh timestamp: no receiver reads one, and each cost a clock read
+//! and a timestamp extension on the wire). The loop thread only pushes into the
+//! [`Handoff`] (lock-free, never blocks); it never touches Zenoh.
 //!
 //! Congestion control is [`CongestionControl::Block`] by default, deliberately: if Zenoh
 //! cannot send (a slow or stalled link), the publisher thread waits, the hand-off queue
