@@ -136,11 +136,19 @@ fn used_times(dir: &RunDir, node: u32, source: u32) -> Vec<u64> {
 /// do not hear it: with a 0.1 s link timeout they run on their live links, agent 3 warns
 /// that it lost its path to the leader and holds, all stay bounded; once the link is
 /// back, Zenoh carries the traffic again by itself and every edge is used again.
-/// Measured: link down 3.02 s; the longest pause in samples used was 3.4 to 3.8 s on
-/// 3 -> 1 and 3 -> 5 and 4.4 to 5.5 s on 2 -> 3 (TCP's retransmission back-off after the
-/// outage, towards the agent behind the cut); agent 3 spent 3879 to 6697 steps without a path in four
-/// runs (once counted as two losses: the link flapped as TCP's backlog arrived); tail max
-/// errors 0.55 to 1.25 rad.
+///
+/// Measured: link down 3.02 s; the longest pause in samples used was 3.3 to 4.6 s on
+/// 3 -> 1 and 3 -> 5 and 3.8 to 5.8 s on 2 -> 3 on an idle host, 8.5 s on 2 -> 3 in a run
+/// whose host stole up to 100 ms per second. A pause is the cut, TCP's retransmission
+/// back-off after it (the samples arrived again 3.2 s after the cut began in that run),
+/// then the drain of what the path held for the cut agent (the router's queues and the
+/// TCP buffers): Zenoh is reliable and `Block`s, so every sample of the outage arrives,
+/// in order, each older than the link timeout and so superseded unused, until the
+/// backlog is through (5.3 s of it in that run, the drain starved with the rest of the
+/// host). Agent 3 spent 3625 to 6697 steps without a path in twelve idle runs and 8011
+/// in that one, the loss counted one to four times (the link flaps as the drain catches
+/// up); tail max errors 0.53 to 1.71 rad. The bounds leave room for a starved drain, and
+/// the run lasts 18 s so that every edge is still seen used again after one.
 #[test]
 #[ignore = "needs root and network namespaces: tests/run runs it where it can"]
 fn a_run_across_network_namespaces_survives_a_link_cut() {
@@ -171,7 +179,7 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
             .arg(scenario_path(SCENARIO))
             .args([
                 "--set",
-                "time.duration_s=12",
+                "time.duration_s=18",
                 "--set",
                 "robustness.link_timeout_s=0.1",
             ])
@@ -214,17 +222,18 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
         assert_eq!(r.ended, Ended::Completed, "agent {i}");
         assert!(s.tracking_error_max_tail < 5.0, "agent {i} bounded: {s:?}");
         if i == 3 {
-            // Lost with the cut; after it a burst of what TCP held can make the link look
-            // live for a moment before the rest arrives, so the loss may be counted twice.
+            // Lost with the cut; after it, as the drain of the backlog catches up, samples
+            // younger than the link timeout can make the link look live for a moment before
+            // older ones arrive again, so the loss may be counted a few times.
             assert!(
-                (1..=3).contains(&path.leader_path_lost)
-                    && (2500..=9000).contains(&path.steps_without_leader_path),
+                (1..=10).contains(&path.leader_path_lost)
+                    && (2500..=14000).contains(&path.steps_without_leader_path),
                 "agent 3 lost its path with the cut, and got it back: {path:?}"
             );
         }
     }
-    // Both sides of the cut: the longest pause in the samples used across it (the cut plus
-    // up to a few seconds of TCP retransmission back-off), and use again after it.
+    // Both sides of the cut: the longest pause in the samples used across it (the cut, TCP's
+    // back-off and the backlog's drain, see above), and use again after it.
     for (node, source) in [(1u32, 3u32), (5, 3), (3, 2)] {
         let used = used_times(&dir, node, source);
         let gap_s = used
@@ -241,7 +250,7 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
              {after} samples used from 8 s on"
         );
         assert!(
-            (2.5..=cut_s + 5.0).contains(&gap_s),
+            (2.5..=cut_s + 10.0).contains(&gap_s),
             "edge {source}->{node}: {gap_s} s"
         );
         assert!(
