@@ -176,21 +176,25 @@ fn agents_that_lose_their_path_to_the_leader_report_it_as_the_simulator_does() {
     ];
     let sim = simulate(SCENARIO, &overrides, &mut NoObserver);
     for i in 1..=5u32 {
-        let real = read_report(dir.path(), ProcessRole::Agent, i)
+        let report = read_report(dir.path(), ProcessRole::Agent, i);
+        let real = report
             .leader_path
             .expect("an agent reports its leader path");
         let virt = sim.network.node(i).expect("node in the sim report");
-        eprintln!("node {i}: launch {real:?}, sim {virt:?}");
+        let skipped = report.loop_stats.skipped;
+        eprintln!("node {i}: launch {real:?} ({skipped} periods skipped), sim {virt:?}");
         let (steps, lost) = (real.steps_without_leader_path, real.leader_path_lost);
         if i <= 3 {
             // 1.5 s of cut less the 0.1 s timeout: ~1400 steps at 1 kHz (measured: 1398,
             // 1398, 1401, equal to the sim's); the clocks may differ by the network's
-            // latency and by periods a loaded machine skips.
+            // latency (20 steps), and a stalled host's skipped periods are steps not run
+            // (measured: 1369 against 1398 with 37 skipped, in a run with up to 70 ms of
+            // steal per second).
             assert_eq!(lost, 1, "node {i}: one loss");
+            let want = virt.steps_without_leader_path;
             assert!(
-                steps.abs_diff(virt.steps_without_leader_path) <= 20,
-                "node {i}: {steps} steps without a path, sim {}",
-                virt.steps_without_leader_path
+                steps <= want + 20 && steps + skipped + 20 >= want,
+                "node {i}: {steps} steps without a path ({skipped} periods skipped), sim {want}"
             );
         } else {
             assert_eq!((steps, lost), (0, 0), "node {i} keeps its path");
