@@ -10,7 +10,7 @@ use coop_tests::{
     leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial,
     simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
-use runtime::process::Ended;
+use runtime::process::{Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
 use runtime::transport::session::{self, TransportConfig};
 use std::process::Command;
@@ -507,7 +507,8 @@ fn hostile_payloads() -> Vec<HostilePut> {
 /// (95 452 in the second; this machine's limit, short of 100 000); every one arrived and
 /// was refused as malformed; agent 1 had 0 overruns in 8001 ticks, wake lateness p99 76
 /// us and max 753 us over the run (unattacked agents: p99 44 to 56 us); tail errors
-/// within 2 % of the simulator's.
+/// within 2 % of the simulator's. On a host that steals, every loop overruns alike, so the
+/// bound is on the overruns the attack adds to the unattacked agents' worst.
 #[test]
 fn a_hostile_publisher_is_refused_counted_and_harmless() {
     use zenoh::Wait;
@@ -613,8 +614,19 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
         &mut NoObserver,
     );
     eprintln!("{rounds} rounds of the battery, {flooded} flood puts at {flood_rate:.0}/s");
-    for i in 1..=5u32 {
-        let r = read_report(dir.path(), ProcessRole::Agent, i);
+    let reports: Vec<_> = (1..=5u32)
+        .map(|i| read_report(dir.path(), ProcessRole::Agent, i))
+        .collect();
+    let attacked = |r: &ProcessReport| r.edges.iter().any(|e| e.source == 3);
+    // What the host itself costs the loops (a VM with steal overruns every loop alike):
+    // the most overruns of an agent that does not hear node 3.
+    let host_overruns = reports
+        .iter()
+        .filter(|r| !attacked(r))
+        .map(|r| r.loop_stats.overruns)
+        .max()
+        .unwrap_or(0);
+    for (r, i) in reports.iter().zip(1u32..) {
         let s = r.summary.as_ref().unwrap();
         let ls = &r.loop_stats;
         eprintln!(
@@ -660,8 +672,11 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
             "agent {i}: the replays are stale: {:?}",
             e.fates
         );
-        // On time through it: at most 1 % of the ticks overran.
-        assert!(ls.overruns * 100 <= ls.ticks_run, "agent {i}: {ls:?}");
+        // On time through it: the attack adds overruns in at most 1 % of the ticks.
+        assert!(
+            ls.overruns <= host_overruns + ls.ticks_run / 100,
+            "agent {i}: {ls:?}; an unattacked agent overran {host_overruns} times"
+        );
     }
 }
 
