@@ -10,7 +10,7 @@ use coop_tests::{
     leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial,
     simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
-use runtime::process::{Ended, ProcessReport};
+use runtime::process::{EdgeReport, Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
 use runtime::transport::session::{self, TransportConfig};
 use std::process::Command;
@@ -617,12 +617,14 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
     let reports: Vec<_> = (1..=5u32)
         .map(|i| read_report(dir.path(), ProcessRole::Agent, i))
         .collect();
-    let attacked = |r: &ProcessReport| r.edges.iter().any(|e| e.source == 3);
+    fn edge_from_3(r: &ProcessReport) -> Option<&EdgeReport> {
+        r.edges.iter().find(|e| e.source == 3)
+    }
     // What the host itself costs the loops (a VM with steal overruns every loop alike):
     // the most overruns of an agent that does not hear node 3.
     let host_overruns = reports
         .iter()
-        .filter(|r| !attacked(r))
+        .filter(|r| edge_from_3(r).is_none())
         .map(|r| r.loop_stats.overruns)
         .max()
         .unwrap_or(0);
@@ -644,7 +646,7 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
                 <= 1.2 * sim.summary.agents[i as usize - 1].tracking_error_max_tail,
             "agent {i} tracks as without the attack: {s:?}"
         );
-        let Some(e) = r.edges.iter().find(|e| e.source == 3) else {
+        let Some(e) = edge_from_3(r) else {
             continue;
         };
         let rejected: u64 = e.rejected.values().sum();

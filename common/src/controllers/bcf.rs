@@ -48,14 +48,14 @@ pub struct BcfAdaptive {
 
 impl BcfAdaptive {
     /// The nets of `f^` and `g^` for `inputs` states, drawn as `f` and `g` say (of the same
-    /// size) and stacked, with initial weights `W_f(0) = w_f0 1`, `W_g(0) = w_g0 1`
-    /// (example 3.4.1: 0 and 1).
+    /// size, or it panics) and stacked, with initial weights `W_f(0) = w_f0 1`,
+    /// `W_g(0) = w_g0 1` (example 3.4.1: 0 and 1).
     pub fn new(
         inputs: usize,
         (f, g): (&FlnnConfig, &FlnnConfig),
         (w_f0, w_g0): (f64, f64),
     ) -> Self {
-        debug_assert_eq!(f.neurons, g.neurons);
+        assert_eq!(f.neurons, g.neurons, "f^ and g^ nets of different sizes");
         let n = f.neurons;
         BcfAdaptive {
             w_f: DVector::from_element(n, w_f0),

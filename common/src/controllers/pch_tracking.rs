@@ -137,12 +137,15 @@ pub struct PchAdaptive {
 }
 
 impl PchAdaptive {
-    /// NN of one net per input channel, drawn as `nets` say (all of the same size) and
-    /// stacked, reading `x_N` with or without `q_d''` (`include_acc`), with zero initial
-    /// weights (`W(0) = 0` in every example).
+    /// NN of one net per input channel, drawn as `nets` say (all of the same size, or it
+    /// panics) and stacked, reading `x_N` with or without `q_d''` (`include_acc`), with
+    /// zero initial weights (`W(0) = 0` in every example).
     pub fn new(nets: &[FlnnConfig], gamma_gain: f64, kappa: f64, include_acc: bool) -> Self {
         let neurons = nets.first().map_or(0, |c| c.neurons);
-        debug_assert!(nets.iter().all(|c| c.neurons == neurons));
+        assert!(
+            nets.iter().all(|c| c.neurons == neurons),
+            "channel nets of different sizes"
+        );
         PchAdaptive {
             w: vec![DVector::zeros(neurons); nets.len()],
             net: Flnn::stacked(Self::input_len(nets.len(), include_acc), nets),

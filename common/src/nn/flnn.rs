@@ -107,10 +107,13 @@ impl Flnn {
     /// and stacked into one layer: net `n`'s neurons follow those of nets `0..n`. One
     /// [`Flnn::features`] pass then evaluates every net, with no half-empty neuron block
     /// per net; each neuron's arithmetic is the same as alone, so the features are
-    /// bit-identical. Every config must have the same basis.
+    /// bit-identical. Every config must have the same basis (panics otherwise).
     pub fn stacked(inputs: usize, cfgs: &[FlnnConfig]) -> Self {
         let basis = cfgs.first().map_or(Basis::Tanh, |c| c.basis);
-        debug_assert!(cfgs.iter().all(|c| c.basis == basis));
+        assert!(
+            cfgs.iter().all(|c| c.basis == basis),
+            "stacked nets of different bases"
+        );
         let neurons: usize = cfgs.iter().map(|c| c.neurons).sum();
         let blocks = neurons.div_ceil(BLOCK);
         let mut packed = vec![[0.0; BLOCK]; blocks * inputs];
