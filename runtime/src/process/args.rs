@@ -109,8 +109,9 @@ impl ProcessArgs {
     }
 
     /// What the process holds beside its loop: the `--cpu-latency-us` request (logged
-    /// when refused) and the steal-time monitor. Start it just before the loop and
-    /// [`LoopHost::finish`] it once the loop thread has ended.
+    /// when refused), the steal-time monitor and the RT throttling setting, read here once
+    /// (logged at debug level with `--rt-priority` above 0). Start it just before the loop
+    /// and [`LoopHost::finish`] it once the loop thread has ended.
     pub fn loop_host(&self) -> LoopHost {
         let cpu_latency = self.cpu_latency_us.0.map(CpuLatencyHold::request);
         if let Some(Grant::Refused { error, hint, .. }) = cpu_latency.as_ref().map(|h| &h.grant) {
