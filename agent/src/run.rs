@@ -331,6 +331,7 @@ pub fn run(
                 .filter(|r| e.rejected(**r) > 0)
                 .map(|r| (r.name().to_string(), e.rejected(*r)))
                 .collect(),
+            missed: e.missed(),
             left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
             fates: outcome
                 .fates

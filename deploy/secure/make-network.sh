@@ -89,6 +89,9 @@ cat >"$out/router.json5" <<JSON5
   scouting: { multicast: { enabled: false } },
   transport: {
     link: {
+      // The real-time lane (state) holds 16 express puts, as in coop's own configs
+      // (runtime/src/transport/session.rs): Zenoh's 2 drop a sample at a 2 ms stall.
+      tx: { queue: { size: { real_time: 16 } } },
       tls: {
         root_ca_certificate: "$out/ca.pem",
         listen_certificate: "$out/router.pem",
@@ -135,6 +138,7 @@ for i in $(seq 0 "$agents"); do
   scouting: { multicast: { enabled: false } },
   transport: {
     link: {
+      tx: { queue: { size: { real_time: 16 } } },
       tls: {
         root_ca_certificate: "$out/ca.pem",
         connect_certificate: "$out/node-$i.pem",

@@ -137,18 +137,20 @@ fn used_times(dir: &RunDir, node: u32, source: u32) -> Vec<u64> {
 /// that it lost its path to the leader and holds, all stay bounded; once the link is
 /// back, Zenoh carries the traffic again by itself and every edge is used again.
 ///
-/// Measured: link down 3.02 s; the longest pause in samples used was 3.3 to 4.6 s on
-/// 3 -> 1 and 3 -> 5 and 3.8 to 5.8 s on 2 -> 3 on an idle host, 8.5 s on 2 -> 3 in a run
-/// whose host stole up to 100 ms per second. A pause is the cut, TCP's retransmission
-/// back-off after it (the samples arrived again 3.2 s after the cut began in that run),
-/// then the drain of what the path held for the cut agent (the router's queues and the
-/// TCP buffers): Zenoh is reliable and `Block`s, so every sample of the outage arrives,
-/// in order, each older than the link timeout and so superseded unused, until the
-/// backlog is through (5.3 s of it in that run, the drain starved with the rest of the
-/// host). Agent 3 spent 3625 to 6697 steps without a path in twelve idle runs and 8011
-/// in that one, the loss counted one to four times (the link flaps as the drain catches
-/// up); tail max errors 0.53 to 1.71 rad. The bounds leave room for a starved drain, and
-/// the run lasts 18 s so that every edge is still seen used again after one.
+/// State puts use Zenoh's `Drop` congestion control (the default), so what the queues
+/// toward the cut agent cannot take is dropped and counted, as sequence gaps (`missed`),
+/// by the receivers; nothing else waits for it. Measured on an idle host, seven runs
+/// (`--nocapture` prints these): link down 3.01 s; the longest pause in samples used 3.15
+/// to 3.27 s on 3 -> 1, 3 -> 5 and 2 -> 3 (the samples flow again when TCP retransmits
+/// after the link is back); at most 19 ms on the edges that do not touch agent 3; 2413 to
+/// 3113 samples missed per cut edge; agent 3 3073 to 3110 steps without a path. With
+/// `--congestion block` (five runs) the router held up agent 2's samples to agent 4 too
+/// while its queue to agent 3 was full (2 -> 4 paused 3.3 to 3.7 s) and delivered the
+/// backlog, each sample older than the link timeout and none missed, before anything new
+/// (2 -> 3 paused 3.4 to 3.9 s; agent 3 3272 to 3739 steps without a path, and up to 8011
+/// on a host that stole 100 ms per second): both checks below fail then. The bounds leave
+/// room for a starved host and for one more TCP back-off (its retransmission timer
+/// doubles: 3.2 s more), and the run lasts 18 s so that every edge is seen used again.
 #[test]
 #[ignore = "needs root and network namespaces: tests/run runs it where it can"]
 fn a_run_across_network_namespaces_survives_a_link_cut() {
@@ -170,7 +172,8 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
         &config,
         format!(
             "{{ mode: \"client\", connect: {{ endpoints: [\"{router_ep}\"] }}, \
-             scouting: {{ multicast: {{ enabled: false }} }} }}"
+             scouting: {{ multicast: {{ enabled: false }} }}, \
+             transport: {{ link: {{ tx: {{ queue: {{ size: {{ real_time: 16 }} }} }} }} }} }}"
         ),
     )
     .unwrap();
@@ -222,40 +225,70 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
         assert_eq!(r.ended, Ended::Completed, "agent {i}");
         assert!(s.tracking_error_max_tail < 5.0, "agent {i} bounded: {s:?}");
         if i == 3 {
-            // Lost with the cut; after it, as the drain of the backlog catches up, samples
-            // younger than the link timeout can make the link look live for a moment before
-            // older ones arrive again, so the loss may be counted a few times.
+            // Lost with the cut, got back after it; counted more than once if the link
+            // flaps as TCP resumes.
             assert!(
-                (1..=10).contains(&path.leader_path_lost)
-                    && (2500..=14000).contains(&path.steps_without_leader_path),
+                (1..=4).contains(&path.leader_path_lost)
+                    && (2500..=7500).contains(&path.steps_without_leader_path),
                 "agent 3 lost its path with the cut, and got it back: {path:?}"
             );
         }
     }
-    // Both sides of the cut: the longest pause in the samples used across it (the cut, TCP's
-    // back-off and the backlog's drain, see above), and use again after it.
+    // Both sides of the cut: the longest pause in the samples used across it (the cut and
+    // TCP's back-off, see above), use again after it, and the samples dropped meanwhile
+    // counted as missed by their receiver.
     for (node, source) in [(1u32, 3u32), (5, 3), (3, 2)] {
         let used = used_times(&dir, node, source);
-        let gap_s = used
-            .windows(2)
-            .map(|w| (w[1] - w[0]) as f64 * 1e-9)
-            .fold(0.0, f64::max);
+        let gap_s = longest_pause_s(&used);
         let last = *used.last().expect("used samples");
         let after = used
             .iter()
             .filter(|&&t| t > used[0] + 8_000_000_000)
             .count();
+        let missed = missed(&dir, node, source);
         eprintln!(
             "edge {source}->{node}: longest pause {gap_s:.3} s (link down {cut_s:.3} s), \
-             {after} samples used from 8 s on"
+             {after} samples used from 8 s on, {missed} missed"
         );
         assert!(
-            (2.5..=cut_s + 10.0).contains(&gap_s),
+            (2.5..=cut_s + 4.5).contains(&gap_s),
             "edge {source}->{node}: {gap_s} s"
         );
         assert!(
             after > 1000 && last > used[0],
             "edge {source}->{node} used again"
         );
+        assert!(
+            missed >= 1000,
+            "edge {source}->{node}: the samples of the cut counted as missed: {missed}"
+        );
     }
+    // The edges that do not touch agent 3 run on through the cut: none waits for agent 3's
+    // queues (as with `Block`, where 2 -> 4 paused as long as the cut).
+    for (node, source) in [(1u32, 0u32), (4, 0), (2, 1), (4, 2), (5, 4)] {
+        let gap_s = longest_pause_s(&used_times(&dir, node, source));
+        eprintln!("edge {source}->{node}: longest pause {gap_s:.3} s");
+        assert!(
+            gap_s < 1.0,
+            "edge {source}->{node} held up by the cut: {gap_s} s"
+        );
+    }
+}
+
+/// The longest interval between successive log times (ns), s.
+fn longest_pause_s(times: &[u64]) -> f64 {
+    times
+        .windows(2)
+        .map(|w| (w[1] - w[0]) as f64 * 1e-9)
+        .fold(0.0, f64::max)
+}
+
+/// The samples agent `node`'s report counts as missed (sequence gaps) on its edge from
+/// `source`.
+fn missed(dir: &RunDir, node: u32, source: u32) -> u64 {
+    read_report(dir.path(), ProcessRole::Agent, node)
+        .edges
+        .iter()
+        .find(|e| e.source == source)
+        .map_or(0, |e| e.missed)
 }

@@ -22,8 +22,9 @@ const IMPAIRMENT: &str = "netem.edges=[{from=2,to=3,delay_ms=20.0,jitter_ms=5.0,
 
 /// `(fate, netem_delay_ns)` of every RxEvent of node `to` from `from`, by sequence number
 /// (several for a duplicate), and the first sequence number the link did not see as the
-/// simulator's does: lost before it (the queue to the loop) or refused by its full queue
-/// (a loop stalled by a loaded machine); from there on the draws are shifted.
+/// simulator's does: lost before it (dropped by a full Zenoh queue on the way, so it has
+/// no event at all, or by the queue to the loop) or refused by its full queue (a loop
+/// stalled by a loaded machine); from there on the draws are shifted.
 fn fates(path: &Path, to: u32, from: u32) -> (BTreeMap<u64, Vec<(Fate, i64)>>, u64) {
     let rec = Recording::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
     let mut out: BTreeMap<u64, Vec<(Fate, i64)>> = BTreeMap::new();
@@ -39,6 +40,10 @@ fn fates(path: &Path, to: u32, from: u32) -> (BTreeMap<u64, Vec<(Fate, i64)>>, u
             }
             out.entry(e.seq).or_default().push((fate, e.netem_delay_ns));
         }
+    }
+    let seqs: Vec<u64> = out.keys().copied().collect();
+    if let Some(w) = seqs.windows(2).find(|w| w[1] != w[0] + 1) {
+        first_shifted = first_shifted.min(w[0] + 1);
     }
     (out, first_shifted)
 }

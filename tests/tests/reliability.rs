@@ -757,6 +757,18 @@ fn every_binary_refuses_bad_files_and_arguments_with_exit_2() {
             "--cpu-latency-us",
         ),
         (
+            "agent",
+            vec![
+                "--scenario",
+                &good,
+                "--node",
+                "2",
+                "--congestion",
+                "sometimes",
+            ],
+            "expected `drop` or `block`, got \"sometimes\"",
+        ),
+        (
             "leader",
             vec!["--scenario", &good, "--fault-slow-step-every", "0"],
             "--fault-slow-step-every",

@@ -13,6 +13,7 @@ use anyhow::Context;
 use common::scenario::Scenario;
 use std::path::PathBuf;
 use std::time::Duration;
+use zenoh::qos::CongestionControl;
 
 /// Flags shared by both binaries (see the README's CLI reference for defaults).
 #[derive(clap::Args, Debug, Clone)]
@@ -43,6 +44,14 @@ pub struct ProcessArgs {
     /// SCHED_FIFO priority of the loop thread (0: do not ask). Refusal is reported, not fatal.
     #[arg(long, default_value_t = 80)]
     pub rt_priority: i32,
+    /// What a state put does when Zenoh's queue for a destination is full: `drop` it (the
+    /// default: state is a latest-value signal, and a cut link then neither holds up the
+    /// sender's other destinations nor leaves a backlog of old samples to drain; each
+    /// dropped sample is a gap its receivers count as `missed`) or `block` until there is
+    /// room (the publisher thread waits; the loop never does, its hand-off queue refuses
+    /// what does not fit, counted as `publish_dropped`).
+    #[arg(long, default_value = "drop", value_parser = parse_congestion)]
+    pub congestion: Congestion,
     /// Do not lock the process's memory (mlockall).
     #[arg(long)]
     pub no_mlock: bool,
@@ -84,6 +93,18 @@ impl LoopHost {
     }
 }
 
+/// The `--congestion` setting: Zenoh's congestion control for state puts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Congestion(pub CongestionControl);
+
+fn parse_congestion(s: &str) -> Result<Congestion, String> {
+    match s.trim() {
+        "drop" => Ok(Congestion(CongestionControl::Drop)),
+        "block" => Ok(Congestion(CongestionControl::Block)),
+        _ => Err(format!("expected `drop` or `block`, got {s:?}")),
+    }
+}
+
 /// The `--cpu-latency-us` setting: a bound in us, or no request.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CpuLatency(pub Option<u32>);
@@ -99,11 +120,13 @@ fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
 }
 
 impl ProcessArgs {
-    /// How the state publisher puts samples: the defaults, with its thread one
-    /// `SCHED_FIFO` level below the loop's (none when the loop asks for none, or for 1).
+    /// How the state publisher puts samples: the defaults, with `--congestion` and its
+    /// thread one `SCHED_FIFO` level below the loop's (none when the loop asks for none,
+    /// or for 1).
     pub fn publish_options(&self) -> PublishOptions {
         PublishOptions {
             thread_priority: (self.rt_priority > 1).then_some(self.rt_priority - 1),
+            congestion: self.congestion.0,
             ..PublishOptions::default()
         }
     }

@@ -22,6 +22,11 @@ pub struct EdgeReport {
     pub accepted: u64,
     /// Samples rejected by validation, by reason.
     pub rejected: std::collections::BTreeMap<String, u64>,
+    /// Sequence numbers skipped between accepted samples: samples lost on the way (dropped
+    /// by a full Zenoh queue of the sender or a router, or by the sender's hand-off queue);
+    /// none before the first sample received (joining late is not a loss).
+    #[serde(default)]
+    pub missed: u64,
     /// Times the sender's liveliness token was deleted (it crashed, was stopped, or lost
     /// the network).
     pub left: u64,

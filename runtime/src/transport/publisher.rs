@@ -5,13 +5,24 @@
 //! and a timestamp extension on the wire). The loop thread only pushes into the
 //! [`Handoff`] (lock-free, never blocks); it never touches Zenoh.
 //!
-//! Congestion control is [`CongestionControl::Block`] by default, deliberately: if Zenoh
-//! cannot send (a slow or stalled link), the publisher thread waits, the hand-off queue
-//! fills and further samples are dropped *there*, where they are counted
-//! ([`Handoff::dropped`]); the loop is never slowed. With `Drop` Zenoh would discard samples
-//! in its own queues without telling anyone. Samples are put with `express` (no batching, the
-//! lower-latency choice for one small message per period) at [`Priority::RealTime`]: state is
-//! the only time-critical traffic; liveliness and the start announcement use the defaults.
+//! Congestion control is [`CongestionControl::Drop`] by default (Zenoh's own default for a
+//! put): state is a latest-value signal, and a sample that cannot be sent now is worth less
+//! than the next one. With `Block`, a queue that cannot drain (a cut or stalled link) stops
+//! whoever pushes into it: in a router, every sample of the sender, so that one agent's 3 s
+//! link cut also stopped an edge that does not touch it (2 -> 4 paused 3.3 to 3.7 s,
+//! `tests/tests/hosts.rs`); and after the cut every sample the queues held arrives first,
+//! in order, each too old to use (the cut edge was used again 0.4 to 0.8 s after the link
+//! came back, against 0.15 to 0.2 s with `Drop`). Nothing is lost silently either way: a sample Zenoh
+//! drops is a gap in the sequence numbers its receivers count
+//! ([`super::subscriber::EdgeStats::missed`], `missed` in each edge of the agent's report)
+//! and in `coop analyze`'s `lost` (sent against received); a sample the hand-off queue
+//! refuses is counted here ([`Handoff::dropped`]). The loop is never slowed either way.
+//! `--congestion block` (agent and leader) gives the old behaviour.
+//!
+//! Samples are put with `express` (no batching, the lower-latency choice for one small
+//! message per period) at [`Priority::RealTime`]: state is the only time-critical traffic.
+//! Liveliness tokens (Zenoh declares them with `Block`) and the start announcement
+//! (repeated every 0.5 s at most) keep Zenoh's defaults.
 //!
 //! The publisher thread itself may run under `SCHED_FIFO` ([`PublishOptions::thread_priority`];
 //! the processes use one below the loop's): a sample is on the wire only when this thread has
@@ -53,10 +64,10 @@ pub struct PublishOptions {
 }
 
 impl Default for PublishOptions {
-    /// Block, express, real-time lane, normal thread priority: see the module doc.
+    /// Drop, express, real-time lane, normal thread priority: see the module doc.
     fn default() -> Self {
         PublishOptions {
-            congestion: CongestionControl::Block,
+            congestion: CongestionControl::Drop,
             express: true,
             priority: Priority::RealTime,
             thread_priority: None,

@@ -25,6 +25,17 @@ pub const EPHEMERAL_LISTEN: &str = "tcp/127.0.0.1:0";
 /// leader wait a second; connecting on loopback costs nothing, so retry faster.
 const CONNECT_RETRY_MS: (u32, u32) = (100, 1000);
 
+/// Batches in the real-time lane's transmission queue of each link (Zenoh's default is 2,
+/// its largest 16). State is put `express`, and an express message takes a batch of its
+/// own, so with 2 a sender whose Zenoh transmit task runs 2 ms late drops a sample (the
+/// `Drop` congestion control of state puts; the receivers count it as missed). The
+/// README's main job for 20 s beside two busy loops, two runs each: 16 and 73 samples
+/// missed with 2 batches, none with 16 (and 20 of 320 000 in one of three idle 40 s runs
+/// with 2). 16 rides out a 16 ms stall, and bounds what a cut link's queue holds to 16
+/// samples; the processes' resident size stayed 68 to 78 MB. Only in the configs coop
+/// makes: a `--zenoh-config` file is used as given.
+const REAL_TIME_QUEUE_BATCHES: u32 = 16;
+
 /// How a process joins the Zenoh network.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum TransportConfig {
@@ -60,6 +71,7 @@ pub fn zenoh_config(cfg: &TransportConfig) -> Result<zenoh::Config, TransportErr
             let mut c = zenoh::Config::default();
             set(&mut c, "mode", "\"router\"")?;
             set(&mut c, "scouting/multicast/enabled", "false")?;
+            set_real_time_queue(&mut c)?;
             set(
                 &mut c,
                 "listen/endpoints",
@@ -77,6 +89,7 @@ pub fn zenoh_config(cfg: &TransportConfig) -> Result<zenoh::Config, TransportErr
             set(&mut c, "mode", "\"peer\"")?;
             set(&mut c, "scouting/multicast/enabled", "false")?;
             set(&mut c, "scouting/gossip/enabled", "true")?;
+            set_real_time_queue(&mut c)?;
             set(
                 &mut c,
                 "listen/endpoints",
@@ -153,6 +166,15 @@ fn endpoint_list(field: &'static str, endpoints: &[String]) -> Result<String, Tr
     Ok(serde_json::Value::from(endpoints.to_vec()).to_string())
 }
 
+/// The real-time lane's queue at [`REAL_TIME_QUEUE_BATCHES`].
+fn set_real_time_queue(c: &mut zenoh::Config) -> Result<(), TransportError> {
+    set(
+        c,
+        "transport/link/tx/queue/size/real_time",
+        &REAL_TIME_QUEUE_BATCHES.to_string(),
+    )
+}
+
 /// Sets one key of a Zenoh config from JSON5 text.
 fn set(c: &mut zenoh::Config, key: &'static str, json5: &str) -> Result<(), TransportError> {
     c.insert_json5(key, json5)
@@ -176,6 +198,11 @@ mod tests {
         .unwrap();
         assert_eq!(c.get_json("mode").unwrap(), "\"peer\"");
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
+        assert_eq!(
+            c.get_json("transport/link/tx/queue/size/real_time")
+                .unwrap(),
+            REAL_TIME_QUEUE_BATCHES.to_string()
+        );
         assert!(c
             .get_json("listen/endpoints")
             .unwrap()
