@@ -30,7 +30,7 @@ use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::stage::{Arrival, QueueStage, RxStage};
-use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
+use runtime::transport::subscriber::{Edge, EdgeStats, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
 
@@ -199,8 +199,12 @@ pub fn run(
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();
     let gauge = StepGauge::default();
-    // The incoming edges as the loop sees them, for the live statistics (`coop top`).
+    // The incoming edges as the loop sees them, for the live statistics (`coop top`), and
+    // the transport's counters of each, in the same order, for the samples that never
+    // arrived (gaps in the sender's sequence numbers).
     let edge_gauges = Arc::new(EdgeGauges::new(&sources));
+    let transport_edges: Vec<Option<Arc<EdgeStats>>> =
+        sources.iter().map(|&s| inbox.edge(s).cloned()).collect();
     let loop_edges = Arc::clone(&edge_gauges);
     let loop_gauge = gauge.clone();
 
@@ -272,7 +276,8 @@ pub fn run(
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
                 let age = e.age(now_s).filter(|_| e.is_live());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
-                loop_edges.set(k, age, e.counts().lost());
+                let missed = transport_edges[k].as_ref().map_or(0, |t| t.missed());
+                loop_edges.set(k, age, e.counts().lost() + missed);
             }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).

@@ -91,9 +91,11 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 received.len(),
                 edge.received
             );
-            // Sent = received on loopback without netem: every sample sent before the
-            // receiver's last step arrived, once; the only ones that may miss are those
-            // still in flight when the receiver stopped listening.
+            // Sent = received on loopback without netem, but for what a full Zenoh queue
+            // dropped (state puts `Drop`; none in an idle run, a few when a stall outlasts
+            // the queue): every sample sent before the receiver's last step arrived, once,
+            // or is a gap the receiver counted as missed; the only others that may miss are
+            // those still in flight when the receiver stopped listening.
             let rx_seqs: BTreeMap<u64, u64> = received.iter().map(|&(s, t)| (s, t)).collect();
             assert_eq!(
                 rx_seqs.len(),
@@ -122,13 +124,21 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 }
             }
             eprintln!(
-                "{j}->{i}: sent {} received {} missing-before-end {missing:?} fates {by_fate:?} unaccounted {unaccounted:?}",
+                "{j}->{i}: sent {} received {} missing-before-end {missing:?} (missed {}) fates {by_fate:?} unaccounted {unaccounted:?}",
                 sent.len(),
-                received.len()
+                received.len(),
+                edge.missed
             );
             assert!(
-                missing.is_empty(),
-                "{j}->{i}: sent but never received: {missing:?}"
+                missing.len() as u64 <= edge.missed,
+                "{j}->{i}: sent but never received, and not counted as missed ({}): {missing:?}",
+                edge.missed
+            );
+            assert!(
+                edge.missed * 20 <= sent.len() as u64,
+                "{j}->{i}: {} of {} samples missed",
+                edge.missed,
+                sent.len()
             );
             assert!(
                 unaccounted.is_empty(),

@@ -64,8 +64,9 @@ pub struct LiveEdge {
     /// Age of the latest sample the last step used, ms; `None` while the edge is not live
     /// (nothing arrived yet, the sender is gone, or past the link timeout).
     pub age_ms: Option<f64>,
-    /// Samples of this edge that never reached a step: dropped by netem or refused by
-    /// validation.
+    /// Samples of this edge that never reached a step: dropped by netem, refused by
+    /// validation, or never arrived (gaps in the sender's sequence numbers: dropped by a
+    /// full Zenoh queue on the way, or not sent by a sender that stalled or restarted).
     pub lost: u64,
 }
 

@@ -148,6 +148,8 @@ pub struct EdgeStats {
     rejected: [AtomicU64; Reject::ALL.len()],
     /// Accepted samples skipped over: sum of (seq jump - 1) between successive accepted seqs.
     missed: AtomicU64,
+    /// Jumps that skipped samples (each one a loss on the way), to throttle their warnings.
+    gaps: AtomicU64,
     /// Accepted samples whose seq is not above every seq accepted before (still delivered).
     out_of_order: AtomicU64,
     /// One more than the highest accepted seq; 0 before the first.
@@ -163,6 +165,7 @@ impl EdgeStats {
             accepted: AtomicU64::new(0),
             rejected: Default::default(),
             missed: AtomicU64::new(0),
+            gaps: AtomicU64::new(0),
             out_of_order: AtomicU64::new(0),
             next_seq: AtomicU64::new(0),
             last_rejection: Mutex::new(None),
@@ -198,8 +201,9 @@ impl EdgeStats {
     }
 
     /// Sequence numbers skipped between accepted samples (lost upstream of this node, e.g.
-    /// dropped by the sender's queue). Samples before the first one received do not count:
-    /// joining late is not a loss. A skipped sample that turns up later stays counted here
+    /// dropped by the sender's queue, or never sent by a sender that stalled or restarted),
+    /// each jump logged as a warning (the 1st, 10th, 100th, ...). Samples before the first
+    /// one received do not count: joining late is not a loss. A skipped sample that turns up later stays counted here
     /// and is also counted in [`EdgeStats::out_of_order`].
     pub fn missed(&self) -> u64 {
         self.missed.load(Ordering::Relaxed)
@@ -224,8 +228,21 @@ impl EdgeStats {
         let prev = self.next_seq.fetch_max(next, Ordering::Relaxed);
         if next <= prev {
             self.out_of_order.fetch_add(1, Ordering::Relaxed);
-        } else if prev > 0 {
-            self.missed.fetch_add(seq - prev, Ordering::Relaxed);
+        } else if prev > 0 && seq > prev {
+            let skipped = seq - prev;
+            let missed = self.missed.fetch_add(skipped, Ordering::Relaxed) + skipped;
+            let gaps = self.gaps.fetch_add(1, Ordering::Relaxed) + 1;
+            if worth_logging(gaps) {
+                tracing::warn!(
+                    source = self.source,
+                    missed,
+                    gaps,
+                    "state samples missing: seq {} to {seq} skipped {skipped} (lost on the \
+                     way, to a full queue or a cut link, or never sent: the sender stalled \
+                     or restarted)",
+                    prev - 1
+                );
+            }
         }
     }
 
