@@ -124,7 +124,8 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 }
             }
             eprintln!(
-                "{j}->{i}: sent {} received {} missing-before-end {missing:?} (missed {}) fates {by_fate:?} unaccounted {unaccounted:?}",
+                "{j}->{i}: sent {} received {} missing-before-end {missing:?} (missed {}) \
+                 fates {by_fate:?} unaccounted {unaccounted:?}",
                 sent.len(),
                 received.len(),
                 edge.missed

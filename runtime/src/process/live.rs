@@ -66,7 +66,7 @@ pub struct LiveEdge {
     pub age_ms: Option<f64>,
     /// Samples of this edge that never reached a step: dropped by netem, refused by
     /// validation, or never arrived (gaps in the sender's sequence numbers: dropped by a
-    /// full Zenoh queue on the way, or not sent by a sender that stalled or restarted).
+    /// full queue on the way, or not sent by a sender that restarted).
     pub lost: u64,
 }
 

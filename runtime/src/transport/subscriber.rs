@@ -200,11 +200,12 @@ impl EdgeStats {
             .sum()
     }
 
-    /// Sequence numbers skipped between accepted samples (lost upstream of this node, e.g.
-    /// dropped by the sender's queue, or never sent by a sender that stalled or restarted),
-    /// each jump logged as a warning (the 1st, 10th, 100th, ...). Samples before the first
-    /// one received do not count: joining late is not a loss. A skipped sample that turns up later stays counted here
-    /// and is also counted in [`EdgeStats::out_of_order`].
+    /// Sequence numbers skipped between accepted samples (lost upstream of this node: dropped
+    /// by a full Zenoh queue of the sender or a router, or by the sender's hand-off queue;
+    /// or never sent, by a sender that restarted and joined at the current period), each
+    /// jump logged as a warning (the 1st, 10th, 100th, ...). Samples before the first one
+    /// received do not count: joining late is not a loss. A skipped sample that turns up
+    /// later stays counted here and is also counted in [`EdgeStats::out_of_order`].
     pub fn missed(&self) -> u64 {
         self.missed.load(Ordering::Relaxed)
     }
@@ -237,9 +238,8 @@ impl EdgeStats {
                     source = self.source,
                     missed,
                     gaps,
-                    "state samples missing: seq {} to {seq} skipped {skipped} (lost on the \
-                     way, to a full queue or a cut link, or never sent: the sender stalled \
-                     or restarted)",
+                    "state samples missing: seq {} to {seq} skipped {skipped} (dropped by a \
+                     full queue on the way, or never sent: the sender restarted)",
                     prev - 1
                 );
             }
