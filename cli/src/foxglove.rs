@@ -55,7 +55,7 @@ pub const LIVE_STATS_SCHEMA: &str = r##"{
         "properties": {
           "source": { "type": "integer" },
           "age_ms": { "type": ["number", "null"], "description": "age of the latest sample used, ms" },
-          "lost": { "type": "integer", "description": "dropped by netem or refused" }
+          "lost": { "type": "integer", "description": "dropped by netem, refused, or never arrived (sequence gaps)" }
         }
       }
     },

@@ -107,7 +107,8 @@ impl SortBy {
 
 /// Column titles of the table: tracking error `|x_i - x_0|`, synchronisation error
 /// `|e_i|`, control effort `|u_i|`, queue drops, and per incoming edge `source:age
-/// ms/lost` (age of the sample the last step used; lost: dropped by netem or refused).
+/// ms/lost` (age of the sample the last step used; lost: dropped by netem, refused, or never
+/// arrived).
 const COLUMNS: [&str; 12] = [
     "node",
     "state",

@@ -266,11 +266,16 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
     // The edges that do not touch agent 3 run on through the cut: none waits for agent 3's
     // queues (as with `Block`, where 2 -> 4 paused as long as the cut).
     for (node, source) in [(1u32, 0u32), (4, 0), (2, 1), (4, 2), (5, 4)] {
-        let gap_s = longest_pause_s(&used_times(&dir, node, source));
-        eprintln!("edge {source}->{node}: longest pause {gap_s:.3} s");
+        let used = used_times(&dir, node, source);
+        let gap_s = longest_pause_s(&used);
+        eprintln!(
+            "edge {source}->{node}: longest pause {gap_s:.3} s, {} samples used",
+            used.len()
+        );
         assert!(
-            gap_s < 1.0,
-            "edge {source}->{node} held up by the cut: {gap_s} s"
+            gap_s < 1.0 && used.len() > 10_000,
+            "edge {source}->{node} held up by the cut: {gap_s} s, {} used",
+            used.len()
         );
     }
 }
@@ -290,5 +295,6 @@ fn missed(dir: &RunDir, node: u32, source: u32) -> u64 {
         .edges
         .iter()
         .find(|e| e.source == source)
-        .map_or(0, |e| e.missed)
+        .unwrap_or_else(|| panic!("agent {node}'s report has no edge from {source}"))
+        .missed
 }

@@ -107,11 +107,15 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 rx_seqs.keys().all(|s| tx_seqs.contains_key(s)),
                 "{j}->{i}: received a seq never sent"
             );
+            // (A sample dropped after the last one received leaves no gap to count: only
+            // the sent-against-received comparison, `coop analyze`'s `lost`, shows it.)
+            let last_rx = rx_seqs.keys().next_back().copied().unwrap_or(0);
             let missing: Vec<u64> = tx_seqs
                 .iter()
                 .filter(|(s, &t)| t < last_step_ns && !rx_seqs.contains_key(s))
                 .map(|(s, _)| *s)
                 .collect();
+            let uncounted = missing.iter().filter(|&&s| s < last_rx).count() as u64;
             // Every received sample has its fate, exactly once: delivered (read by a step),
             // superseded (replaced before any step read it) or unused at the end of the run.
             let mut by_fate: BTreeMap<String, u64> = BTreeMap::new();
@@ -131,7 +135,7 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 edge.missed
             );
             assert!(
-                missing.len() as u64 <= edge.missed,
+                uncounted <= edge.missed && missing.len() as u64 <= edge.missed + 16,
                 "{j}->{i}: sent but never received, and not counted as missed ({}): {missing:?}",
                 edge.missed
             );

@@ -164,10 +164,11 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
         for e in &r.edges {
             let rejected: u64 = e.rejected.values().sum();
             eprintln!(
-                "agent {i} from {}: received {}, accepted {} of {} published, rejected {:?}",
+                "agent {i} from {}: received {}, accepted {} ({} missed) of {} published, rejected {:?}",
                 e.source,
                 e.received,
                 e.accepted,
+                e.missed,
                 published(e.source),
                 e.rejected
             );
@@ -177,12 +178,15 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
                 "agent {i}: every sample counted"
             );
             // The run's own traffic gets through: all but what was sent before this
-            // agent subscribed or after it stopped.
+            // agent subscribed or after it stopped, and what a full queue of the router
+            // dropped (state puts `Drop`), which the agent counts as missed.
             assert!(
-                e.accepted + 200 >= published(e.source),
-                "agent {i} from {}: {} of {}",
+                e.accepted + e.missed + 200 >= published(e.source)
+                    && e.missed * 20 <= published(e.source),
+                "agent {i} from {}: {} accepted and {} missed of {}",
                 e.source,
                 e.accepted,
+                e.missed,
                 published(e.source)
             );
             if e.source == 3 {

@@ -46,10 +46,10 @@ pub struct ProcessArgs {
     pub rt_priority: i32,
     /// What a state put does when Zenoh's queue for a destination is full: `drop` it (the
     /// default: state is a latest-value signal, and a cut link then neither holds up the
-    /// sender's other destinations nor leaves a backlog of old samples to drain; each
-    /// dropped sample is a gap its receivers count as `missed`) or `block` until there is
-    /// room (the publisher thread waits; the loop never does, its hand-off queue refuses
-    /// what does not fit, counted as `publish_dropped`).
+    /// sender's other destinations nor leaves a backlog of old samples to drain; a dropped
+    /// sample is a gap its receivers count as `missed` once a later one arrives) or `block`
+    /// until there is room (the publisher thread waits; the loop never does, its hand-off
+    /// queue refuses what does not fit, counted as `publish_dropped`).
     #[arg(long, default_value = "drop", value_parser = parse_congestion)]
     pub congestion: Congestion,
     /// Do not lock the process's memory (mlockall).

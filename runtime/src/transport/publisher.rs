@@ -12,11 +12,12 @@
 //! link cut also stopped an edge that does not touch it (2 -> 4 paused 3.3 to 3.7 s,
 //! `tests/tests/hosts.rs`); and after the cut every sample the queues held arrives first,
 //! in order, each too old to use (the cut edge was used again 0.4 to 0.8 s after the link
-//! came back, against 0.15 to 0.2 s with `Drop`). Nothing is lost silently either way: a
-//! sample Zenoh drops is a gap in the sequence numbers its receivers count and log
-//! ([`super::subscriber::EdgeStats::missed`], `missed` in each edge of the agent's report)
-//! and in `coop analyze`'s `lost` (sent against received); a sample the hand-off queue
-//! refuses is counted here ([`Handoff::dropped`]). The loop is never slowed either way.
+//! came back, against 0.15 to 0.25 s with `Drop`). What Zenoh drops is a gap in the
+//! sequence numbers its receivers count and log ([`super::subscriber::EdgeStats::missed`],
+//! `missed` in each edge of the agent's report), and every drop is in `coop analyze`'s
+//! `lost` (sent against received, from both files), which alone shows one after the last
+//! sample a receiver got (the end of a run); a sample the hand-off queue refuses is
+//! counted here ([`Handoff::dropped`]). The loop is never slowed either way.
 //! `--congestion block` (agent and leader) gives the old behaviour.
 //!
 //! Samples are put with `express` (no batching, the lower-latency choice for one small

@@ -31,7 +31,8 @@ const CONNECT_RETRY_MS: (u32, u32) = (100, 1000);
 /// `Drop` congestion control of state puts; the receivers count it as missed). The
 /// README's main job for 20 s beside two busy loops, two runs each: 16 and 73 samples
 /// missed with 2 batches, none with 16 (and 20 of 320 000 in one of three idle 40 s runs
-/// with 2). 16 rides out a 16 ms stall, and bounds what a cut link's queue holds to 16
+/// with 2). 16 rides out a 16 ms stall of one sender's link (a router's link toward a
+/// node that hears k senders, 16/k ms), and bounds what a cut link's queue holds to 16
 /// samples; the processes' resident size stayed 68 to 78 MB. Only in the configs coop
 /// makes: a `--zenoh-config` file is used as given.
 const REAL_TIME_QUEUE_BATCHES: u32 = 16;

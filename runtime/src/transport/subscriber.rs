@@ -203,9 +203,11 @@ impl EdgeStats {
     /// Sequence numbers skipped between accepted samples (lost upstream of this node: dropped
     /// by a full Zenoh queue of the sender or a router, or by the sender's hand-off queue;
     /// or never sent, by a sender that restarted and joined at the current period), each
-    /// jump logged as a warning (the 1st, 10th, 100th, ...). Samples before the first one
-    /// received do not count: joining late is not a loss. A skipped sample that turns up
-    /// later stays counted here and is also counted in [`EdgeStats::out_of_order`].
+    /// jump logged as a warning (the 1st, 10th, 100th, ...). A sample refused by validation
+    /// leaves a gap too, so it is counted here as well as in [`EdgeStats::rejected`].
+    /// Samples before the first one received, or after the last, do not count: joining
+    /// late is not a loss, and a drop at the end leaves no gap. A skipped sample that turns
+    /// up later stays counted here and is also counted in [`EdgeStats::out_of_order`].
     pub fn missed(&self) -> u64 {
         self.missed.load(Ordering::Relaxed)
     }
