@@ -30,7 +30,7 @@ use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::stage::{Arrival, QueueStage, RxStage};
-use runtime::transport::subscriber::{Edge, EdgeStats, Fate as RxFate, Inbox, Observer};
+use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
 use runtime::transport::{keys, start, wall_clock_ns};
 use std::sync::{Arc, Mutex};
 
@@ -203,8 +203,7 @@ pub fn run(
     // the transport's counters of each, in the same order, for the samples that never
     // arrived (gaps in the sender's sequence numbers).
     let edge_gauges = Arc::new(EdgeGauges::new(&sources));
-    let transport_edges: Vec<Option<Arc<EdgeStats>>> =
-        sources.iter().map(|&s| inbox.edge(s).cloned()).collect();
+    let transport_edges = inbox.stats().to_vec();
     let loop_edges = Arc::clone(&edge_gauges);
     let loop_gauge = gauge.clone();
 
@@ -276,8 +275,7 @@ pub fn run(
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
                 let age = e.age(now_s).filter(|_| e.is_live());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
-                let missed = transport_edges[k].as_ref().map_or(0, |t| t.missed());
-                loop_edges.set(k, age, e.counts().lost() + missed);
+                loop_edges.set(k, age, e.counts().lost() + transport_edges[k].missed());
             }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).

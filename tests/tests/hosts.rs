@@ -12,7 +12,7 @@ use coop_tests::{
     bin, read_report, repo_root, scenario_path, serial, spawn, wait_for_scenario_time, RunDir,
     Spawned,
 };
-use runtime::process::Ended;
+use runtime::process::{Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -214,8 +214,10 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
     let router_out = router.wait(Duration::from_secs(10));
     assert!(router_out.status.success(), "{}", router_out.text());
 
-    for i in 1..=5u32 {
-        let r = read_report(dir.path(), ProcessRole::Agent, i);
+    let reports: Vec<ProcessReport> = (1..=5u32)
+        .map(|i| read_report(dir.path(), ProcessRole::Agent, i))
+        .collect();
+    for (r, i) in reports.iter().zip(1u32..) {
         let s = r.summary.as_ref().expect("summary");
         let path = r.leader_path.expect("leader path");
         eprintln!(
@@ -245,7 +247,7 @@ fn a_run_across_network_namespaces_survives_a_link_cut() {
             .iter()
             .filter(|&&t| t > used[0] + 8_000_000_000)
             .count();
-        let missed = missed(&dir, node, source);
+        let missed = missed(&reports[node as usize - 1], source);
         eprintln!(
             "edge {source}->{node}: longest pause {gap_s:.3} s (link down {cut_s:.3} s), \
              {after} samples used from 8 s on, {missed} missed"
@@ -288,13 +290,11 @@ fn longest_pause_s(times: &[u64]) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// The samples agent `node`'s report counts as missed (sequence gaps) on its edge from
-/// `source`.
-fn missed(dir: &RunDir, node: u32, source: u32) -> u64 {
-    read_report(dir.path(), ProcessRole::Agent, node)
-        .edges
+/// The samples agent report `r` counts as missed (sequence gaps) on its edge from `source`.
+fn missed(r: &ProcessReport, source: u32) -> u64 {
+    r.edges
         .iter()
         .find(|e| e.source == source)
-        .unwrap_or_else(|| panic!("agent {node}'s report has no edge from {source}"))
+        .unwrap_or_else(|| panic!("agent {}'s report has no edge from {source}", r.node))
         .missed
 }

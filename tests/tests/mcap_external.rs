@@ -134,6 +134,8 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 received.len(),
                 edge.missed
             );
+            // What no gap can count is bounded by one real-time queue of the sender's link
+            // (16 batches, one sample each: runtime's transport::session) dropped at the end.
             assert!(
                 uncounted <= edge.missed && missing.len() as u64 <= edge.missed + 16,
                 "{j}->{i}: sent but never received, and not counted as missed ({}): {missing:?}",

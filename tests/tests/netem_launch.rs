@@ -41,9 +41,12 @@ fn fates(path: &Path, to: u32, from: u32) -> (BTreeMap<u64, Vec<(Fate, i64)>>, u
             out.entry(e.seq).or_default().push((fate, e.netem_delay_ns));
         }
     }
-    let seqs: Vec<u64> = out.keys().copied().collect();
-    if let Some(w) = seqs.windows(2).find(|w| w[1] != w[0] + 1) {
-        first_shifted = first_shifted.min(w[0] + 1);
+    if let Some((a, _)) = out
+        .keys()
+        .zip(out.keys().skip(1))
+        .find(|(a, b)| **b != **a + 1)
+    {
+        first_shifted = first_shifted.min(a + 1);
     }
     (out, first_shifted)
 }

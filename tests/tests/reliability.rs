@@ -766,7 +766,7 @@ fn every_binary_refuses_bad_files_and_arguments_with_exit_2() {
                 "--congestion",
                 "sometimes",
             ],
-            "expected `drop` or `block`, got \"sometimes\"",
+            "invalid value 'sometimes' for '--congestion <CONGESTION>'",
         ),
         (
             "leader",

@@ -50,7 +50,7 @@ pub struct ProcessArgs {
     /// sample is a gap its receivers count as `missed` once a later one arrives) or `block`
     /// until there is room (the publisher thread waits; the loop never does, its hand-off
     /// queue refuses what does not fit, counted as `publish_dropped`).
-    #[arg(long, default_value = "drop", value_parser = parse_congestion)]
+    #[arg(long, value_enum, default_value_t = Congestion::Drop)]
     pub congestion: Congestion,
     /// Do not lock the process's memory (mlockall).
     #[arg(long)]
@@ -93,16 +93,13 @@ impl LoopHost {
     }
 }
 
-/// The `--congestion` setting: Zenoh's congestion control for state puts.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub struct Congestion(pub CongestionControl);
-
-fn parse_congestion(s: &str) -> Result<Congestion, String> {
-    match s.trim() {
-        "drop" => Ok(Congestion(CongestionControl::Drop)),
-        "block" => Ok(Congestion(CongestionControl::Block)),
-        _ => Err(format!("expected `drop` or `block`, got {s:?}")),
-    }
+/// `--congestion` values: Zenoh's congestion control for state puts.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Congestion {
+    /// Drop a put that finds the queue full.
+    Drop,
+    /// Wait for room in the queue.
+    Block,
 }
 
 /// The `--cpu-latency-us` setting: a bound in us, or no request.
@@ -126,7 +123,10 @@ impl ProcessArgs {
     pub fn publish_options(&self) -> PublishOptions {
         PublishOptions {
             thread_priority: (self.rt_priority > 1).then_some(self.rt_priority - 1),
-            congestion: self.congestion.0,
+            congestion: match self.congestion {
+                Congestion::Drop => CongestionControl::Drop,
+                Congestion::Block => CongestionControl::Block,
+            },
             ..PublishOptions::default()
         }
     }
