@@ -34,8 +34,12 @@ const CONNECT_RETRY_MS: (u32, u32) = (100, 1000);
 /// with 2). 16 rides out a 16 ms stall of one sender's link (a router's link toward a
 /// node that hears k senders, 16/k ms), and bounds what a cut link's queue holds to 16
 /// samples; the processes' resident size stayed 68 to 78 MB. Only in the configs coop
-/// makes: a `--zenoh-config` file is used as given.
+/// makes: a `--zenoh-config` file is used as given, with a warning when its queue is
+/// shorter.
 const REAL_TIME_QUEUE_BATCHES: u32 = 16;
+
+/// The Zenoh config key of that queue's length, batches.
+const REAL_TIME_QUEUE_KEY: &str = "transport/link/tx/queue/size/real_time";
 
 /// How a process joins the Zenoh network.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -63,10 +67,14 @@ pub enum TransportConfig {
 pub fn zenoh_config(cfg: &TransportConfig) -> Result<zenoh::Config, TransportError> {
     match cfg {
         TransportConfig::File(path) => {
-            zenoh::Config::from_file(path).map_err(|e| TransportError::ConfigFile {
+            let c = zenoh::Config::from_file(path).map_err(|e| TransportError::ConfigFile {
                 path: path.clone(),
                 reason: e.to_string(),
-            })
+            })?;
+            if let Some(advice) = real_time_queue_advice(&c) {
+                tracing::warn!("{}: {advice}", path.display());
+            }
+            Ok(c)
         }
         TransportConfig::Router { listen } => {
             let mut c = zenoh::Config::default();
@@ -169,11 +177,26 @@ fn endpoint_list(field: &'static str, endpoints: &[String]) -> Result<String, Tr
 
 /// The real-time lane's queue at [`REAL_TIME_QUEUE_BATCHES`].
 fn set_real_time_queue(c: &mut zenoh::Config) -> Result<(), TransportError> {
-    set(
-        c,
-        "transport/link/tx/queue/size/real_time",
-        &REAL_TIME_QUEUE_BATCHES.to_string(),
-    )
+    set(c, REAL_TIME_QUEUE_KEY, &REAL_TIME_QUEUE_BATCHES.to_string())
+}
+
+/// What to add to a user's config (`--zenoh-config`, used as given) whose real-time queue
+/// is shorter than [`REAL_TIME_QUEUE_BATCHES`], so that the user hears why state samples
+/// may go missing on a short stall, and how to prevent it; `None` when it is long enough.
+fn real_time_queue_advice(c: &zenoh::Config) -> Option<String> {
+    let batches: u32 = c
+        .get_json(REAL_TIME_QUEUE_KEY)
+        .ok()
+        .and_then(|v| v.parse().ok())?;
+    (batches < REAL_TIME_QUEUE_BATCHES).then(|| {
+        format!(
+            "{REAL_TIME_QUEUE_KEY} is {batches} batches: a link whose transmit task falls \
+             {batches} state samples behind (at 1 kHz, {batches} ms) drops the next ones \
+             (receivers count them as missed); coop's own configs use \
+             {REAL_TIME_QUEUE_BATCHES}: add transport: {{ link: {{ tx: {{ queue: {{ size: \
+             {{ real_time: {REAL_TIME_QUEUE_BATCHES} }} }} }} }} }}"
+        )
+    })
 }
 
 /// Sets one key of a Zenoh config from JSON5 text.
@@ -200,8 +223,7 @@ mod tests {
         assert_eq!(c.get_json("mode").unwrap(), "\"peer\"");
         assert_eq!(c.get_json("scouting/multicast/enabled").unwrap(), "false");
         assert_eq!(
-            c.get_json("transport/link/tx/queue/size/real_time")
-                .unwrap(),
+            c.get_json(REAL_TIME_QUEUE_KEY).unwrap(),
             REAL_TIME_QUEUE_BATCHES.to_string()
         );
         assert!(c
@@ -223,6 +245,30 @@ mod tests {
         .unwrap_err()
         .to_string();
         assert!(e.contains("connect") && e.contains("127.0.0.1:7447"), "{e}");
+    }
+
+    #[test]
+    fn a_user_config_with_a_short_real_time_queue_gets_the_line_to_add() {
+        let dir = std::env::temp_dir().join(format!("coop-session-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let load = |name: &str, text: &str| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            zenoh_config(&TransportConfig::File(path)).unwrap()
+        };
+        // Zenoh's default (2 batches): the advice names the value and the line.
+        let stock = load("stock.json5", "{ mode: \"client\" }");
+        let advice = real_time_queue_advice(&stock).expect("2 batches is short");
+        assert!(advice.contains("is 2 batches"), "{advice}");
+        assert!(advice.contains("real_time: 16"), "{advice}");
+        let deep = load(
+            "deep.json5",
+            "{ transport: { link: { tx: { queue: { size: { real_time: 16 } } } } } }",
+        );
+        assert_eq!(real_time_queue_advice(&deep), None);
+        // Used as given either way.
+        assert_eq!(stock.get_json(REAL_TIME_QUEUE_KEY).unwrap(), "2");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
