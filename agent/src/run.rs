@@ -18,6 +18,7 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
+use common::wire::seq_horizon;
 use runtime::process::live::{EdgeGauges, StepGauge};
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
@@ -213,6 +214,12 @@ pub fn run(
             let t = tick.index as f64 * dt;
             let now = wall_clock_ns();
             let now_s = scenario_s(now);
+            // What this node's clock allows of the senders' numbers, for the transport's
+            // check (the inbox applies the same one to what it is offered).
+            let horizon = seq_horizon(now_s, dt);
+            for e in &transport_edges {
+                e.set_horizon(horizon);
+            }
             let log_ns = now.max(0) as u64;
             let mut sink = |ev: &FateEvent| {
                 if let Some(s) = &steps_sink {

@@ -483,6 +483,10 @@ fn hostile_payloads() -> Vec<HostilePut> {
     version.version = 99;
     let mut oversized = NodeState::from_sample(&good);
     oversized.x = vec![0.5; 2 * 4000];
+    // Well formed, but numbered 2^40 periods on: kept, every genuine sample after it would
+    // look stale to the inbox.
+    let mut ahead = good;
+    ahead.seq = 1 << 40;
     let whole = msg(&good);
     vec![
         ("malformed", whole[..whole.len() / 2].to_vec(), att(&good)),
@@ -492,13 +496,14 @@ fn hostile_payloads() -> Vec<HostilePut> {
         ("node_id_mismatch", msg(&other), att(&other)),
         ("wrong_version", version.encode(), att(&good)),
         ("bad_attachment", msg(&good), None),
+        ("ahead_of_clock", msg(&ahead), att(&ahead)),
     ]
 }
 
 /// A hostile publisher on the run's Zenoh network (a raw session of the test) sends node
 /// 3's in-neighbours (agents 1 and 5) every kind of bad state: truncated CDR, oversized
 /// arrays, the wrong dimensions, NaN, another node's id, another wire version, no
-/// attachment; then replays a genuine sample it captured earlier (its sequence number
+/// attachment, a sequence number far beyond the run's clock; then replays a genuine sample it captured earlier (its sequence number
 /// goes backwards); then floods node 3's key at 100x the nominal rate (100 000
 /// puts/s for 1 s). Every bad one is refused with its reason, counted and recorded; the
 /// replays pass the transport (they are genuine) and the inbox drops them as stale; the
@@ -673,6 +678,14 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
             e.fates.stale >= 1,
             "agent {i}: the replays are stale: {:?}",
             e.fates
+        );
+        // Node 3's genuine samples kept reaching the steps through it all (a sample
+        // numbered from the future, kept, would have made them stale from then on).
+        assert!(
+            e.fates.used * 2 >= ls.ticks_run,
+            "agent {i}: {} of node 3's samples used in {} ticks",
+            e.fates.used,
+            ls.ticks_run
         );
         // On time through it: the attack adds overruns in at most 1 % of the ticks.
         assert!(

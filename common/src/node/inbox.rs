@@ -20,7 +20,7 @@
 use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_DIM, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
-use crate::wire::{check_state, NodeState, StateReject};
+use crate::wire::{check_seq, check_state, seq_horizon, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -54,7 +54,8 @@ pub enum SampleFate {
     Superseded,
     /// Released after a newer sample of the same sender (reordered by jitter, or a netem
     /// duplicate): the edge kept the newer one. Order is by the sender's sequence number
-    /// as the transport carries it (a corrupted payload cannot reorder).
+    /// as the transport carries it (a corrupted payload cannot reorder), which therefore
+    /// must not be from beyond the receiver's clock ([`StateReject::Ahead`]).
     Stale,
     /// Dropped by netem, for this reason.
     Dropped(DropReason),
@@ -143,7 +144,7 @@ pub struct EdgeCounts {
     /// Delivered with a flipped bit (`Verdict::Corrupted`), accepted or rejected.
     pub corrupted: u64,
     /// Delivered, then refused by validation, per reason (in [`StateReject::ALL`] order).
-    pub rejected: [u64; 5],
+    pub rejected: [u64; StateReject::ALL.len()],
     /// Delivered and valid, so stored in the edge's slot (corrupted ones included).
     pub accepted: u64,
     /// Accepted samples read by at least one refresh.
@@ -210,10 +211,18 @@ pub struct InEdge {
     /// Formation: `o_i - o_j`, added to the positions of what the law reads
     /// ([`Inbox::with_formation`]); `None` outside a formation.
     shift: Option<[f64; MAX_DIM]>,
+    /// The run's period, s: how far ahead of the clock a sequence number may be
+    /// ([`seq_horizon`]).
+    period_s: f64,
+    /// A sequence number up to which [`seq_horizon`] was found to reach at an earlier
+    /// release (the clock only moves on, so it still does): numbers at most this are
+    /// believed without forming the horizon again, which a store then does about once a
+    /// second instead of at every sample.
+    believed_seq: u64,
 }
 
 impl InEdge {
-    fn new(source: u32, weight: f64, link: Option<Link<Sample>>) -> Self {
+    fn new(source: u32, weight: f64, link: Option<Link<Sample>>, period_s: f64) -> Self {
         InEdge {
             source,
             weight,
@@ -227,6 +236,8 @@ impl InEdge {
             link,
             counts: EdgeCounts::default(),
             shift: None,
+            period_s,
+            believed_seq: 0,
         }
     }
 
@@ -277,9 +288,10 @@ impl InEdge {
     }
 
     /// Stores a released sample (`seq` as the transport carried it, `delay_s` added by
-    /// netem), unless it is older than the one held ([`SampleFate::Stale`]); the one it
-    /// replaces is superseded if nobody read it. The only copy of the sample on its way
-    /// into the slot.
+    /// netem), unless it is numbered beyond the clock at its release `arrived_s`
+    /// ([`StateReject::Ahead`], refused) or older than the one held
+    /// ([`SampleFate::Stale`]); the one it replaces is superseded if nobody read it. The
+    /// only copy of the sample on its way into the slot.
     fn store(
         &mut self,
         (s, seq): (&Sample, u64),
@@ -295,6 +307,12 @@ impl InEdge {
             netem_delay_s: delay_s,
             at_s: arrived_s,
         };
+        if seq > self.believed_seq && !self.believes(seq, arrived_s) {
+            self.counts.rejected[StateReject::Ahead.index()] += 1;
+            event.fate = SampleFate::Rejected(StateReject::Ahead);
+            sink(&event);
+            return;
+        }
         if self.arrived && seq <= self.latest_seq {
             self.counts.stale += 1;
             sink(&event);
@@ -314,6 +332,20 @@ impl InEdge {
         self.arrived_s = arrived_s;
         self.arrived = true;
         self.unread = true;
+    }
+
+    /// Whether `seq` is within [`seq_horizon`] at `arrived_s` (then remembered in
+    /// `believed_seq`). Out of line: a store needs it about once a second.
+    #[cold]
+    #[inline(never)]
+    fn believes(&mut self, seq: u64, arrived_s: f64) -> bool {
+        let horizon = seq_horizon(arrived_s, self.period_s);
+        if check_seq(seq, horizon).is_err() {
+            return false;
+        }
+        // `as` truncates towards 0 and saturates: at most the horizon itself.
+        self.believed_seq = horizon as u64;
+        true
     }
 
     /// A fate of the latest sample.
@@ -470,7 +502,7 @@ impl Inbox {
                 }
                 None => None,
             };
-            Ok(InEdge::new(source, weight, link))
+            Ok(InEdge::new(source, weight, link, period_s))
         };
         let edges = in_edges
             .iter()
@@ -932,6 +964,48 @@ mod tests {
         assert_eq!((c.offered, c.used, c.superseded), (2, 1, 1));
         assert!(c.balanced(), "{c:?}");
         assert!(!ib.edges()[1].is_live());
+    }
+
+    /// A sample numbered beyond the clock (period 0.01 s here: 1 s ahead is 100 periods)
+    /// is refused with its reason and counted; kept, it would have made the sender's
+    /// genuine samples after it stale for good.
+    #[test]
+    fn a_sequence_number_from_beyond_the_clock_is_refused_and_the_edge_runs_on() {
+        let mut ib = inbox(None, RxPolicy::default());
+        let mut events = Vec::new();
+        let mut sink = |e: &FateEvent| events.push(*e);
+        ib.offer(1, &sample(1, 0.5, 1.0), 60, 0.5, &mut sink);
+        let mut forged = sample(1, 0.5, 9.0);
+        forged.seq = 1 << 40;
+        ib.offer(1, &forged, 60, 0.5, &mut sink);
+        // Just inside the lead: 0.5 s + 1 s of periods (+2) is the most believed.
+        let mut near = sample(1, 0.5, 3.0);
+        near.seq = 152;
+        ib.offer(1, &near, 60, 0.5, &mut sink);
+        let nbh = ib.refresh(0.5, |_| true, &mut sink);
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0);
+        let c = ib.edges()[0].counts();
+        assert_eq!((c.rejected(StateReject::Ahead), c.accepted), (1, 2));
+        assert!(c.balanced(), "{c:?}");
+        // One past it is refused too, and the genuine stream is used again once its
+        // numbers pass the one just inside.
+        let mut past = near;
+        past.seq = 153;
+        ib.offer(1, &past, 60, 0.5, &mut sink);
+        assert_eq!(ib.edges()[0].counts().rejected(StateReject::Ahead), 2);
+        ib.offer(1, &sample(1, 1.53, 4.0), 60, 1.53, &mut sink);
+        let nbh = ib.refresh(1.53, |_| true, &mut sink);
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 4.0);
+        let refused: Vec<_> = events
+            .iter()
+            .filter(|e| e.fate == SampleFate::Rejected(StateReject::Ahead))
+            .map(|e| e.seq)
+            .collect();
+        assert_eq!(refused, [1 << 40, 153]);
+        assert_eq!(
+            SampleFate::Rejected(StateReject::Ahead).reason(),
+            "ahead_of_clock"
+        );
     }
 
     #[test]

@@ -1,6 +1,7 @@
 //! The checks every receiver applies to a `NodeState` payload from a known sender, in one
 //! place: the runtime's subscriber (after its transport checks: key, attachment) and the
-//! simulator's inbox (for corrupted messages) both call [`check_state`].
+//! simulator's inbox (for corrupted messages) both call [`check_state`]; both refuse a
+//! sequence number from beyond the receiver's clock with [`check_seq`].
 
 use super::{NodeState, WireError};
 use crate::sample::Sample;
@@ -19,16 +20,22 @@ pub enum StateReject {
     NonFinite,
     /// The node id inside the payload is not the sender's.
     NodeMismatch,
+    /// The sequence number is beyond the receiver's [`seq_horizon`]: a sample from a
+    /// period the sender cannot have reached yet (forged, from another run of the same
+    /// scenario, or from a host whose clock is over [`SEQ_LEAD_S`] fast). Kept, it would
+    /// make every genuine sample after it look stale.
+    Ahead,
 }
 
 impl StateReject {
     /// Every reason, in the order of [`StateReject::index`].
-    pub const ALL: [StateReject; 5] = [
+    pub const ALL: [StateReject; 6] = [
         StateReject::Malformed,
         StateReject::Version,
         StateReject::Shape,
         StateReject::NonFinite,
         StateReject::NodeMismatch,
+        StateReject::Ahead,
     ];
 
     /// Position in [`StateReject::ALL`], for per-reason counter arrays.
@@ -44,7 +51,34 @@ impl StateReject {
             StateReject::Shape => "bad_shape",
             StateReject::NonFinite => "non_finite",
             StateReject::NodeMismatch => "node_id_mismatch",
+            StateReject::Ahead => "ahead_of_clock",
         }
+    }
+}
+
+/// How far ahead of a receiver's own clock a sender's sequence number may run, s of
+/// scenario time. Every process ticks period `k` at `t0 + k dt` of its own wall clock
+/// from the announced `t0`, so a genuine sample is at most a period or two ahead of its
+/// receiver; this leaves room for host clocks that disagree, and for a receiver's loop
+/// stalled for up to this long. It is also the longest a sample numbered just inside it
+/// (forged, say) can make the sender's genuine ones look stale.
+pub const SEQ_LEAD_S: f64 = 1.0;
+
+/// The highest sequence number (as `f64`) that a receiver at scenario time `now_s` (s),
+/// in a run of period `period_s` (s), believes any sender can have published: the
+/// sender's period at `now_s + SEQ_LEAD_S`, plus two (a sample carries the number of the
+/// period after the one it ends, and the lead may be shorter than a period).
+pub fn seq_horizon(now_s: f64, period_s: f64) -> f64 {
+    (now_s + SEQ_LEAD_S) / period_s + 2.0
+}
+
+/// Refuses sequence number `seq` past `horizon` ([`seq_horizon`]) as
+/// [`StateReject::Ahead`]. A NaN horizon (no clock yet) refuses nothing.
+pub fn check_seq(seq: u64, horizon: f64) -> Result<(), StateReject> {
+    if seq as f64 > horizon {
+        Err(StateReject::Ahead)
+    } else {
+        Ok(())
     }
 }
 
@@ -91,4 +125,24 @@ pub fn check_state(
 fn has_non_finite(bytes: &[u8]) -> bool {
     cdr::deserialize::<NodeState>(bytes)
         .is_ok_and(|m| !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_horizon_is_the_period_a_second_ahead_plus_two() {
+        // 1 kHz at t = 3 s: a sender is believed up to period 4002.
+        let h = seq_horizon(3.0, 1e-3);
+        assert!((h - 4002.0).abs() < 1e-6, "{h}");
+        assert_eq!(check_seq(4002, h), Ok(()));
+        assert_eq!(check_seq(4003, h), Err(StateReject::Ahead));
+        // Before t = 0 (a sample that came early): still a second's worth.
+        assert_eq!(check_seq(1002, seq_horizon(-0.0, 1e-3)), Ok(()));
+        // A period longer than the lead still allows two periods.
+        assert_eq!(check_seq(2, seq_horizon(0.0, 5.0)), Ok(()));
+        // No clock yet: nothing is refused.
+        assert_eq!(check_seq(u64::MAX, f64::NAN), Ok(()));
+    }
 }

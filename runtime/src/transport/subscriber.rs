@@ -9,7 +9,11 @@
 //!    [`Reject::Version`], [`Reject::Shape`], [`Reject::NonFinite`]);
 //! 3. the node id inside must be the edge's source ([`Reject::NodeMismatch`]);
 //! 4. the [attachment](super::attachment) must be present and agree with the payload
-//!    ([`Reject::Attachment`]).
+//!    ([`Reject::Attachment`]);
+//! 5. its sequence number must not be beyond what this node's clock allows
+//!    ([`Reject::Ahead`], [`common::wire::seq_horizon`]), once the loop has told the edge
+//!    its clock ([`EdgeStats::set_horizon`]): a number from the future would make the
+//!    gap accounting, and the inbox's order, take every genuine sample after it as old.
 //!
 //! An accepted sample goes to the edge's [`RxStage`]. Every sample, accepted or not, is
 //! counted in the edge's [`EdgeStats`] (atomics, readable from any thread) and shown to the
@@ -20,7 +24,7 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
 use common::sample::Sample;
-use common::wire::{check_state, StateReject};
+use common::wire::{check_seq, check_state, StateReject, SEQ_LEAD_S};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -47,11 +51,13 @@ pub enum Reject {
     ForeignSource,
     /// The attachment is missing, not 16 bytes, or disagrees with the payload's seq/stamp.
     Attachment,
+    /// The sequence number is beyond the receiver's clock ([`StateReject::Ahead`]).
+    Ahead,
 }
 
 impl Reject {
     /// Every reason, in the order of [`Reject::index`].
-    pub const ALL: [Reject; 7] = [
+    pub const ALL: [Reject; 8] = [
         Reject::Malformed,
         Reject::Version,
         Reject::Shape,
@@ -59,6 +65,7 @@ impl Reject {
         Reject::NodeMismatch,
         Reject::ForeignSource,
         Reject::Attachment,
+        Reject::Ahead,
     ];
 
     /// Position in [`Reject::ALL`], for per-reason counter arrays.
@@ -76,6 +83,7 @@ impl Reject {
             Reject::NodeMismatch => "node_id_mismatch",
             Reject::ForeignSource => "foreign_source",
             Reject::Attachment => "bad_attachment",
+            Reject::Ahead => StateReject::Ahead.name(),
         }
     }
 }
@@ -90,6 +98,7 @@ impl From<StateReject> for Reject {
             StateReject::Shape => Reject::Shape,
             StateReject::NonFinite => Reject::NonFinite,
             StateReject::NodeMismatch => Reject::NodeMismatch,
+            StateReject::Ahead => Reject::Ahead,
         }
     }
 }
@@ -154,6 +163,9 @@ pub struct EdgeStats {
     out_of_order: AtomicU64,
     /// One more than the highest accepted seq; 0 before the first.
     next_seq: AtomicU64,
+    /// The highest seq this node's clock allows ([`common::wire::seq_horizon`]), `f64`
+    /// bits; NaN (allows any) until the loop sets it.
+    horizon: AtomicU64,
     last_rejection: Mutex<Option<String>>,
 }
 
@@ -168,8 +180,21 @@ impl EdgeStats {
             gaps: AtomicU64::new(0),
             out_of_order: AtomicU64::new(0),
             next_seq: AtomicU64::new(0),
+            horizon: AtomicU64::new(f64::NAN.to_bits()),
             last_rejection: Mutex::new(None),
         }
+    }
+
+    /// The highest sequence number (as `f64`) the receiving node's clock allows now,
+    /// [`common::wire::seq_horizon`] of its current scenario time: samples numbered beyond
+    /// it are refused ([`Reject::Ahead`]). Set by the loop at every tick (one relaxed
+    /// store, no allocation); until the first, nothing is refused for this.
+    pub fn set_horizon(&self, horizon: f64) {
+        self.horizon.store(horizon.to_bits(), Ordering::Relaxed);
+    }
+
+    fn horizon(&self) -> f64 {
+        f64::from_bits(self.horizon.load(Ordering::Relaxed))
     }
 
     /// The edge's source node.
@@ -349,7 +374,7 @@ impl EdgeReceiver {
         let key = s.key_expr().as_str();
         let verdict = judge(
             &self.key,
-            (self.source, self.shape),
+            (self.source, self.shape, self.stats.horizon()),
             key,
             s.kind(),
             &payload,
@@ -390,7 +415,7 @@ impl EdgeReceiver {
 /// `edge_key`); see the module doc for the order of the checks.
 fn judge(
     edge_key: &str,
-    (source, shape): (u32, (usize, usize)),
+    (source, shape, horizon): (u32, (usize, usize), f64),
     key: &str,
     kind: SampleKind,
     payload: &[u8],
@@ -418,6 +443,16 @@ fn judge(
             ),
         ));
     }
+    check_seq(sample.seq, horizon).map_err(|r| {
+        (
+            Reject::from(r),
+            format!(
+                "seq {} is beyond {horizon:.0}, the last this node's clock allows \
+                 ({SEQ_LEAD_S} s ahead): forged, from another run, or a host clock that is fast",
+                sample.seq
+            ),
+        )
+    })?;
     Ok(sample)
 }
 
@@ -437,8 +472,18 @@ mod tests {
         s
     }
 
+    /// `judge` on edge 2 -> this node, whose clock allows seqs up to `horizon`.
+    fn judge_at(
+        horizon: f64,
+        (key, kind): (&str, SampleKind),
+        payload: &[u8],
+        attachment: Option<&[u8]>,
+    ) -> Result<Sample, (Reject, String)> {
+        judge(KEY, (2, SHAPE, horizon), key, kind, payload, attachment)
+    }
+
     fn judge_put(payload: &[u8], attachment: Option<&[u8]>) -> Result<Sample, Reject> {
-        judge(KEY, (2, SHAPE), KEY, SampleKind::Put, payload, attachment).map_err(|(r, _)| r)
+        judge_at(f64::NAN, (KEY, SampleKind::Put), payload, attachment).map_err(|(r, _)| r)
     }
 
     #[test]
@@ -456,11 +501,9 @@ mod tests {
         let att = Attachment::of(&s).encode();
 
         assert_eq!(
-            judge(
-                KEY,
-                (2, SHAPE),
-                "coop/t/*/state",
-                SampleKind::Put,
+            judge_at(
+                f64::NAN,
+                ("coop/t/*/state", SampleKind::Put),
                 &good,
                 Some(&att)
             )
@@ -468,7 +511,7 @@ mod tests {
             Err(Reject::ForeignSource)
         );
         assert_eq!(
-            judge(KEY, (2, SHAPE), KEY, SampleKind::Delete, &[], None).map_err(|e| e.0),
+            judge_at(f64::NAN, (KEY, SampleKind::Delete), &[], None).map_err(|e| e.0),
             Err(Reject::Malformed)
         );
         assert_eq!(
@@ -506,6 +549,13 @@ mod tests {
             judge_put(&good, Some(&wrong.encode())),
             Err(Reject::Attachment)
         );
+
+        // seq 5 against the clock's horizon: refused past it, accepted up to it.
+        let at = |horizon| judge_at(horizon, (KEY, SampleKind::Put), &good, Some(&att));
+        let (reason, detail) = at(4.5).unwrap_err();
+        assert_eq!(reason, Reject::Ahead);
+        assert!(detail.contains("seq 5 is beyond 4"), "{detail}");
+        assert_eq!(at(5.0), Ok(s));
     }
 
     #[test]
