@@ -18,7 +18,6 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use common::wire::seq_horizon;
 use runtime::process::live::{EdgeGauges, StepGauge};
 use runtime::process::signals::wait_unless_stopped;
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
@@ -170,6 +169,9 @@ pub fn run(
     let tx = state_out.tx();
 
     let dt = scenario.spec.time.control_dt_s;
+    // From now on the transport refuses numbers beyond this node's clock (the inbox
+    // does the same to what it stores).
+    inbox.set_clock(start_ns, dt);
     let steps = scenario.steps();
     let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
     let outcome_w = Arc::clone(&outcome);
@@ -214,12 +216,6 @@ pub fn run(
             let t = tick.index as f64 * dt;
             let now = wall_clock_ns();
             let now_s = scenario_s(now);
-            // What this node's clock allows of the senders' numbers, for the transport's
-            // check (the inbox applies the same one to what it is offered).
-            let horizon = seq_horizon(now_s, dt);
-            for e in &transport_edges {
-                e.set_horizon(horizon);
-            }
             let log_ns = now.max(0) as u64;
             let mut sink = |ev: &FateEvent| {
                 if let Some(s) = &steps_sink {

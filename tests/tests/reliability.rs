@@ -679,13 +679,15 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
             "agent {i}: the replays are stale: {:?}",
             e.fates
         );
-        // Node 3's genuine samples kept reaching the steps through it all (a sample
-        // numbered from the future, kept, would have made them stale from then on).
+        // Node 3's genuine samples kept reaching the steps through it all: 7403 and 7386
+        // of 8051 accepted were used in a run (a loop that wakes late finds two and uses
+        // one). A sample numbered from the future, kept, would have made them stale from
+        // the first battery on, 0.5 to 1 s into the 8 s: about a tenth used.
         assert!(
-            e.fates.used * 2 >= ls.ticks_run,
-            "agent {i}: {} of node 3's samples used in {} ticks",
+            e.fates.used * 4 >= e.accepted,
+            "agent {i}: {} of node 3's {} accepted samples used",
             e.fates.used,
-            ls.ticks_run
+            e.accepted
         );
         // On time through it: the attack adds overruns in at most 1 % of the ticks.
         assert!(

@@ -57,19 +57,23 @@ impl StateReject {
 }
 
 /// How far ahead of a receiver's own clock a sender's sequence number may run, s of
-/// scenario time. Every process ticks period `k` at `t0 + k dt` of its own wall clock
-/// from the announced `t0`, so a genuine sample is at most a period or two ahead of its
-/// receiver; this leaves room for host clocks that disagree, and for a receiver's loop
-/// stalled for up to this long. It is also the longest a sample numbered just inside it
-/// (forged, say) can make the sender's genuine ones look stale.
+/// scenario time. Every process ticks period `k` at `t0 + k dt` from the announced `t0`,
+/// and a receiver judges a sample by its arrival on its wall clock, so a genuine sample is
+/// at most a period or two ahead; this leaves room for host clocks that disagree by up to
+/// a second. (A wall clock stepped back by more than this during a run, rather than
+/// slewed, makes its receivers refuse genuine samples for as long as the step.) It is
+/// also how long one sample numbered just inside it (forged, say) makes the sender's
+/// genuine ones look stale.
 pub const SEQ_LEAD_S: f64 = 1.0;
 
 /// The highest sequence number (as `f64`) that a receiver at scenario time `now_s` (s),
 /// in a run of period `period_s` (s), believes any sender can have published: the
 /// sender's period at `now_s + SEQ_LEAD_S`, plus two (a sample carries the number of the
-/// period after the one it ends, and the lead may be shorter than a period).
+/// period after the one it ends, and the lead may be shorter than a period). Before
+/// t = 0 it is that of t = 0: senders publish their first sample (seq 0) ahead of the
+/// start, a launch of many agents more than a second ahead.
 pub fn seq_horizon(now_s: f64, period_s: f64) -> f64 {
-    (now_s + SEQ_LEAD_S) / period_s + 2.0
+    (now_s.max(0.0) + SEQ_LEAD_S) / period_s + 2.0
 }
 
 /// Refuses sequence number `seq` past `horizon` ([`seq_horizon`]) as
@@ -138,8 +142,12 @@ mod tests {
         assert!((h - 4002.0).abs() < 1e-6, "{h}");
         assert_eq!(check_seq(4002, h), Ok(()));
         assert_eq!(check_seq(4003, h), Err(StateReject::Ahead));
-        // Before t = 0 (a sample that came early): still a second's worth.
-        assert_eq!(check_seq(1002, seq_horizon(-0.0, 1e-3)), Ok(()));
+        // Before t = 0 (a first sample sent early): as at t = 0.
+        assert_eq!(check_seq(1002, seq_horizon(-5.0, 1e-3)), Ok(()));
+        assert_eq!(
+            check_seq(1003, seq_horizon(-5.0, 1e-3)),
+            Err(StateReject::Ahead)
+        );
         // A period longer than the lead still allows two periods.
         assert_eq!(check_seq(2, seq_horizon(0.0, 5.0)), Ok(()));
         // No clock yet: nothing is refused.

@@ -10,21 +10,24 @@
 //! 3. the node id inside must be the edge's source ([`Reject::NodeMismatch`]);
 //! 4. the [attachment](super::attachment) must be present and agree with the payload
 //!    ([`Reject::Attachment`]);
-//! 5. its sequence number must not be beyond what this node's clock allows
-//!    ([`Reject::Ahead`], [`common::wire::seq_horizon`]), once the loop has told the edge
-//!    its clock ([`EdgeStats::set_horizon`]): a number from the future would make the
-//!    gap accounting, and the inbox's order, take every genuine sample after it as old.
+//! 5. its sequence number must not be beyond what this node's clock allows at arrival
+//!    ([`Reject::Ahead`], [`common::wire::seq_horizon`]), once the node knows the run's
+//!    start ([`Inbox::set_clock`]): a number from the future would make the gap
+//!    accounting, and the inbox's order, take every genuine sample after it as old. (A
+//!    sample before that instant is not judged so here; the inbox applies the same
+//!    check to what it stores.)
 //!
 //! An accepted sample goes to the edge's [`RxStage`]. Every sample, accepted or not, is
 //! counted in the edge's [`EdgeStats`] (atomics, readable from any thread) and shown to the
 //! optional [`Observer`] with its raw bytes and fate, for the recorder. A bad payload never
 //! panics: it is counted, its reason kept, and logged (throttled).
 
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicI64, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, PoisonError};
 
+use common::node::ticked::scenario_seconds;
 use common::sample::Sample;
-use common::wire::{check_seq, check_state, StateReject, SEQ_LEAD_S};
+use common::wire::{check_seq, check_state, seq_horizon, StateReject, SEQ_LEAD_S};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -163,9 +166,10 @@ pub struct EdgeStats {
     out_of_order: AtomicU64,
     /// One more than the highest accepted seq; 0 before the first.
     next_seq: AtomicU64,
-    /// The highest seq this node's clock allows ([`common::wire::seq_horizon`]), `f64`
-    /// bits; NaN (allows any) until the loop sets it.
-    horizon: AtomicU64,
+    /// The run's start, ns since the UNIX epoch, and period (`f64` bits, s; NaN until
+    /// [`Inbox::set_clock`]): this node's clock, for [`common::wire::seq_horizon`].
+    start_ns: AtomicI64,
+    period_s: AtomicU64,
     last_rejection: Mutex<Option<String>>,
 }
 
@@ -180,21 +184,28 @@ impl EdgeStats {
             gaps: AtomicU64::new(0),
             out_of_order: AtomicU64::new(0),
             next_seq: AtomicU64::new(0),
-            horizon: AtomicU64::new(f64::NAN.to_bits()),
+            start_ns: AtomicI64::new(0),
+            period_s: AtomicU64::new(f64::NAN.to_bits()),
             last_rejection: Mutex::new(None),
         }
     }
 
-    /// The highest sequence number (as `f64`) the receiving node's clock allows now,
-    /// [`common::wire::seq_horizon`] of its current scenario time: samples numbered beyond
-    /// it are refused ([`Reject::Ahead`]). Set by the loop at every tick (one relaxed
-    /// store, no allocation); until the first, nothing is refused for this.
-    pub fn set_horizon(&self, horizon: f64) {
-        self.horizon.store(horizon.to_bits(), Ordering::Relaxed);
+    /// [`Inbox::set_clock`] for this edge.
+    fn set_clock(&self, start_ns: i64, period_s: f64) {
+        self.start_ns.store(start_ns, Ordering::Relaxed);
+        self.period_s.store(period_s.to_bits(), Ordering::Release);
     }
 
-    fn horizon(&self) -> f64 {
-        f64::from_bits(self.horizon.load(Ordering::Relaxed))
+    /// The highest sequence number (as `f64`) this node's clock allows for a sample that
+    /// arrived at `rx_wall_ns` (ns since the UNIX epoch); NaN (allows any) before
+    /// [`Inbox::set_clock`].
+    fn horizon(&self, rx_wall_ns: i64) -> f64 {
+        let period_s = f64::from_bits(self.period_s.load(Ordering::Acquire));
+        if period_s.is_nan() {
+            return f64::NAN;
+        }
+        let start_ns = self.start_ns.load(Ordering::Relaxed);
+        seq_horizon(scenario_seconds(rx_wall_ns, start_ns), period_s)
     }
 
     /// The edge's source node.
@@ -343,6 +354,16 @@ impl Inbox {
         })
     }
 
+    /// This node's clock, once the run's start is known: t = 0 at `start_ns` (ns since the
+    /// UNIX epoch, as announced), one sequence number per `period_s` (s). From then on a
+    /// sample numbered beyond [`common::wire::seq_horizon`] of its arrival is refused
+    /// ([`Reject::Ahead`]).
+    pub fn set_clock(&self, start_ns: i64, period_s: f64) {
+        for e in &self.stats {
+            e.set_clock(start_ns, period_s);
+        }
+    }
+
     /// Counters of every edge, in the order given to [`Inbox::declare`]; clone an `Arc` to
     /// read them from another thread.
     pub fn stats(&self) -> &[Arc<EdgeStats>] {
@@ -374,7 +395,7 @@ impl EdgeReceiver {
         let key = s.key_expr().as_str();
         let verdict = judge(
             &self.key,
-            (self.source, self.shape, self.stats.horizon()),
+            (self.source, self.shape, self.stats.horizon(rx_wall_ns)),
             key,
             s.kind(),
             &payload,
@@ -447,9 +468,10 @@ fn judge(
         (
             Reject::from(r),
             format!(
-                "seq {} is beyond {horizon:.0}, the last this node's clock allows \
-                 ({SEQ_LEAD_S} s ahead): forged, from another run, or a host clock that is fast",
-                sample.seq
+                "seq {} is beyond {}, the last this node's clock allows ({SEQ_LEAD_S} s \
+                 ahead): forged, from another run, or a host clock that is fast",
+                sample.seq,
+                horizon.floor()
             ),
         )
     })?;
@@ -563,6 +585,18 @@ mod tests {
         for (i, r) in Reject::ALL.iter().enumerate() {
             assert_eq!(r.index(), i);
         }
+    }
+
+    #[test]
+    fn the_clock_judges_by_arrival_once_the_start_is_known() {
+        let st = EdgeStats::new(1);
+        assert!(st.horizon(5_000_000_000).is_nan(), "no clock yet");
+        // Started at 2 s (epoch), 1 kHz: a sample arriving at 5 s may be up to 4002.
+        st.set_clock(2_000_000_000, 1e-3);
+        let h = st.horizon(5_000_000_000);
+        assert!((h - 4002.0).abs() < 1e-6, "{h}");
+        // Before the start it is that of t = 0.
+        assert!((st.horizon(0) - 1002.0).abs() < 1e-6);
     }
 
     #[test]
