@@ -8,8 +8,8 @@ use common::scenario::Scenario;
 use common::telemetry::StepTelemetry;
 use common::wire::NodeState;
 use runtime::record::{
-    Clock, Direction, Fate, HistogramSummary, LoopStats, MessageSchema, ProcessRole, Recorder,
-    RecorderConfig, RecorderMeta, RxReport, RECORD_VERSION,
+    Clock, Direction, EdgeRxStats, Fate, HistogramSummary, LoopStats, MessageSchema, ProcessRole,
+    Recorder, RecorderConfig, RecorderMeta, RxReport, RECORD_VERSION,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -117,12 +117,15 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     assert!(got["effort"][0]["u_sq_integral"].as_f64().unwrap() > 0.0);
     assert_eq!(got["settling"].as_array().unwrap().len(), 5);
     // The inboxes' fates are on the record: every edge, every sample used or accounted
-    // for, no netem section (the scenario has none), no sent/lost (no receptions).
+    // for, no netem section (the scenario has none), no sent/lost/missed (no receptions).
     let edges = got["edges"].as_array().unwrap();
     assert_eq!(edges.len(), 8, "{edges:?}");
     for e in edges {
         assert!(e["fates"]["delivered"].as_u64().unwrap() > 3900, "{e}");
-        assert!(e["netem"].is_null() && e["lost"].is_null(), "{e}");
+        assert!(
+            e["netem"].is_null() && e["lost"].is_null() && e["missed"].is_null(),
+            "{e}"
+        );
         let age = e["age_used"]["max_ms"].as_f64().unwrap();
         assert!(age < 1e-3, "one step old at most in virtual time: {e}");
     }
@@ -391,7 +394,7 @@ fn write_two_process_run(dir: &Path) {
         max_ns: 80_000,
         mean_ns: 12_000.0,
     };
-    let stats = LoopStats {
+    let mut stats = LoopStats {
         version: RECORD_VERSION,
         node: 1,
         t: 0.01,
@@ -410,6 +413,12 @@ fn write_two_process_run(dir: &Path) {
         steal_max_per_s_ns: 20_000_000,
         ..LoopStats::default()
     };
+    // The gap the agent's transport counted for LOST_SEQ, on the edge from the leader.
+    stats.set_edges([EdgeRxStats {
+        source: 0,
+        missed: 1,
+        ..EdgeRxStats::default()
+    }]);
     agent.handle().loop_stats(BASE_NS + STEPS * DT_NS, &stats);
     agent.close().unwrap();
 }
@@ -449,7 +458,7 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!((e["from"].as_u64(), e["to"].as_u64()), (Some(0), Some(1)));
     assert_eq!(e["sent"], STEPS + 1);
     assert_eq!(e["received"], STEPS);
-    assert_eq!(e["lost"], 1);
+    assert_eq!((&e["lost"], &e["missed"]), (&1.into(), &1.into()));
     assert_eq!(e["latency"]["p50_ms"], 2.0);
     assert_eq!(e["latency"]["max_ms"], 2.0);
     assert_eq!(e["fates"]["delivered"], STEPS - 1);

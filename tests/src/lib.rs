@@ -9,7 +9,7 @@
 //! serialises the tests inside one binary when the harness runs them on several threads.
 
 use runtime::process::ProcessReport;
-use runtime::record::{Decoded, ProcessRole, Recording};
+use runtime::record::{topics, Decoded, LoopStats, ProcessRole, Recording};
 use std::collections::BTreeMap;
 use std::ffi::OsStr;
 use std::io::Read;
@@ -440,6 +440,17 @@ pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
     let text = std::fs::read_to_string(&path)
         .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
     serde_json::from_str(&text).unwrap_or_else(|e| panic!("cannot parse {}: {e}", path.display()))
+}
+
+/// The final `LoopStats` record of node `node` in `rec` (scenario `scenario`).
+pub fn final_loop_stats(rec: &Recording, scenario: &str, node: u32) -> LoopStats {
+    rec.messages_on(&topics::loop_stats(scenario, node))
+        .filter_map(|m| match m.decode() {
+            Ok(Decoded::LoopStats(l)) if l.is_final => Some(*l),
+            _ => None,
+        })
+        .last()
+        .unwrap_or_else(|| panic!("node {node}: no final LoopStats"))
 }
 
 /// A JSON file.

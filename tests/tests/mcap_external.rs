@@ -63,6 +63,7 @@ fn every_message_is_readable_externally_and_accounted_for() {
             sources.push(0);
         }
         let report = coop_tests::read_report(dir.path(), ProcessRole::Agent, i);
+        let stats = coop_tests::final_loop_stats(&rec[&i], NAME, i);
         // Fates recorded by agent i, by (source, seq).
         let mut fates: HashMap<(u32, u64), Vec<String>> = HashMap::new();
         for m in rec[&i].messages_on(&runtime::record::topics::rx_events(NAME, i)) {
@@ -83,6 +84,16 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 .iter()
                 .find(|e| e.source == j)
                 .expect("edge in the report");
+            // Its final LoopStats carries the transport's counts of the edge too.
+            let on_record = stats.edges[..stats.edge_count as usize]
+                .iter()
+                .find(|e| e.source == j)
+                .expect("edge in the final LoopStats");
+            assert_eq!(
+                (on_record.missed, on_record.refused, on_record.used),
+                (edge.missed, edge.rejected.values().sum(), edge.fates.used),
+                "{j}->{i}: final LoopStats against the report"
+            );
             // The file records every sample the edge counted (and the report is written
             // while the subscription still runs, so the file may hold a few more).
             assert!(

@@ -6,7 +6,8 @@
 use common::sample::NO_LEADER_PATH;
 use common::sim::NoObserver;
 use coop_tests::{
-    coop_analyze, coop_launch, coop_sim, read_json, read_report, serial, simulate, RunDir,
+    coop_analyze, coop_launch, coop_sim, final_loop_stats, read_json, read_report, serial,
+    simulate, RunDir,
 };
 use runtime::record::{topics, Decoded, Fate, ProcessRole, Recording};
 use std::collections::BTreeMap;
@@ -20,12 +21,30 @@ const DURATION_S: f64 = 10.0;
 const IMPAIRMENT: &str = "netem.edges=[{from=2,to=3,delay_ms=20.0,jitter_ms=5.0,reorder=true,\
                           loss={model=\"bernoulli\",p=0.1}}]";
 
-/// `(fate, netem_delay_ns)` of every RxEvent of node `to` from `from`, by sequence number
-/// (several for a duplicate), and the first sequence number the link did not see as the
-/// simulator's does: lost before it (dropped by a full Zenoh queue on the way, so it has
-/// no event at all, or by the queue to the loop) or refused by its full queue (a loop
-/// stalled by a loaded machine); from there on the draws are shifted.
-fn fates(path: &Path, to: u32, from: u32) -> (BTreeMap<u64, Vec<(Fate, i64)>>, u64) {
+/// What the link of node `to` from `from` drew, read from a recording.
+struct Draws {
+    /// `(fate, netem_delay_ns)` of every RxEvent, by sequence number (several for a
+    /// duplicate).
+    by_seq: BTreeMap<u64, Vec<(Fate, i64)>>,
+    /// Where the draws shift: the first sequence number missing after the first one seen
+    /// (lost on the way to the link, by a full Zenoh queue, so it has no event at all, or
+    /// by the queue to the loop), or the first refused by the link's full queue (a loop
+    /// stalled by a loaded machine); from there on the draws are shifted.
+    first_shifted: u64,
+}
+
+impl Draws {
+    /// The first sequence number the link saw: its first draw. The link draws in the order
+    /// of its offers, so when a launch's first samples never reached it (published before
+    /// the route to the subscriber was up), its first draw is that of a later sample than
+    /// in the simulator, and the two are compared from their first draws on.
+    fn first(&self) -> u64 {
+        self.by_seq.keys().next().copied().unwrap_or(0)
+    }
+}
+
+/// The draws of the link of node `to` from `from` in the recording at `path`.
+fn fates(path: &Path, to: u32, from: u32) -> Draws {
     let rec = Recording::read(path).unwrap_or_else(|e| panic!("read {}: {e}", path.display()));
     let mut out: BTreeMap<u64, Vec<(Fate, i64)>> = BTreeMap::new();
     let mut first_shifted = u64::MAX;
@@ -48,7 +67,10 @@ fn fates(path: &Path, to: u32, from: u32) -> (BTreeMap<u64, Vec<(Fate, i64)>>, u
     {
         first_shifted = first_shifted.min(a + 1);
     }
-    (out, first_shifted)
+    Draws {
+        by_seq: out,
+        first_shifted,
+    }
 }
 
 #[test]
@@ -86,14 +108,7 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
 
     // The agent's final LoopStats carries the same per-edge counts as its report.
     let rec = Recording::read(dir.join("agent-3.mcap")).expect("read agent-3.mcap");
-    let stats = rec
-        .messages_on(&topics::loop_stats(NAME, 3))
-        .filter_map(|m| match m.decode() {
-            Ok(Decoded::LoopStats(l)) if l.is_final => Some(l),
-            _ => None,
-        })
-        .last()
-        .expect("a final LoopStats");
+    let stats = final_loop_stats(&rec, NAME, 3);
     let report = read_report(dir.path(), ProcessRole::Agent, 3);
     assert_eq!(stats.edge_count, 1, "node 3 hears node 2 only");
     let edge = &stats.edges[0];
@@ -115,11 +130,14 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
             sim_dir.path().as_os_str(),
         ],
     );
-    let (simulated, _) = fates(&sim_dir.join("sim.mcap"), 3, 2);
-    let (launched, shifted) = fates(&dir.join("agent-3.mcap"), 3, 2);
+    let simulated = fates(&sim_dir.join("sim.mcap"), 3, 2);
+    let launched = fates(&dir.join("agent-3.mcap"), 3, 2);
+    // Samples the launch's link never saw at the start: its draw k is the simulator's k.
+    let late_start = launched.first().saturating_sub(simulated.first());
+    let shifted = launched.first_shifted;
     let (mut compared, mut dropped, mut worst_ns) = (0, 0, 0i64);
-    for (seq, real) in launched.range(..shifted) {
-        let Some(virt) = simulated.get(seq) else {
+    for (seq, real) in launched.by_seq.range(..shifted) {
+        let Some(virt) = simulated.by_seq.get(&(seq - late_start)) else {
             continue;
         };
         let netem_of = |f: &[(Fate, i64)]| -> (bool, i64) {
@@ -136,8 +154,10 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
         compared += 1;
     }
     eprintln!(
-        "2->3: {compared} samples compared (up to seq {shifted}), {dropped} dropped in both, \
-         worst delay difference {worst_ns} ns"
+        "2->3: {compared} samples compared (from seq {} up to {shifted}, {late_start} never \
+         reached the link at the start), {dropped} dropped in both, worst delay difference \
+         {worst_ns} ns",
+        launched.first()
     );
     // On an idle machine every sample reaches the link (measured: all 10000); a loaded
     // one may stall the loop long enough to lose some before it, which ends the comparison.

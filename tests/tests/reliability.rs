@@ -7,8 +7,8 @@
 use common::sim::NoObserver;
 use coop_tests::{
     agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
-    leader_endpoint, leader_pid, read_report, repo_root, scenario_path, send_signal, serial,
-    simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
+    final_loop_stats, leader_endpoint, leader_pid, read_report, repo_root, scenario_path,
+    send_signal, serial, simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
 use runtime::process::{EdgeReport, Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -90,14 +90,7 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
         // The MCAP says so: the final LoopStats carries the same counts, and every control
         // step sits on the grid of the period.
         let rec = Recording::read(dir.join(&format!("agent-{i}.mcap"))).expect("read MCAP");
-        let stats = rec
-            .messages_on(&topics::loop_stats(NAME, i))
-            .filter_map(|m| match m.decode() {
-                Ok(Decoded::LoopStats(l)) if l.is_final => Some(l),
-                _ => None,
-            })
-            .last()
-            .expect("a final LoopStats");
+        let stats = final_loop_stats(&rec, NAME, i);
         assert_eq!(
             (stats.overruns, stats.skipped_ticks),
             (ls.overruns, ls.skipped)

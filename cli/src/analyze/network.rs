@@ -58,6 +58,11 @@ pub struct EdgeFigures {
     pub sent: Option<u64>,
     /// Of those, never recorded by the receiver (lost between the two recorders).
     pub lost: Option<u64>,
+    /// Sequence numbers the receiver's transport counted as skipped between the samples
+    /// it received (its final LoopStats): what was lost on the way, known from the
+    /// receiver's file alone (a loss after its last reception leaves no gap, so `lost`
+    /// may be larger); `None` without that record (a simulated run has none).
+    pub missed: Option<u64>,
     /// Receive rate over the span of the receptions, Hz.
     pub rate_hz: f64,
     /// Receiver's log time minus the sender's stamp, ms (includes clock offset between
@@ -163,6 +168,13 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         }
         None => (None, None),
     };
+    let missed = run.loop_stats.get(&to).and_then(|l| {
+        l.edges
+            .iter()
+            .take(l.edge_count as usize)
+            .find(|e| e.source == from)
+            .map(|e| e.missed)
+    });
     let span_s = match (
         rx.iter().map(|r| r.log_ns).min(),
         rx.iter().map(|r| r.log_ns).max(),
@@ -203,6 +215,7 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         duplicates,
         sent,
         lost,
+        missed,
         rate_hz,
         latency,
         fates,

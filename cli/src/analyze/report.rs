@@ -284,11 +284,12 @@ pub fn tables(a: &Analysis) -> String {
         out += "edges: no network data (simulated run, or no agent file)\n";
     } else {
         out += &format!(
-            "{:>6} {:>8} {:>8} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  fates\n",
+            "{:>6} {:>8} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  fates\n",
             "edge",
             "sent",
             "recv",
             "lost",
+            "missed",
             "rate_hz",
             "lat_p50",
             "lat_p90",
@@ -300,11 +301,12 @@ pub fn tables(a: &Analysis) -> String {
         for e in &s.edges {
             let fates: Vec<String> = e.fates.iter().map(|(k, v)| format!("{k}={v}")).collect();
             out += &format!(
-                "{:>6} {:>8} {:>8} {:>7} {:>8.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  {}\n",
+                "{:>6} {:>8} {:>8} {:>7} {:>7} {:>8.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  {}\n",
                 format!("{}->{}", e.from, e.to),
                 e.sent.map_or("-".into(), |v| v.to_string()),
                 e.received,
                 e.lost.map_or("-".into(), |v| v.to_string()),
+                e.missed.map_or("-".into(), |v| v.to_string()),
                 e.rate_hz,
                 opt_ms(&e.latency, |d| d.p50_ms),
                 opt_ms(&e.latency, |d| d.p90_ms),

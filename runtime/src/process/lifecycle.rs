@@ -133,12 +133,7 @@ impl Process {
                 &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
-            ls.set_edges(
-                report
-                    .edges
-                    .iter()
-                    .map(|e| EdgeRxStats::of(e.source, &e.fates)),
-            );
+            ls.set_edges(report.edges.iter().map(EdgeRxStats::of));
             rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
         }
         if let Some(r) = self.recorder {

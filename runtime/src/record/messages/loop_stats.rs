@@ -20,12 +20,19 @@ pub struct RxTotals {
 /// have a handful per node; a fixed size keeps the record `Copy`).
 pub const MAX_EDGES: usize = 16;
 
-/// What one incoming edge's samples became over the run (the inbox's counts,
-/// `common::node::inbox::EdgeCounts`): netem's verdicts and the controller's use.
+/// What one incoming edge's samples became over the run: what the transport never got or
+/// refused (its counts, `crate::transport::subscriber::EdgeStats`), then the inbox's
+/// (`common::node::inbox::EdgeCounts`): netem's verdicts and the controller's use.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EdgeRxStats {
     /// Sending node (0 = leader).
     pub source: u32,
+    /// Sequence numbers skipped between the samples received: lost on the way (a full
+    /// Zenoh queue of the sender or a router, the sender's hand-off queue) or never sent
+    /// (a sender that restarted).
+    pub missed: u64,
+    /// Received, then refused by validation on arrival (every reason), before the inbox.
+    pub refused: u64,
     /// Samples offered to the edge's netem link (or, without one, handed over).
     pub offered: u64,
     /// Dropped by netem (every reason).
@@ -54,6 +61,8 @@ impl EdgeRxStats {
     pub const SCHEMA: &'static str = "\
 # What one incoming edge's samples became (entries past edge_count are all 0).
 uint32 source          # sending node (0 = leader)
+uint64 missed          # sequence numbers never received (lost on the way)
+uint64 refused         # received, refused by validation on arrival
 uint64 offered         # offered to the edge's netem link
 uint64 dropped_netem   # dropped by netem, every reason
 uint64 delivered       # released by the link
@@ -65,10 +74,13 @@ uint64 superseded      # replaced before any step read them
 uint64 unused          # never read: in the slot or on the link at the end
 ";
 
-    /// The record of an edge's counts as a report gives them.
-    pub fn of(source: u32, f: &common::network_report::EdgeReport) -> EdgeRxStats {
+    /// The record of an edge's counts as a process report gives them.
+    pub fn of(e: &crate::process::report::EdgeReport) -> EdgeRxStats {
+        let f = &e.fates;
         EdgeRxStats {
-            source,
+            source: e.source,
+            missed: e.missed,
+            refused: e.rejected.values().sum(),
             offered: f.offered + f.duplicated,
             dropped_netem: f.dropped.values().sum(),
             delivered: f.delivered,
@@ -255,6 +267,8 @@ mod tests {
         }
         .with_edge(EdgeRxStats {
             source: 2,
+            missed: 3,
+            refused: 4,
             offered: 2000,
             dropped_netem: 200,
             delivered: 1800,
