@@ -14,8 +14,8 @@
 //!    ([`Reject::Ahead`], [`common::wire::seq_horizon`]), once the node knows the run's
 //!    start ([`Inbox::set_clock`]): a number from the future would make the gap
 //!    accounting, and the inbox's order, take every genuine sample after it as old. (A
-//!    sample before that instant is not judged so here; the inbox applies the same
-//!    check to what it stores.)
+//!    sample before that instant is not judged so here, and does not enter the gap
+//!    accounting; the inbox applies the same check to what it stores.)
 //!
 //! An accepted sample goes to the edge's [`RxStage`]. Every sample, accepted or not, is
 //! counted in the edge's [`EdgeStats`] (atomics, readable from any thread) and shown to the
@@ -241,14 +241,16 @@ impl EdgeStats {
     /// or never sent, by a sender that restarted and joined at the current period), each
     /// jump logged as a warning (the 1st, 10th, 100th, ...). A sample refused by validation
     /// leaves a gap too, so it is counted here as well as in [`EdgeStats::rejected`].
-    /// Samples before the first one received, or after the last, do not count: joining
-    /// late is not a loss, and a drop at the end leaves no gap. A skipped sample that turns
+    /// Samples before the first one received once the node knows its clock
+    /// ([`Inbox::set_clock`]), or after the last, do not count: joining late is not a
+    /// loss, and a drop at the end leaves no gap. A skipped sample that turns
     /// up later stays counted here and is also counted in [`EdgeStats::out_of_order`].
     pub fn missed(&self) -> u64 {
         self.missed.load(Ordering::Relaxed)
     }
 
-    /// Accepted samples that arrived after a sample with a higher seq.
+    /// Accepted samples that arrived after a sample with a higher seq (once the node knows
+    /// its clock, as for [`EdgeStats::missed`]).
     pub fn out_of_order(&self) -> u64 {
         self.out_of_order.load(Ordering::Relaxed)
     }
@@ -261,8 +263,15 @@ impl EdgeStats {
             .clone()
     }
 
+    /// Counts an accepted sample, and its place in the sequence once this node has its
+    /// clock: a sample accepted before (not judged against a horizon) could be numbered
+    /// anywhere, and one from far ahead would make every later genuine sample count as
+    /// out of order and no gap as missed for the rest of the run.
     fn count_accepted(&self, seq: u64) {
         self.accepted.fetch_add(1, Ordering::Relaxed);
+        if f64::from_bits(self.period_s.load(Ordering::Acquire)).is_nan() {
+            return;
+        }
         let next = seq.saturating_add(1);
         let prev = self.next_seq.fetch_max(next, Ordering::Relaxed);
         if next <= prev {
@@ -602,11 +611,15 @@ mod tests {
     #[test]
     fn seq_accounting_counts_gaps_and_reordering() {
         let st = EdgeStats::new(1);
+        // Before the clock a sample is not judged: a number far ahead must not become the
+        // edge's highest, or every genuine sample after it would be out of order.
+        st.count_accepted(1 << 40);
+        st.set_clock(0, 1e-3);
         for seq in [10, 11, 14, 12, 15] {
             st.count_accepted(seq);
         }
         // 10 is the first (joining late is no loss), 14 skips 12 and 13, 12 comes late.
-        assert_eq!(st.accepted(), 5);
+        assert_eq!(st.accepted(), 6);
         assert_eq!(st.missed(), 2);
         assert_eq!(st.out_of_order(), 1);
     }
