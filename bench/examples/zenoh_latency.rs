@@ -25,7 +25,8 @@
 //!   through its own `Handoff`/`StatePublisher`; ping's `Inbox` validates the echo into a
 //!   slot and takes the time. So each direction is coop's state path as the README defines
 //!   it, "publish in j -> visible in i's slot": hand-off, publisher thread, encode, put,
-//!   receive, validate, slot. (An earlier version also woke a reader thread on each side,
+//!   receive, validate (with each inbox's clock set, as an agent's is once it knows the
+//!   start, so the sequence-number check is on the path), slot. (An earlier version also woke a reader thread on each side,
 //!   a wake-up a real loop, which reads its slot on its own tick, does not pay.)
 //!
 //! The first second of each phase is warm-up and not counted.
@@ -135,6 +136,9 @@ impl Opts {
             self.publish
                 .thread_priority
                 .map_or("off".into(), |p| p.to_string()),
+            // Pong's inbox judges ping's sequence numbers by this rate.
+            "--rate-hz".into(),
+            self.rate_hz.to_string(),
         ]
     }
 }
@@ -299,7 +303,7 @@ fn pong(o: &Opts) -> AnyResult<()> {
             },
         })
     };
-    let _inbox = Inbox::declare(
+    let inbox = Inbox::declare(
         &session,
         &scenario,
         (
@@ -311,6 +315,9 @@ fn pong(o: &Opts) -> AnyResult<()> {
         ),
         None,
     )?;
+    // As an agent does once it knows the start: from here on every sample's number is
+    // judged against this clock (ping's coop phase starts later, so its numbers are inside).
+    inbox.set_clock(wall_clock_ns(), 1.0 / o.rate_hz);
     let watch = NeighbourWatch::declare(&session, &scenario, &[PING])?;
     let _token = liveliness::announce(&session, &scenario, PONG)?;
     while watch.losses() == 0 {
@@ -553,6 +560,8 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
             ),
             None,
         )?;
+        // The echoes carry ping's numbers, one per period from here on.
+        inbox.set_clock(wall_clock_ns(), 1.0 / o.rate_hz);
         let queue = Arc::new(Handoff::new(64)?);
         let publisher =
             StatePublisher::spawn(session, scenario, PING, Arc::clone(&queue), o.publish, None)?;
