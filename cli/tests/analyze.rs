@@ -376,6 +376,30 @@ fn write_two_process_run(dir: &Path) {
                 payload_size: 100,
             };
             h.rx_event(sent + LATENCY_NS, &report, String::new());
+        } else {
+            // What arrives in its place is refused on arrival (numbered beyond the agent's
+            // clock, say): the agent records the payload as received, with its arrival as
+            // publish time, and a dropped_invalid event at the same instant. It is not a
+            // reception: LOST_SEQ stays lost.
+            let at = x.stamp_ns as u64 + LATENCY_NS;
+            h.message(
+                Direction::Rx,
+                topic(0),
+                MessageSchema::NODE_STATE,
+                at,
+                at,
+                NodeState::from_sample(&x).encode(),
+            );
+            let report = RxReport {
+                node: 1,
+                source: 0,
+                seq: 0,
+                fate: Fate::DroppedInvalid,
+                netem_delay_ns: 0,
+                age_used_ns: -1,
+                payload_size: 100,
+            };
+            h.rx_event(at, &report, "ahead_of_clock: seq 3 beyond 2".into());
         }
         if k < STEPS {
             let mut tel = StepTelemetry::new(1, 2, 4);
@@ -451,7 +475,8 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert!((a["sync_error_max_tail"].as_f64().unwrap() - 0.5).abs() < 1e-12);
     assert!((a["u_max"].as_f64().unwrap() - 5.0).abs() < 1e-12);
     assert_eq!(got["tracking_gaps"][0]["from_control_step"], 0);
-    // Edge 0 -> 1: 11 sent, 10 received, 1 lost, 2 ms latency, one netem drop.
+    // Edge 0 -> 1: 11 sent, 10 received (and one refused on arrival), 1 lost, 2 ms
+    // latency, one netem drop.
     let edges = got["edges"].as_array().unwrap();
     assert_eq!(edges.len(), 1, "{edges:?}");
     let e = &edges[0];
@@ -463,6 +488,7 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(e["latency"]["max_ms"], 2.0);
     assert_eq!(e["fates"]["delivered"], STEPS - 1);
     assert_eq!(e["fates"]["dropped_netem"], 1);
+    assert_eq!(e["fates"]["dropped_invalid"], 1);
     assert_eq!(e["age_used"]["p99_ms"], 2.5);
     assert_eq!(e["age_used"]["count"], STEPS - 1);
     let p = &got["processes"][0];

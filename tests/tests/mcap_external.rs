@@ -84,7 +84,9 @@ fn every_message_is_readable_externally_and_accounted_for() {
                 .iter()
                 .find(|e| e.source == j)
                 .expect("edge in the report");
-            // Its final LoopStats carries the transport's counts of the edge too.
+            // Its final LoopStats carries the transport's counts of the edge too: the same
+            // numbers the report holds, written into the MCAP at the end (this checks that
+            // they reach the record, not the counting itself, which the lines below do).
             let on_record = stats.edges[..stats.edge_count as usize]
                 .iter()
                 .find(|e| e.source == j)

@@ -4,11 +4,11 @@
 use common::sample::Sample;
 use common::scenario::Scenario;
 use runtime::record::{
-    ControlStep, Decoded, LoopStats, RecordError, Recording, RxEvent, PROCESS_METADATA,
+    ControlStep, Decoded, Fate, LoopStats, RecordError, Recording, RxEvent, PROCESS_METADATA,
     SCENARIO_ATTACHMENT, STATS_METADATA,
 };
 use serde::Serialize;
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 /// Why a run could not be loaded. Every variant names the path.
@@ -93,7 +93,8 @@ pub struct RunData {
     pub files: Vec<FileInfo>,
     /// Samples each node sent (`Direction::Tx`), by sender, sorted by sample time.
     pub tx: BTreeMap<u32, Vec<Stamped>>,
-    /// Samples received, by (receiver, sender), in file order.
+    /// Samples received, by (receiver, sender), in file order; not those refused on
+    /// arrival (recorded too, but no reception).
     pub rx: BTreeMap<(u32, u32), Vec<Stamped>>,
     /// Control steps by node, sorted by scenario time.
     pub steps: BTreeMap<u32, Vec<Logged<ControlStep>>>,
@@ -281,6 +282,7 @@ impl RunDataBuilder {
     }
 
     fn finish(mut self, label: String, scenario: Scenario) -> RunData {
+        self.drop_refused_rx();
         for v in self.tx.values_mut() {
             v.sort_by(|a, b| a.sample.t.total_cmp(&b.sample.t));
         }
@@ -297,6 +299,29 @@ impl RunDataBuilder {
             rx_events: self.rx_events,
             loop_stats: self.loop_stats,
             file_end_ns: self.file_end_ns,
+        }
+    }
+
+    /// Removes the Rx records of samples refused on arrival. An agent records every payload
+    /// it receives, and for one its transport refuses it stamps the arrival as publish time
+    /// and logs a `dropped_invalid` RxEvent at the same instant: such a record is no
+    /// reception (its seq may be forged or from the future), so it must not count as
+    /// received, make a lost sample look delivered, or feed the leader's trajectory. (A
+    /// sample netem corrupted is refused later, by the inbox, and was received.)
+    fn drop_refused_rx(&mut self) {
+        let mut refused: BTreeMap<u32, BTreeSet<u64>> = BTreeMap::new();
+        for (&node, events) in &self.rx_events {
+            refused.entry(node).or_default().extend(
+                events
+                    .iter()
+                    .filter(|e| e.value.fate() == Some(Fate::DroppedInvalid))
+                    .map(|e| e.log_ns),
+            );
+        }
+        for (&(receiver, _), rx) in self.rx.iter_mut() {
+            if let Some(at) = refused.get(&receiver) {
+                rx.retain(|r| !(r.publish_ns == r.log_ns && at.contains(&r.log_ns)));
+            }
         }
     }
 }

@@ -59,9 +59,10 @@ pub struct EdgeFigures {
     /// Of those, never recorded by the receiver (lost between the two recorders).
     pub lost: Option<u64>,
     /// Sequence numbers the receiver's transport counted as skipped between the samples
-    /// it received (its final LoopStats): what was lost on the way, known from the
-    /// receiver's file alone (a loss after its last reception leaves no gap, so `lost`
-    /// may be larger); `None` without that record (a simulated run has none).
+    /// it accepted (its final LoopStats): mostly what was lost on the way, known from the
+    /// receiver's file alone. Not the same count as `lost`: a loss after the last sample
+    /// leaves no gap, and a sample refused on arrival, or come out of order, is a gap
+    /// too. `None` without that record (a simulated run has none).
     pub missed: Option<u64>,
     /// Receive rate over the span of the receptions, Hz.
     pub rate_hz: f64,

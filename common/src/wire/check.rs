@@ -60,8 +60,8 @@ impl StateReject {
 /// scenario time. Every process ticks period `k` at `t0 + k dt` from the announced `t0`,
 /// and a receiver judges a sample by its arrival on its wall clock, so a genuine sample is
 /// at most a period or two ahead; this leaves room for host clocks that disagree by up to
-/// a second. (A wall clock stepped back by more than this during a run, rather than
-/// slewed, makes its receivers refuse genuine samples for as long as the step.) It is
+/// a second. (A receiver's wall clock stepped back by S > 1 s during a run, rather than
+/// slewed, makes it refuse genuine samples for about S - 1 s.) It is
 /// also how long one sample numbered just inside it (forged, say) makes the sender's
 /// genuine ones look stale.
 pub const SEQ_LEAD_S: f64 = 1.0;

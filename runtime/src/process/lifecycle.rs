@@ -133,7 +133,9 @@ impl Process {
                 &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
-            ls.set_edges(report.edges.iter().map(EdgeRxStats::of));
+            ls.set_edges(report.edges.iter().map(|e| {
+                EdgeRxStats::of(e.source, (e.missed, e.rejected.values().sum()), &e.fates)
+            }));
             rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
         }
         if let Some(r) = self.recorder {

@@ -24,8 +24,10 @@ pub struct EdgeReport {
     pub rejected: std::collections::BTreeMap<String, u64>,
     /// Sequence numbers skipped between accepted samples: samples lost on the way (dropped
     /// by a full Zenoh queue of the sender or a router, or by the sender's hand-off queue)
-    /// or never sent (a sender that restarted joins at the current period); none before
-    /// the first sample received (joining late is not a loss).
+    /// or never sent (a sender that restarted joins at the current period); a sample
+    /// refused on arrival leaves a gap too (and is in `rejected` as well). None before the
+    /// first sample accepted once the agent knows the run's start (joining late is not a
+    /// loss).
     #[serde(default)]
     pub missed: u64,
     /// Times the sender's liveliness token was deleted (it crashed, was stopped, or lost

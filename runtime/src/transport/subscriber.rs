@@ -164,7 +164,7 @@ pub struct EdgeStats {
     gaps: AtomicU64,
     /// Accepted samples whose seq is not above every seq accepted before (still delivered).
     out_of_order: AtomicU64,
-    /// One more than the highest accepted seq; 0 before the first.
+    /// One more than the highest seq accepted once the clock was set; 0 before the first.
     next_seq: AtomicU64,
     /// The run's start, ns since the UNIX epoch, and period (`f64` bits, s; NaN until
     /// [`Inbox::set_clock`]): this node's clock, for [`common::wire::seq_horizon`].
@@ -263,13 +263,15 @@ impl EdgeStats {
             .clone()
     }
 
-    /// Counts an accepted sample, and its place in the sequence once this node has its
-    /// clock: a sample accepted before (not judged against a horizon) could be numbered
-    /// anywhere, and one from far ahead would make every later genuine sample count as
-    /// out of order and no gap as missed for the rest of the run.
-    fn count_accepted(&self, seq: u64) {
+    /// Counts an accepted sample, and its place in the sequence when it was `judged`
+    /// against this node's clock (the horizon its verdict used was not NaN): a sample
+    /// accepted before the clock could be numbered anywhere, and one from far ahead would
+    /// make every later genuine sample count as out of order and no gap as missed for the
+    /// rest of the run. (The verdict's own horizon decides, not the clock at counting
+    /// time, which [`Inbox::set_clock`] may have set in between.)
+    fn count_accepted(&self, seq: u64, judged: bool) {
         self.accepted.fetch_add(1, Ordering::Relaxed);
-        if f64::from_bits(self.period_s.load(Ordering::Acquire)).is_nan() {
+        if !judged {
             return;
         }
         let next = seq.saturating_add(1);
@@ -320,7 +322,9 @@ impl Inbox {
     /// Declares one subscriber per edge on `session`, for scenario `scenario`, every edge
     /// carrying samples of `shape` (`(dim, orders)`: other shapes are refused as
     /// [`Reject::Shape`]). Each source may appear once; `observer`, if given, sees every
-    /// received sample.
+    /// received sample. Sequence numbers are judged, and gaps and reordering counted, only
+    /// from [`Inbox::set_clock`] on: an owner that never sets the clock gets every
+    /// well-formed sample and no [`EdgeStats::missed`] or [`EdgeStats::out_of_order`].
     pub fn declare(
         session: &Session,
         scenario: &Scenario,
@@ -402,9 +406,10 @@ impl EdgeReceiver {
         let payload = s.payload().to_bytes();
         let attachment = s.attachment().map(|a| a.to_bytes());
         let key = s.key_expr().as_str();
+        let horizon = self.stats.horizon(rx_wall_ns);
         let verdict = judge(
             &self.key,
-            (self.source, self.shape, self.stats.horizon(rx_wall_ns)),
+            (self.source, self.shape, horizon),
             key,
             s.kind(),
             &payload,
@@ -435,7 +440,7 @@ impl EdgeReceiver {
         // never claims a sample the recording lacks.
         self.stats.received.fetch_add(1, Ordering::Relaxed);
         match &verdict {
-            Ok(sample) => self.stats.count_accepted(sample.seq),
+            Ok(sample) => self.stats.count_accepted(sample.seq, !horizon.is_nan()),
             Err((reason, detail)) => self.stats.count_rejected(*reason, detail),
         }
     }
@@ -613,10 +618,9 @@ mod tests {
         let st = EdgeStats::new(1);
         // Before the clock a sample is not judged: a number far ahead must not become the
         // edge's highest, or every genuine sample after it would be out of order.
-        st.count_accepted(1 << 40);
-        st.set_clock(0, 1e-3);
+        st.count_accepted(1 << 40, false);
         for seq in [10, 11, 14, 12, 15] {
-            st.count_accepted(seq);
+            st.count_accepted(seq, true);
         }
         // 10 is the first (joining late is no loss), 14 skips 12 and 13, 12 comes late.
         assert_eq!(st.accepted(), 6);

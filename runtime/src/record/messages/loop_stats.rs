@@ -27,9 +27,10 @@ pub const MAX_EDGES: usize = 16;
 pub struct EdgeRxStats {
     /// Sending node (0 = leader).
     pub source: u32,
-    /// Sequence numbers skipped between the samples received: lost on the way (a full
-    /// Zenoh queue of the sender or a router, the sender's hand-off queue) or never sent
-    /// (a sender that restarted).
+    /// Sequence numbers skipped between the samples the transport accepted: lost on the
+    /// way (a full Zenoh queue of the sender or a router, the sender's hand-off queue),
+    /// never sent (a sender that restarted), refused on arrival (also in `refused`), or
+    /// come later, out of order.
     pub missed: u64,
     /// Received, then refused by validation on arrival (every reason), before the inbox.
     pub refused: u64,
@@ -61,7 +62,7 @@ impl EdgeRxStats {
     pub const SCHEMA: &'static str = "\
 # What one incoming edge's samples became (entries past edge_count are all 0).
 uint32 source          # sending node (0 = leader)
-uint64 missed          # sequence numbers never received (lost on the way)
+uint64 missed          # sequence numbers skipped between accepted samples
 uint64 refused         # received, refused by validation on arrival
 uint64 offered         # offered to the edge's netem link
 uint64 dropped_netem   # dropped by netem, every reason
@@ -74,13 +75,17 @@ uint64 superseded      # replaced before any step read them
 uint64 unused          # never read: in the slot or on the link at the end
 ";
 
-    /// The record of an edge's counts as a process report gives them.
-    pub fn of(e: &crate::process::report::EdgeReport) -> EdgeRxStats {
-        let f = &e.fates;
+    /// The record of edge `source`'s counts: the transport's `(missed, refused)` and the
+    /// inbox's `f`, as a process report gives them.
+    pub fn of(
+        source: u32,
+        (missed, refused): (u64, u64),
+        f: &common::network_report::EdgeReport,
+    ) -> EdgeRxStats {
         EdgeRxStats {
-            source: e.source,
-            missed: e.missed,
-            refused: e.rejected.values().sum(),
+            source,
+            missed,
+            refused,
             offered: f.offered + f.duplicated,
             dropped_netem: f.dropped.values().sum(),
             delivered: f.delivered,
