@@ -53,13 +53,16 @@ fn main() -> ExitCode {
         Ok(Some(report)) => {
             let s = report.summary.as_ref();
             println!(
-                "agent {}: {} at t = {:.3} s; ticks {}, overruns {}, published {}; sync_rms_tail {:.6}, u_max {:.3}",
+                "agent {}: {} at t = {:.3} s; ticks {}, overruns {}, published {} (dropped {}), \
+                 arrivals dropped {}; sync_rms_tail {:.6}, u_max {:.3}",
                 report.node,
                 report.ended.name(),
                 report.t_end_s,
                 report.loop_stats.ticks_run,
                 report.loop_stats.overruns,
                 report.published,
+                report.publish_dropped,
+                report.rx_queue_dropped,
                 s.map_or(f64::NAN, |s| s.sync_error_rms_tail),
                 s.map_or(f64::NAN, |s| s.u_max),
             );

@@ -180,7 +180,7 @@ pub fn run(
     let loop_sources = sources.clone();
     // A run under way (this agent was restarted): enter at the current period, the
     // reference replica advanced to it period by period.
-    let join = start::join_period(start_ns, dt);
+    let join = start::join_period(start_ns, dt, scenario.steps());
     if join > 0 {
         follower.join_at(join);
         println!(
@@ -319,12 +319,17 @@ pub fn run(
         .context("the loop ended without an outcome")?;
 
     // No more arrivals for the loop: what reached the queue after its last drain is
-    // recorded as lost there, and what arrives from now on is refused by the closed queue
-    // (and recorded by the stage).
+    // recorded and counted as lost there, and what arrives from now on is refused by the
+    // closed queue (and recorded by the stage).
     arrivals.close();
-    while let Some(a) = arrivals.pop() {
-        stage.record_drop(&a, wall_clock_ns(), "arrived after the last step");
-    }
+    let mut late = 0u64;
+    let mut drain = || {
+        while let Some(a) = arrivals.pop() {
+            stage.record_drop(&a, wall_clock_ns(), "arrived after the last step");
+            late += 1;
+        }
+    };
+    drain();
     let edges: Vec<EdgeReport> = inbox
         .stats()
         .iter()
@@ -347,7 +352,10 @@ pub fn run(
                 .unwrap_or_default(),
         })
         .collect();
+    // The subscriptions go; a callback that saw the queue open just before it closed may
+    // still have pushed, so drain once more after undeclaring them.
     drop(inbox);
+    drain();
     let report = ProcessReport {
         role: ProcessRole::Agent,
         node: id,
@@ -358,7 +366,7 @@ pub fn run(
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
         published,
         publish_dropped,
-        rx_queue_dropped: arrivals.dropped(),
+        rx_queue_dropped: arrivals.dropped() + late,
         edges,
         leader_path: Some(outcome.leader_path),
         host,

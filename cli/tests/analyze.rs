@@ -502,6 +502,21 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(p["compute"]["p99_ms"], 0.05);
     assert!(stdout.contains("0->1"), "{stdout}");
     assert_eq!(png_size(&out.join("network.png")), figure_size(2));
+
+    // A file named twice (the directory, and the file in it) is read once.
+    let twice = dir.join("twice");
+    ok(coop()
+        .arg("analyze")
+        .arg(&run)
+        .arg(run.join("agent-1.mcap"))
+        .arg("--out")
+        .arg(&twice)
+        .output()
+        .unwrap());
+    let again = json(&twice.join("summary.json"));
+    assert_eq!(again["files"].as_array().unwrap().len(), 2);
+    assert_eq!(again["edges"], got["edges"]);
+    assert_eq!(again["effort"], got["effort"]);
 }
 
 /// Issue 9, bad input: a recording cut anywhere, or with bytes flipped all along it, gives

@@ -45,12 +45,13 @@ fn main() -> ExitCode {
         }
         Ok(Some(r)) => {
             println!(
-                "leader: {} at t = {:.3} s; ticks {}, overruns {}, published {}",
+                "leader: {} at t = {:.3} s; ticks {}, overruns {}, published {} (dropped {})",
                 r.ended.name(),
                 r.t_end_s,
                 r.loop_stats.ticks_run,
                 r.loop_stats.overruns,
-                r.published
+                r.published,
+                r.publish_dropped
             );
             ExitCode::SUCCESS
         }
@@ -102,7 +103,7 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     )?;
     let mut leader = scenario.build_leader();
     // Resuming: the reference advanced, period by period, to the period we join at.
-    let join = start::join_period(start_ns, scenario.spec.time.control_dt_s);
+    let join = start::join_period(start_ns, scenario.spec.time.control_dt_s, scenario.steps());
     leader.advance_periods(join, scenario.spec.time.control_dt_s);
     if resumed.is_some() {
         println!(
@@ -130,7 +131,10 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
             }
             // Advance to the end of this period and publish x_0(t_{k+1}): followers read it at
             // their next tick, as they read each other's states.
-            leader.advance((tick.index + 1 - last_index) as f64 * dt);
+            // (Saturating: the join period came from the wall clock and the tick index
+            // from the monotonic one, so a wall clock stepped back in between can put the
+            // first tick before it.)
+            leader.advance((tick.index + 1).saturating_sub(last_index) as f64 * dt);
             last_index = tick.index + 1;
             if let Some(slow) = &mut slow_step {
                 slow.step();

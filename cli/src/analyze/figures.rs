@@ -5,16 +5,22 @@ use super::series::{norm, AgentSeries};
 use common::metrics::{AgentSummary, SummaryAccumulator};
 use serde::Serialize;
 
-/// The `coop sim --summary-json` figures of one agent: [`SummaryAccumulator`] fed exactly
-/// as the simulator feeds it (every step; a step without tracking error counts only its
-/// control).
-pub fn summary(a: &AgentSeries, horizon_s: f64, tail_fraction: f64) -> AgentSummary {
+/// The `coop sim --summary-json` figures of one agent over the analysed horizon
+/// (`horizon_s`, s, on a grid of `dt_s`): [`SummaryAccumulator`] fed exactly as the
+/// simulator feeds it (every step; a step without tracking error counts only its
+/// control). A step that starts at or past the horizon (an incomplete run's agent that ran
+/// longer than the one cut first) counts only its control too, so that every agent's tail
+/// is the same last fraction of the same horizon.
+pub fn summary(a: &AgentSeries, (horizon_s, dt_s): (f64, f64), tail_fraction: f64) -> AgentSummary {
     let mut acc = SummaryAccumulator::for_horizon(horizon_s, tail_fraction);
     let dim = a.dim;
+    let last_start_s = horizon_s - dt_s / 2.0;
     for k in 0..a.t.len() {
         match &a.tracking[k] {
-            Some(tr) => acc.record(a.t[k], &tr[..dim], &a.e[k][..dim], &a.u[k][..dim]),
-            None => acc.record_control(&a.u[k][..dim]),
+            Some(tr) if a.t[k] < last_start_s => {
+                acc.record(a.t[k], &tr[..dim], &a.e[k][..dim], &a.u[k][..dim])
+            }
+            _ => acc.record_control(&a.u[k][..dim]),
         }
     }
     acc.finish(a.node)
@@ -161,7 +167,9 @@ pub fn settling(a: &AgentSeries, rule: SettleRule) -> Settling {
         SettleRule::Absolute(x) => x,
         SettleRule::FractionOfPeak(f) => f * peak,
     };
-    let settling_time_s = match norms.iter().rposition(|&(_, n)| n >= threshold) {
+    // Unsettled: at or above the threshold, and not exactly 0 (an agent that tracks
+    // exactly, peak 0, is settled from its first step, not never).
+    let settling_time_s = match norms.iter().rposition(|&(_, n)| n >= threshold && n > 0.0) {
         None => norms.first().map(|&(t, _)| t),
         Some(last) => norms.get(last + 1).map(|&(t, _)| t),
     };
@@ -199,5 +207,48 @@ pub fn effort(a: &AgentSeries, dt: f64) -> Effort {
         u_rms: f.rms,
         u_max: f.max,
         u_sq_integral: acc.sq * dt,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn agent(errors: &[f64]) -> AgentSeries {
+        let n = errors.len();
+        let v = |x: f64| {
+            let mut v = [0.0; common::sample::MAX_DIM];
+            v[0] = x;
+            v
+        };
+        AgentSeries {
+            node: 1,
+            dim: 1,
+            t: (0..n).map(|k| k as f64 * 0.1).collect(),
+            tracking: errors.iter().map(|&x| Some(v(x))).collect(),
+            e: vec![v(0.0); n],
+            u: vec![v(0.0); n],
+            indicator: vec![f64::NAN; n],
+            position: vec![None; n],
+            from_control_step: 0,
+            without_tracking: 0,
+        }
+    }
+
+    #[test]
+    fn settling_is_after_the_last_step_at_or_above_the_threshold() {
+        let s = settling(
+            &agent(&[1.0, 0.5, 0.2, 0.01, 0.02]),
+            SettleRule::FractionOfPeak(0.1),
+        );
+        assert_eq!(
+            (s.peak, s.settling_time_s),
+            (1.0, Some(0.30000000000000004))
+        );
+        let never = settling(&agent(&[1.0, 0.5, 0.2]), SettleRule::Absolute(0.1));
+        assert_eq!(never.settling_time_s, None);
+        // Exact tracking: peak 0, settled from the first step.
+        let exact = settling(&agent(&[0.0, 0.0]), SettleRule::FractionOfPeak(0.1));
+        assert_eq!((exact.peak, exact.settling_time_s), (0.0, Some(0.0)));
     }
 }

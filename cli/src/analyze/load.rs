@@ -74,6 +74,15 @@ pub struct Stamped {
     pub sample: Sample,
 }
 
+impl Stamped {
+    /// Log time minus the sender's stamp, ns (negative when the sender's clock is ahead),
+    /// saturated: the two are any 64-bit values in a file.
+    pub fn latency_ns(&self) -> i64 {
+        (i128::from(self.log_ns) - i128::from(self.publish_ns))
+            .clamp(i128::from(i64::MIN), i128::from(i64::MAX)) as i64
+    }
+}
+
 /// A record with the log time it was written at, ns.
 #[derive(Clone, Debug)]
 pub struct Logged<T> {
@@ -94,7 +103,7 @@ pub struct RunData {
     /// Samples each node sent (`Direction::Tx`), by sender, sorted by sample time.
     pub tx: BTreeMap<u32, Vec<Stamped>>,
     /// Samples received, by (receiver, sender), in file order; not those refused on
-    /// arrival (recorded too, but no reception).
+    /// arrival (see `refused_on_arrival`).
     pub rx: BTreeMap<(u32, u32), Vec<Stamped>>,
     /// Control steps by node, sorted by scenario time.
     pub steps: BTreeMap<u32, Vec<Logged<ControlStep>>>,
@@ -105,6 +114,12 @@ pub struct RunData {
     /// Last log time of each receiving node's file, ns: messages sent after it cannot have
     /// been recorded as received.
     pub file_end_ns: BTreeMap<u32, u64>,
+    /// Log times of the `dropped_invalid` RxEvents of samples refused on arrival (by the
+    /// receiver's transport, before its netem link), by receiver. An agent records every
+    /// payload it receives, a refused one too, with its arrival as publish time and the
+    /// event at the same instant: such a record is no reception (its seq may be forged or
+    /// from the future), so it is not in `rx`, and the sample never reached the link.
+    pub refused_on_arrival: BTreeMap<u32, BTreeSet<u64>>,
 }
 
 impl RunData {
@@ -114,7 +129,9 @@ impl RunData {
     }
 }
 
-/// The `.mcap` files named by `inputs`: a file as is, a directory's `*.mcap` sorted by name.
+/// The `.mcap` files named by `inputs`: a file as is, a directory's `*.mcap` sorted by name;
+/// each file once, however many inputs name it (a directory and a file in it, say), since
+/// a file read twice would count its steps and samples twice.
 pub fn mcap_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, LoadError> {
     let mut files = Vec::new();
     for input in inputs {
@@ -139,6 +156,8 @@ pub fn mcap_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, LoadError> {
             return Err(bad("no such file or directory".into()));
         }
     }
+    let mut seen = BTreeSet::new();
+    files.retain(|f| seen.insert(std::fs::canonicalize(f).unwrap_or_else(|_| f.clone())));
     Ok(files)
 }
 
@@ -201,6 +220,8 @@ struct RunDataBuilder {
     rx_events: BTreeMap<u32, Vec<Logged<RxEvent>>>,
     loop_stats: BTreeMap<u32, LoopStats>,
     file_end_ns: BTreeMap<u32, u64>,
+    /// Log times of every Rx message, decodable or not, by receiver.
+    arrivals: BTreeMap<u32, BTreeSet<u64>>,
 }
 
 impl RunDataBuilder {
@@ -227,6 +248,15 @@ impl RunDataBuilder {
         let mut end_ns = 0u64;
         for m in &rec.messages {
             end_ns = end_ns.max(m.log_time);
+            if let (Some(receiver), Some("rx")) = (
+                node,
+                m.channel.metadata.get("direction").map(String::as_str),
+            ) {
+                self.arrivals
+                    .entry(receiver)
+                    .or_default()
+                    .insert(m.log_time);
+            }
             let decoded = match m.decode() {
                 Ok(d) => d,
                 Err(e) => {
@@ -282,7 +312,12 @@ impl RunDataBuilder {
     }
 
     fn finish(mut self, label: String, scenario: Scenario) -> RunData {
-        self.drop_refused_rx();
+        let refused_on_arrival = self.refused_on_arrival();
+        for (&(receiver, _), rx) in self.rx.iter_mut() {
+            if let Some(at) = refused_on_arrival.get(&receiver) {
+                rx.retain(|r| !(r.publish_ns == r.log_ns && at.contains(&r.log_ns)));
+            }
+        }
         for v in self.tx.values_mut() {
             v.sort_by(|a, b| a.sample.t.total_cmp(&b.sample.t));
         }
@@ -299,29 +334,30 @@ impl RunDataBuilder {
             rx_events: self.rx_events,
             loop_stats: self.loop_stats,
             file_end_ns: self.file_end_ns,
+            refused_on_arrival,
         }
     }
 
-    /// Removes the Rx records of samples refused on arrival. An agent records every payload
-    /// it receives, and for one its transport refuses it stamps the arrival as publish time
-    /// and logs a `dropped_invalid` RxEvent at the same instant: such a record is no
-    /// reception (its seq may be forged or from the future), so it must not count as
-    /// received, make a lost sample look delivered, or feed the leader's trajectory. (A
-    /// sample netem corrupted is refused later, by the inbox, and was received.)
-    fn drop_refused_rx(&mut self) {
-        let mut refused: BTreeMap<u32, BTreeSet<u64>> = BTreeMap::new();
-        for (&node, events) in &self.rx_events {
-            refused.entry(node).or_default().extend(
-                events
+    /// The log times of the samples each receiver's transport refused on arrival: its
+    /// `dropped_invalid` RxEvents logged at the instant of an Rx message (an agent records
+    /// every payload it receives and, for one refused, the event at the same time). The
+    /// inbox's own refusals (netem corruption, a number beyond the clock) come at a step,
+    /// after the link, and are not among them.
+    fn refused_on_arrival(&self) -> BTreeMap<u32, BTreeSet<u64>> {
+        let none = BTreeSet::new();
+        self.rx_events
+            .iter()
+            .map(|(&node, events)| {
+                let arrivals = self.arrivals.get(&node).unwrap_or(&none);
+                let at = events
                     .iter()
-                    .filter(|e| e.value.fate() == Some(Fate::DroppedInvalid))
-                    .map(|e| e.log_ns),
-            );
-        }
-        for (&(receiver, _), rx) in self.rx.iter_mut() {
-            if let Some(at) = refused.get(&receiver) {
-                rx.retain(|r| !(r.publish_ns == r.log_ns && at.contains(&r.log_ns)));
-            }
-        }
+                    .filter(|e| {
+                        e.value.fate() == Some(Fate::DroppedInvalid) && arrivals.contains(&e.log_ns)
+                    })
+                    .map(|e| e.log_ns)
+                    .collect();
+                (node, at)
+            })
+            .collect()
     }
 }

@@ -1,7 +1,7 @@
 //! Per directed edge and per process figures: message rate, end-to-end latency, losses,
 //! fates and data age (from the agents' wall-clock files), and loop timing.
 
-use super::load::RunData;
+use super::load::{Logged, RunData, Stamped};
 use runtime::record::{Fate, HistogramSummary, RxEvent};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -98,14 +98,10 @@ pub struct NetemFigures {
 }
 
 impl NetemFigures {
-    /// The figures of edge `from -> to` from its RxEvents, with `cfg` its configuration.
-    fn of(cfg: &netem::EdgeConfig, events: &[&RxEvent]) -> NetemFigures {
-        // Samples that reached the link: every fate but those decided before it (refused
-        // on arrival, lost on the queue to the loop). Duplicates share a seq.
-        let on_link: Vec<&&RxEvent> = events
-            .iter()
-            .filter(|e| !matches!(e.fate(), Some(Fate::DroppedQueue | Fate::DroppedInvalid)))
-            .collect();
+    /// The figures of edge `from -> to` from the RxEvents of the samples that reached its
+    /// link (`on_link`: every fate but those decided before it, refused on arrival or lost
+    /// on the queue to the loop; duplicates share a seq), with `cfg` its configuration.
+    fn of(cfg: &netem::EdgeConfig, on_link: &[&RxEvent]) -> NetemFigures {
         let offered: BTreeSet<u64> = on_link.iter().map(|e| e.seq).collect();
         let dropped = on_link
             .iter()
@@ -188,20 +184,25 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
     } else {
         0.0
     };
-    let latency = Distribution::of_ns(
-        rx.iter()
-            .map(|r| r.log_ns as i64 - r.publish_ns as i64)
-            .collect(),
-    );
+    let latency = Distribution::of_ns(rx.iter().map(Stamped::latency_ns).collect());
     let mut fates = BTreeMap::new();
     let mut ages = Vec::new();
-    let events: Vec<&RxEvent> = run
+    let logged: Vec<&Logged<RxEvent>> = run
         .rx_events
         .get(&to)
         .into_iter()
         .flatten()
+        .filter(|e| e.value.source == from)
+        .collect();
+    let events: Vec<&RxEvent> = logged.iter().map(|e| &e.value).collect();
+    let refused = run.refused_on_arrival.get(&to);
+    let on_link: Vec<&RxEvent> = logged
+        .iter()
+        .filter(|e| {
+            e.value.fate() != Some(Fate::DroppedQueue)
+                && !refused.is_some_and(|at| at.contains(&e.log_ns))
+        })
         .map(|e| &e.value)
-        .filter(|e| e.source == from)
         .collect();
     for &e in &events {
         *fates.entry(e.fate_name.clone()).or_insert(0) += 1;
@@ -226,7 +227,7 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
             .spec
             .netem
             .as_ref()
-            .map(|n| NetemFigures::of(n.edge_config(netem::EdgeId::new(from, to)), &events)),
+            .map(|n| NetemFigures::of(n.edge_config(netem::EdgeId::new(from, to)), &on_link)),
     }
 }
 
@@ -280,6 +281,10 @@ pub struct ProcessFigures {
     pub rx_dropped_invalid: u64,
     /// Older than the slot's sample.
     pub rx_dropped_stale: u64,
+    /// Accepted samples lost between the receive callbacks and the loop.
+    pub rx_dropped_queue: u64,
+    /// Own samples the publisher's queue refused.
+    pub publish_dropped: u64,
     /// Tick start lateness.
     pub lateness: Timing,
     /// Step compute time.
@@ -307,6 +312,8 @@ pub fn processes(run: &RunData) -> Vec<ProcessFigures> {
             rx_dropped_netem: l.rx_dropped_netem,
             rx_dropped_invalid: l.rx_dropped_invalid,
             rx_dropped_stale: l.rx_dropped_stale,
+            rx_dropped_queue: l.rx_dropped_queue,
+            publish_dropped: l.publish_dropped,
             lateness: (&l.lateness_ns).into(),
             compute: (&l.compute_ns).into(),
             neighbour_age: (&l.neighbour_age_ns).into(),

@@ -595,12 +595,7 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
                 style: Style::Dots(i),
                 points: rx
                     .iter()
-                    .map(|r| {
-                        (
-                            r.sample.t,
-                            (r.log_ns as i64 - r.publish_ns as i64) as f64 * 1e-6,
-                        )
-                    })
+                    .map(|r| (r.sample.t, r.latency_ns() as f64 * 1e-6))
                     .collect(),
             });
         }

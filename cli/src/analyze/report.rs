@@ -113,7 +113,7 @@ pub fn analyse(run: RunData, opts: &Options) -> Analysis {
     };
     let agents_summary = agents
         .iter()
-        .map(|a| figures::summary(a, horizon, tail_fraction))
+        .map(|a| figures::summary(a, (horizon, dt), tail_fraction))
         .collect();
     let summary = Summary {
         run: RunSummary {

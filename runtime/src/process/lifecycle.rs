@@ -133,10 +133,17 @@ impl Process {
                 &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
+            ls.rx_dropped_queue = report.rx_queue_dropped;
+            ls.publish_dropped = report.publish_dropped;
             ls.set_edges(report.edges.iter().map(|e| {
                 EdgeRxStats::of(e.source, (e.missed, e.rejected.values().sum()), &e.fates)
             }));
-            rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
+            if !rec.loop_stats(wall_clock_ns().max(0) as u64, &ls) {
+                tracing::warn!(
+                    "the final loop statistics were refused by the recorder's full queue \
+                     (counted in its dropped records); the report has them"
+                );
+            }
         }
         if let Some(r) = self.recorder {
             r.close().context("closing the MCAP log")?;

@@ -111,6 +111,8 @@ impl<T: Send> Handoff<T> {
 
     /// Refuse further items (they count as dropped) and wake the consumer so that it drains the
     /// queue and sees [`Handoff::is_closed`]. Called by the producing side when it is finished.
+    /// A [`Handoff::push`] already past its check of the flag still lands: a consumer that
+    /// must see everything drains again once no producer can run.
     pub fn close(&self) {
         self.closed.store(true, Ordering::Release);
         fence(Ordering::SeqCst);

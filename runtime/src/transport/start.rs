@@ -231,14 +231,37 @@ pub fn query_start(
     Ok(None)
 }
 
-/// The control period a process entering the run now joins at, for a run whose t = 0 is
-/// wall clock `start_ns` and whose period is `dt_s` seconds: 0 before t = 0, else the first
-/// period whose deadline is still ahead (the loop skips the ones that passed).
-pub fn join_period(start_ns: i64, dt_s: f64) -> u64 {
-    let late_s = (wall_clock_ns() - start_ns) as f64 * 1e-9;
+/// The control period a process entering the run now joins at, for a run of `steps`
+/// periods whose t = 0 is wall clock `start_ns` and whose period is `dt_s` seconds: 0
+/// before t = 0, else the first period whose deadline is still ahead (the loop skips the
+/// ones that passed), and at most `steps`: a start announced long ago (a wrong clock, a
+/// forged announcement) joins a run that is over at its end, instead of advancing the
+/// reference period by period through the years in between.
+pub fn join_period(start_ns: i64, dt_s: f64, steps: u64) -> u64 {
+    let late_s = wall_clock_ns().saturating_sub(start_ns) as f64 * 1e-9;
     if late_s <= 0.0 {
         0
     } else {
-        (late_s / dt_s).ceil() as u64
+        ((late_s / dt_s).ceil() as u64).min(steps)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_process_joins_at_the_first_period_ahead_and_never_past_the_end() {
+        let now = wall_clock_ns();
+        assert_eq!(
+            join_period(now + 1_000_000_000, 1e-3, 40_000),
+            0,
+            "before t = 0"
+        );
+        let k = join_period(now - 1_000_000_000, 1e-3, 40_000);
+        assert!((1000..1100).contains(&k), "1 s late at 1 kHz: {k}");
+        // A start announced in 1970 joins the run at its end, at once.
+        assert_eq!(join_period(0, 1e-3, 40_000), 40_000);
+        assert_eq!(join_period(i64::MIN, 1e-3, 40_000), 40_000);
     }
 }

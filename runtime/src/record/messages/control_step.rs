@@ -113,6 +113,14 @@ float64[] state    # plant state at the start of the step
                 reason: format!("{} state values (<= {MAX_STATE})", m.state.len()),
             });
         }
+        // The step's time places it on the run's grid: a NaN one would sort after every
+        // other and end the analysed horizon at 0.
+        if !m.t.is_finite() {
+            return Err(DecodeError::Invalid {
+                what: WHAT,
+                reason: format!("t = {} s is not finite", m.t),
+            });
+        }
         Ok(m)
     }
 
@@ -177,7 +185,7 @@ mod tests {
     }
 
     #[test]
-    fn bad_shapes_and_versions_are_errors() {
+    fn bad_shapes_times_and_versions_are_errors() {
         let mut m = ControlStep::from_telemetry(&telemetry());
         m.e.push(1.0);
         let mut buf = Vec::new();
@@ -185,6 +193,13 @@ mod tests {
         assert!(matches!(
             ControlStep::decode(&buf),
             Err(DecodeError::Invalid { .. })
+        ));
+        let mut m = ControlStep::from_telemetry(&telemetry());
+        m.t = f64::NAN;
+        m.encode_into(&mut buf).unwrap();
+        assert!(matches!(
+            ControlStep::decode(&buf),
+            Err(DecodeError::Invalid { reason, .. }) if reason.contains("not finite")
         ));
         let mut m = ControlStep::from_telemetry(&telemetry());
         m.version = 7;

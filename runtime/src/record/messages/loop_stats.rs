@@ -126,6 +126,12 @@ pub struct LoopStats {
     pub rx_dropped_invalid: u64,
     /// Received messages older than the slot's sample.
     pub rx_dropped_stale: u64,
+    /// Accepted samples lost between the receive callbacks and the loop (arrival queue
+    /// full, or arrived after the last step); the final report's count.
+    pub rx_dropped_queue: u64,
+    /// Own samples the loop could not hand to the publisher (its queue full); the final
+    /// report's count.
+    pub publish_dropped: u64,
     /// Lateness of the tick start against its deadline, ns.
     pub lateness_ns: HistogramSummary,
     /// Duration of the step (read slots, step, publish), ns.
@@ -167,6 +173,8 @@ impl LoopStats {
             rx_dropped_netem: rx.netem,
             rx_dropped_invalid: rx.invalid,
             rx_dropped_stale: rx.stale,
+            rx_dropped_queue: 0,
+            publish_dropped: 0,
             lateness_ns: stats.lateness.summary(),
             compute_ns: stats.compute.summary(),
             neighbour_age_ns: HistogramSummary::default(),
@@ -206,6 +214,8 @@ impl LoopStats {
              uint64 rx_dropped_netem\n\
              uint64 rx_dropped_invalid\n\
              uint64 rx_dropped_stale\n\
+             uint64 rx_dropped_queue  # lost between the receive callbacks and the loop\n\
+             uint64 publish_dropped   # own samples the publisher's queue refused\n\
              {h} lateness_ns\n\
              {h} compute_ns\n\
              {h} neighbour_age_ns\n\
@@ -262,6 +272,8 @@ mod tests {
             rx_dropped_netem: 5,
             rx_dropped_invalid: 1,
             rx_dropped_stale: 2,
+            rx_dropped_queue: 3,
+            publish_dropped: 4,
             lateness_ns: h,
             compute_ns: h,
             neighbour_age_ns: h,
