@@ -8,7 +8,8 @@ use common::sim::NoObserver;
 use coop_tests::{
     agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
     final_loop_stats, leader_endpoint, leader_pid, read_report, repo_root, scenario_path,
-    send_signal, serial, simulate, spawn, wait_for, wait_for_scenario_time, RunDir, Spawned,
+    send_signal, serial, simulate, spawn, start_by_hand, wait_for, wait_for_scenario_time, RunDir,
+    Spawned,
 };
 use runtime::process::{EdgeReport, Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -167,6 +168,59 @@ fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
     eprintln!("SIGTERM {:.0} ms before t = 0", before_ns as f64 * 1e-6);
     assert!(before_ns > 100_000_000, "the signal came before t = 0");
     assert!(out.status.success(), "{}", out.text());
+    for i in 1..=5u32 {
+        let r = read_report(dir.path(), ProcessRole::Agent, i);
+        assert_eq!((r.ended, r.t_end_s), (Ended::Signal, 0.0), "agent {i}");
+    }
+    let leader = read_report(dir.path(), ProcessRole::Leader, 0);
+    assert_eq!((leader.ended, leader.t_end_s), (Ended::Signal, 0.0));
+    assert_files_complete(&dir, 6);
+}
+
+/// A signal while every process waits for a start far ahead (the leader's
+/// `--start-delay-ms` 60 s, as a leader with a clock a minute fast would announce) ends the
+/// run at once, as one just before t = 0 does: each loop runs its first tick there, sees
+/// the signal, and writes its report at t = 0 (before, each process ignored the signal
+/// until the start, a minute later).
+#[test]
+fn sigterm_while_waiting_for_a_distant_start_ends_every_process_at_once() {
+    let _serial = serial();
+    let dir = RunDir::new("sigterm-distant-start");
+    let endpoint = session::free_loopback_endpoint().expect("a free port");
+    let procs = start_by_hand((SCENARIO, 5), &dir, 5.0, |i| {
+        let mut args: Vec<std::ffi::OsString> = if i == 0 {
+            vec!["--listen".into(), "--start-delay-ms".into(), "60000".into()]
+        } else {
+            vec!["--connect".into()]
+        };
+        args.insert(1, endpoint.clone().into());
+        args
+    });
+    let watcher = session::open(&TransportConfig::Embedded {
+        listen: vec![],
+        connect: vec![endpoint.clone()],
+    })
+    .expect("open a watching session");
+    let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
+    runtime::transport::start::wait_for_start(&watcher, &key, Duration::from_secs(30))
+        .expect("the leader announces the start");
+    // Every agent has its start once the roster is complete; give them a moment to be in
+    // their loops' wait.
+    std::thread::sleep(Duration::from_secs(2));
+    let signalled = Instant::now();
+    for p in &procs {
+        send_signal(p.pid(), libc::SIGTERM);
+    }
+    for (i, p) in procs.into_iter().enumerate() {
+        let out = p.wait(Duration::from_secs(30));
+        assert!(out.status.success(), "node {i}:\n{}", out.text());
+    }
+    let took = signalled.elapsed();
+    eprintln!("every process ended {took:?} after the signal");
+    assert!(
+        took < Duration::from_secs(20),
+        "{took:?}: waited for the start"
+    );
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         assert_eq!((r.ended, r.t_end_s), (Ended::Signal, 0.0), "agent {i}");

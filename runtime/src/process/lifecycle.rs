@@ -110,8 +110,14 @@ impl Process {
                 edges: edges.map(EdgeGauges::snapshot).unwrap_or_default(),
             }
         };
-        live::publish_until_done(&self.session, (&self.key, self.node), handle, gauge, stats)
-            .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
+        live::publish_until_done(
+            &self.session,
+            (&self.key, self.node),
+            (handle, &self.stop),
+            gauge,
+            stats,
+        )
+        .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
     }
 
     /// The end of the run: the final loop statistics on the record (with the receive

@@ -7,6 +7,7 @@
 //! the loop runs, publishes them: the loop thread only copies its step's telemetry into a
 //! latest-value slot ([`StepGauge`]).
 
+use crate::process::signals::StopFlag;
 use crate::record::ControlStep;
 use crate::rt::slot::Slot;
 use crate::rt::ticker::LoopPanicked;
@@ -167,11 +168,14 @@ impl StepGauge {
 /// loop of `handle` runs and, given an agent's `steps`, its latest control step (when a new
 /// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. Both are a
 /// courtesy to observers: a publisher that cannot be declared is warned about and a put
-/// that fails is skipped, and neither touches the run.
+/// that fails is skipped, and neither touches the run. Once `stop` is raised (a signal),
+/// a loop still waiting for a distant start runs its first tick at once
+/// ([`LoopHandle::start_now`]), where its body sees the signal and ends the run, instead
+/// of at t = 0; one under way ends by its body as always.
 pub fn publish_until_done(
     session: &Session,
     (scenario, node): (&keys::Scenario, u32),
-    handle: LoopHandle,
+    (handle, stop): (LoopHandle, &StopFlag),
     steps: Option<&StepGauge>,
     mut stats: impl FnMut(&LoopStatsSnapshot) -> LiveStats,
 ) -> Result<LoopStats, LoopPanicked> {
@@ -199,6 +203,9 @@ pub fn publish_until_done(
     let mut next = Instant::now() + LIVE_INTERVAL;
     while !handle.is_finished() {
         std::thread::sleep(CONTROL_INTERVAL);
+        if stop.raised() {
+            handle.start_now();
+        }
         if let Some((gauge, out)) = &control_out {
             let (step, version) = gauge.latest();
             if version > sent {

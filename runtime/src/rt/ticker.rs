@@ -249,6 +249,7 @@ pub struct LoopPanicked {
 /// State shared between the loop thread, its monitor and the handle.
 struct Shared {
     stop: AtomicBool,
+    start_now: AtomicBool,
     finished: AtomicBool,
     snapshot: Slot<LoopStatsSnapshot>,
 }
@@ -268,6 +269,14 @@ impl LoopHandle {
     /// running finishes. Does not wait; call [`LoopHandle::join`] for that.
     pub fn stop(&self) {
         self.shared.stop.store(true, Ordering::Release);
+    }
+
+    /// Ask a loop still waiting for a start more than 0.1 s ahead to run its first tick
+    /// now (within 0.1 s), its grid starting there; from then on it changes nothing. A
+    /// process's signal: its body, which sees the signal, then ends the run at that first
+    /// tick, with its outcome and report, instead of at a distant t = 0.
+    pub fn start_now(&self) {
+        self.shared.start_now.store(true, Ordering::Release);
     }
 
     /// Whether the loop thread has ended.
@@ -351,6 +360,7 @@ where
         .map_err(|e| io::Error::new(io::ErrorKind::InvalidInput, e))?;
     let shared = Arc::new(Shared {
         stop: AtomicBool::new(false),
+        start_now: AtomicBool::new(false),
         finished: AtomicBool::new(false),
         snapshot: Slot::new(LoopStatsSnapshot::default()),
     });
@@ -542,10 +552,15 @@ where
     let mut previous_woke: Option<u64> = None;
     let mut next_snapshot = 0;
 
-    // Wait for the start in slices, honouring `stop`; the tick's wait phase does the last one.
+    // Wait for the start in slices, honouring `stop` and `start_now`; the tick's wait
+    // phase does the last one. `start_now` moves the first deadline (and the grid) to now.
     loop {
         let now = clock.now_ns();
         if shared.stop.load(Ordering::Acquire) || deadline.saturating_sub(now) <= START_SLICE_NS {
+            break;
+        }
+        if shared.start_now.load(Ordering::Acquire) {
+            deadline = now;
             break;
         }
         clock.sleep_until(now + START_SLICE_NS);
@@ -686,6 +701,7 @@ mod tests {
     fn shared() -> Shared {
         Shared {
             stop: AtomicBool::new(false),
+            start_now: AtomicBool::new(false),
             finished: AtomicBool::new(false),
             snapshot: Slot::new(LoopStatsSnapshot::default()),
         }
@@ -769,6 +785,32 @@ mod tests {
         assert_eq!(stats.period_jitter, histogram(&[0; 5]));
         // The final snapshot: the returned statistics, stamped when the loop ended.
         assert_eq!(snapshot, stats.snapshot(START + 5 * P + 200_000));
+    }
+
+    #[test]
+    fn start_now_runs_the_first_tick_at_once_unless_the_start_is_near() {
+        let run = |ahead_ns: u64| {
+            let now = START - ahead_ns;
+            let clock = FakeClock::new(now, &[]);
+            let shared = shared();
+            shared.start_now.store(true, Ordering::Release);
+            let mut first = None;
+            let stats = tick_loop(
+                &fake_config(3),
+                |t: &Tick| {
+                    first.get_or_insert(t.woke_ns);
+                    Flow::Stop
+                },
+                &shared,
+                &clock,
+                LoopStats::new(RealtimeReport::not_requested()),
+            );
+            (first.map(|w| w - now), stats.ticks_run, stats.stop)
+        };
+        // 250 ms ahead: the first tick runs at once (the body then stops the run).
+        assert_eq!(run(250 * P), (Some(0), 1, Some(StopReason::Body)));
+        // Within the last 100 ms slice it waits for the start as usual.
+        assert_eq!(run(50 * P), (Some(50 * P), 1, Some(StopReason::Body)));
     }
 
     #[test]
