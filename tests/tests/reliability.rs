@@ -154,27 +154,38 @@ fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
 
     let dir = RunDir::new("sigterm-before-t0");
     let launch = coop_launch(SCENARIO, 20.0, &dir, &[]);
-    let watcher = session::open(&TransportConfig::Embedded {
-        listen: vec![],
-        connect: vec![leader_endpoint(&dir)],
-    })
-    .expect("open a watching session");
-    let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
-    let start = runtime::transport::start::wait_for_start(&watcher, &key, Duration::from_secs(30))
-        .expect("the leader announces the start");
+    let start = announced_start(leader_endpoint(&dir));
     let before_ns = start.start.as_ns() - runtime::transport::wall_clock_ns();
     send_signal(launch.pid(), libc::SIGTERM);
     let out = launch.wait(Duration::from_secs(60));
     eprintln!("SIGTERM {:.0} ms before t = 0", before_ns as f64 * 1e-6);
     assert!(before_ns > 100_000_000, "the signal came before t = 0");
     assert!(out.status.success(), "{}", out.text());
+    assert_ended_by_a_signal_at_t0(&dir);
+}
+
+/// The start the leader listening on `endpoint` announces, seen from a session of our own.
+fn announced_start(endpoint: String) -> common::wire::StartAnnouncement {
+    let watcher = session::open(&TransportConfig::Embedded {
+        listen: vec![],
+        connect: vec![endpoint],
+    })
+    .expect("open a watching session");
+    let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
+    runtime::transport::start::wait_for_start(&watcher, &key, Duration::from_secs(30))
+        .expect("the leader announces the start")
+}
+
+/// Every process of the run in `dir` (leader + 5 agents) ended by a signal at t = 0, with
+/// complete files.
+fn assert_ended_by_a_signal_at_t0(dir: &RunDir) {
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         assert_eq!((r.ended, r.t_end_s), (Ended::Signal, 0.0), "agent {i}");
     }
     let leader = read_report(dir.path(), ProcessRole::Leader, 0);
     assert_eq!((leader.ended, leader.t_end_s), (Ended::Signal, 0.0));
-    assert_files_complete(&dir, 6);
+    assert_files_complete(dir, 6);
 }
 
 /// A signal while every process waits for a start far ahead (the leader's
@@ -196,14 +207,7 @@ fn sigterm_while_waiting_for_a_distant_start_ends_every_process_at_once() {
         args.insert(1, endpoint.clone().into());
         args
     });
-    let watcher = session::open(&TransportConfig::Embedded {
-        listen: vec![],
-        connect: vec![endpoint.clone()],
-    })
-    .expect("open a watching session");
-    let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
-    runtime::transport::start::wait_for_start(&watcher, &key, Duration::from_secs(30))
-        .expect("the leader announces the start");
+    announced_start(endpoint);
     // Every agent has its start once the roster is complete; give them a moment to be in
     // their loops' wait.
     std::thread::sleep(Duration::from_secs(2));
@@ -221,13 +225,7 @@ fn sigterm_while_waiting_for_a_distant_start_ends_every_process_at_once() {
         took < Duration::from_secs(20),
         "{took:?}: waited for the start"
     );
-    for i in 1..=5u32 {
-        let r = read_report(dir.path(), ProcessRole::Agent, i);
-        assert_eq!((r.ended, r.t_end_s), (Ended::Signal, 0.0), "agent {i}");
-    }
-    let leader = read_report(dir.path(), ProcessRole::Leader, 0);
-    assert_eq!((leader.ended, leader.t_end_s), (Ended::Signal, 0.0));
-    assert_files_complete(&dir, 6);
+    assert_ended_by_a_signal_at_t0(&dir);
 }
 
 /// The launcher's escalation. Children that ignore SIGTERM (`--fault-ignore-sigterm`) are
