@@ -87,10 +87,7 @@ fn every_message_is_readable_externally_and_accounted_for() {
             // Its final LoopStats carries the transport's counts of the edge too: the same
             // numbers the report holds, written into the MCAP at the end (this checks that
             // they reach the record, not the counting itself, which the lines below do).
-            let on_record = stats.edges[..stats.edge_count as usize]
-                .iter()
-                .find(|e| e.source == j)
-                .expect("edge in the final LoopStats");
+            let on_record = stats.edge(j).expect("edge in the final LoopStats");
             assert_eq!(
                 (on_record.missed, on_record.refused, on_record.used),
                 (edge.missed, edge.rejected.values().sum(), edge.fates.used),

@@ -165,13 +165,11 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         }
         None => (None, None),
     };
-    let missed = run.loop_stats.get(&to).and_then(|l| {
-        l.edges
-            .iter()
-            .take(l.edge_count as usize)
-            .find(|e| e.source == from)
-            .map(|e| e.missed)
-    });
+    let missed = run
+        .loop_stats
+        .get(&to)
+        .and_then(|l| l.edge(from))
+        .map(|e| e.missed);
     let span_s = match (
         rx.iter().map(|r| r.log_ns).min(),
         rx.iter().map(|r| r.log_ns).max(),

@@ -139,7 +139,6 @@ impl Process {
                 &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
-            ls.rx_dropped_queue = report.rx_queue_dropped;
             ls.publish_dropped = report.publish_dropped;
             ls.set_edges(report.edges.iter().map(|e| {
                 EdgeRxStats::of(e.source, (e.missed, e.rejected.values().sum()), &e.fates)
@@ -159,9 +158,12 @@ impl Process {
 }
 
 /// Totals over a report's edges: samples used, dropped by netem, refused by validation
-/// (on arrival or after corruption), stale.
+/// (on arrival or after corruption), stale; and the process's arrival-queue losses.
 fn rx_totals(r: &ProcessReport) -> RxTotals {
-    let mut totals = RxTotals::default();
+    let mut totals = RxTotals {
+        queue: r.rx_queue_dropped,
+        ..RxTotals::default()
+    };
     for e in &r.edges {
         let f = &e.fates;
         totals.delivered += f.used;

@@ -14,6 +14,8 @@ pub struct RxTotals {
     pub invalid: u64,
     /// Released after a newer sample of the same sender.
     pub stale: u64,
+    /// Accepted, then lost before the loop (arrival queue full, or after the last step).
+    pub queue: u64,
 }
 
 /// Most incoming edges whose counts a [`LoopStats`] carries (the graphs of the experiments
@@ -173,7 +175,7 @@ impl LoopStats {
             rx_dropped_netem: rx.netem,
             rx_dropped_invalid: rx.invalid,
             rx_dropped_stale: rx.stale,
-            rx_dropped_queue: 0,
+            rx_dropped_queue: rx.queue,
             publish_dropped: 0,
             lateness_ns: stats.lateness.summary(),
             compute_ns: stats.compute.summary(),
@@ -183,6 +185,14 @@ impl LoopStats {
             edge_count: 0,
             edges: [EdgeRxStats::default(); MAX_EDGES],
         }
+    }
+
+    /// The counts of the incoming edge from `source` (among the first `edge_count`).
+    pub fn edge(&self, source: u32) -> Option<&EdgeRxStats> {
+        self.edges
+            .iter()
+            .take(self.edge_count as usize)
+            .find(|e| e.source == source)
     }
 
     /// Sets the per-edge counts (the first [`MAX_EDGES`]; more is a configuration no
