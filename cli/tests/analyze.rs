@@ -447,6 +447,91 @@ fn write_two_process_run(dir: &Path) {
     agent.close().unwrap();
 }
 
+/// An agent file with control steps only (`e = (0.3, 0.4)`, no tracking of their own, no
+/// samples) for node `node` of ch5 over 10 ms with `overrides`, at `dir/agent-<node>.mcap`.
+fn write_steps_only(dir: &Path, node: u32, overrides: &[&str]) {
+    std::fs::create_dir_all(dir).unwrap();
+    let sets: Vec<String> = ["time.duration_s=0.01"]
+        .iter()
+        .chain(overrides)
+        .map(|o| o.to_string())
+        .collect();
+    let s = Scenario::load(&ch5(), &sets).unwrap();
+    let agent = Recorder::create(
+        dir.join(format!("agent-{node}.mcap")),
+        meta(&s, ProcessRole::Agent, node),
+        RecorderConfig::simulator(),
+    )
+    .unwrap();
+    let sink = agent.step_sink();
+    for k in 0..STEPS {
+        let mut tel = StepTelemetry::new(node, 2, 4);
+        tel.t = k as f64 * 1e-3;
+        tel.e[..2].copy_from_slice(&[0.3, 0.4]);
+        sink.push(BASE_NS + k * DT_NS, &tel);
+    }
+    agent.close().unwrap();
+}
+
+/// Files of different runs are refused (exit 2), naming the file and why: a field the
+/// overrides set differently, or a simulator's recording (a whole run) beside another.
+#[test]
+fn files_of_different_runs_are_refused() {
+    let dir = tmp("mixed");
+    let run = dir.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    write_two_process_run(&run);
+    let other = dir.join("other");
+    write_steps_only(&other, 2, &["controller.ip_filter=false"]);
+    ok(coop()
+        .arg("sim")
+        .arg(ch5())
+        .args(["--set", "time.duration_s=0.01", "--record"])
+        .arg(dir.join("sim"))
+        .output()
+        .unwrap());
+    let sim = dir.join("sim").join("sim.mcap");
+    for (inputs, what) in [
+        (
+            vec![run.clone(), other.clone()],
+            "scenario field controller.ip_filter is false here and true in",
+        ),
+        (
+            vec![sim.clone(), run.join("agent-1.mcap")],
+            "simulator's recording",
+        ),
+    ] {
+        let out = coop().arg("analyze").args(&inputs).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{inputs:?}: {err}");
+        assert!(
+            err.contains(what) && err.contains("analyse one run at a time"),
+            "{inputs:?}: {err}"
+        );
+    }
+    // Each alone is fine; the same overrides in another order are the same scenario.
+    ok(coop()
+        .arg("analyze")
+        .arg(&sim)
+        .arg("--no-plots")
+        .output()
+        .unwrap());
+    let same = dir.join("same");
+    write_steps_only(&same, 2, &["seed=3", "controller.ip_filter=false"]);
+    write_steps_only(
+        &same.join("b"),
+        3,
+        &["controller.ip_filter=false", "seed=3"],
+    );
+    ok(coop()
+        .arg("analyze")
+        .arg(&same)
+        .arg(same.join("b"))
+        .arg("--no-plots")
+        .output()
+        .unwrap());
+}
+
 #[test]
 fn a_two_process_run_gives_edge_and_process_figures() {
     let dir = tmp("wall");
@@ -517,6 +602,38 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(again["files"].as_array().unwrap().len(), 2);
     assert_eq!(again["edges"], got["edges"]);
     assert_eq!(again["effort"], got["effort"]);
+    assert_eq!(
+        (&a["tail_steps"], &a["tail_tracked_steps"]),
+        (&2.into(), &2.into())
+    );
+
+    // An unpinned agent's file alone (node 2: its steps carry no tracking of their own,
+    // and it hears no leader): no tail step is tracked. The tracking figures are not
+    // measured (`-`, not a perfect 0); the sync figures are over the tail steps as for
+    // node 1.
+    let lone = dir.join("lone");
+    write_steps_only(&lone, 2, &[]);
+    let alone = dir.join("alone");
+    let stdout = ok(coop()
+        .arg("analyze")
+        .arg(&lone)
+        .arg("--out")
+        .arg(&alone)
+        .output()
+        .unwrap());
+    let b = &json(&alone.join("summary.json"))["agents"][0];
+    assert_eq!(
+        (&b["tail_steps"], &b["tail_tracked_steps"]),
+        (&2.into(), &0.into())
+    );
+    assert_eq!(b["sync_error_rms_tail"], a["sync_error_rms_tail"]);
+    let row = stdout
+        .lines()
+        .skip_while(|l| !l.contains("track_rms_tail"))
+        .nth(1)
+        .unwrap_or_default();
+    let cells: Vec<_> = row.split_whitespace().collect();
+    assert_eq!(cells[..4], ["2", "-", "-", "0.500000"], "{stdout}");
 }
 
 /// Issue 9, bad input: a recording cut anywhere, or with bytes flipped all along it, gives

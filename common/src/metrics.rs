@@ -21,6 +21,28 @@ pub struct AgentSummary {
     pub sync_error_max_tail: f64,
     /// Max over the whole run of `|u_i|`.
     pub u_max: f64,
+    /// Steps in the tail: the sync figures are over these. 0 (a run stopped before its
+    /// tail): the tail figures are not measured and read 0; tables print `-`.
+    #[serde(default)]
+    pub tail_steps: u64,
+    /// Steps in the tail with a known tracking error: the tracking figures are over these.
+    /// 0 (nothing in the tail tracked, e.g. `coop analyze` of an unpinned agent without
+    /// the leader's file): the tracking figures are not measured and read 0; tables
+    /// print `-`.
+    #[serde(default)]
+    pub tail_tracked_steps: u64,
+}
+
+impl AgentSummary {
+    /// Whether the tail's tracking figures were measured (`tail_tracked_steps > 0`).
+    pub fn tracking_measured(&self) -> bool {
+        self.tail_tracked_steps > 0
+    }
+
+    /// Whether the tail's sync figures were measured (`tail_steps > 0`).
+    pub fn sync_measured(&self) -> bool {
+        self.tail_steps > 0
+    }
 }
 
 /// A run's summary.
@@ -48,14 +70,23 @@ impl RunSummary {
             "sync_max_tail",
             "u_max"
         );
+        // A figure over no step is not 0: `-`.
+        let fig = |x: f64, measured: bool| {
+            if measured {
+                format!("{x:>14.6}")
+            } else {
+                format!("{:>14}", "-")
+            }
+        };
         for a in &self.agents {
+            let (tr, sy) = (a.tracking_measured(), a.sync_measured());
             out += &format!(
-                "{:>5} {:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>10.3}\n",
+                "{:>5} {} {} {} {} {:>10.3}\n",
                 a.node,
-                a.tracking_error_rms_tail,
-                a.tracking_error_max_tail,
-                a.sync_error_rms_tail,
-                a.sync_error_max_tail,
+                fig(a.tracking_error_rms_tail, tr),
+                fig(a.tracking_error_max_tail, tr),
+                fig(a.sync_error_rms_tail, sy),
+                fig(a.sync_error_max_tail, sy),
                 a.u_max
             );
         }
@@ -67,7 +98,10 @@ impl RunSummary {
 #[derive(Clone, Copy, Debug)]
 pub struct SummaryAccumulator {
     tail_start_s: f64,
+    /// Tail steps (the sync figures' count).
     n_tail: u64,
+    /// Tail steps with a tracking error (the tracking figures' count).
+    n_tracked: u64,
     track_sq: f64,
     track_max: f64,
     sync_sq: f64,
@@ -85,6 +119,7 @@ impl SummaryAccumulator {
         SummaryAccumulator {
             tail_start_s,
             n_tail: 0,
+            n_tracked: 0,
             track_sq: 0.0,
             track_max: 0.0,
             sync_sq: 0.0,
@@ -100,38 +135,47 @@ impl SummaryAccumulator {
 
     /// Adds one instant: position tracking error, position sync error, control.
     pub fn record(&mut self, t: f64, tracking: &[f64], sync: &[f64], u: &[f64]) {
-        self.u_max = self.u_max.max(norm(u));
-        // Small tolerance so that t = 0.75 T on a grid counts whatever the rounding.
-        if t + 1e-9 >= self.tail_start_s {
-            let (tr, sy) = (norm(tracking), norm(sync));
-            self.n_tail += 1;
+        if self.record_untracked(t, sync, u) {
+            let tr = norm(tracking);
+            self.n_tracked += 1;
             self.track_sq += tr * tr;
             self.track_max = self.track_max.max(tr);
-            self.sync_sq += sy * sy;
-            self.sync_max = self.sync_max.max(sy);
         }
     }
 
-    /// Adds only a control value (when the tracking error is computed elsewhere).
+    /// Adds an instant whose tracking error is not known (`coop analyze` without the
+    /// leader's sample at that time): its sync error and control count, as in
+    /// [`SummaryAccumulator::record`]. Whether the instant is in the tail.
+    pub fn record_untracked(&mut self, t: f64, sync: &[f64], u: &[f64]) -> bool {
+        self.u_max = self.u_max.max(norm(u));
+        // Small tolerance so that t = 0.75 T on a grid counts whatever the rounding.
+        let in_tail = t + 1e-9 >= self.tail_start_s;
+        if in_tail {
+            let sy = norm(sync);
+            self.n_tail += 1;
+            self.sync_sq += sy * sy;
+            self.sync_max = self.sync_max.max(sy);
+        }
+        in_tail
+    }
+
+    /// Adds only a control value (a step past the analysed horizon).
     pub fn record_control(&mut self, u: &[f64]) {
         self.u_max = self.u_max.max(norm(u));
     }
 
-    /// Samples counted in the tail.
-    pub fn tail_samples(&self) -> u64 {
-        self.n_tail
-    }
-
     /// The figures so far.
     pub fn finish(&self, node: u32) -> AgentSummary {
-        let n = self.n_tail.max(1) as f64;
+        let rms = |sq: f64, n: u64| (sq / n.max(1) as f64).sqrt();
         AgentSummary {
             node,
-            tracking_error_rms_tail: (self.track_sq / n).sqrt(),
+            tracking_error_rms_tail: rms(self.track_sq, self.n_tracked),
             tracking_error_max_tail: self.track_max,
-            sync_error_rms_tail: (self.sync_sq / n).sqrt(),
+            sync_error_rms_tail: rms(self.sync_sq, self.n_tail),
             sync_error_max_tail: self.sync_max,
             u_max: self.u_max,
+            tail_steps: self.n_tail,
+            tail_tracked_steps: self.n_tracked,
         }
     }
 }
@@ -151,6 +195,36 @@ mod tests {
         assert_eq!(s.tracking_error_max_tail, 5.0);
         assert!((s.tracking_error_rms_tail - (25.0f64 / 2.0).sqrt()).abs() < 1e-12);
         assert_eq!(s.sync_error_rms_tail, 1.0);
-        assert_eq!(a.tail_samples(), 2);
+        assert_eq!((s.tail_steps, s.tail_tracked_steps), (2, 2));
+    }
+
+    /// An untracked tail step counts in the sync figures only; a tail without any
+    /// tracked step prints `-`, not 0, for the tracking figures.
+    #[test]
+    fn untracked_steps_count_in_sync_only_and_unmeasured_figures_print_a_dash() {
+        let mut a = SummaryAccumulator::for_horizon(4.0, 0.25);
+        a.record_untracked(3.0, &[3.0], &[0.0]);
+        a.record_untracked(3.5, &[4.0], &[0.0]);
+        let s = a.finish(1);
+        assert_eq!((s.tail_steps, s.tail_tracked_steps), (2, 0));
+        assert!((s.sync_error_rms_tail - 12.5f64.sqrt()).abs() < 1e-12);
+        assert_eq!(s.sync_error_max_tail, 4.0);
+        let table = RunSummary {
+            scenario: "s".into(),
+            duration_s: 4.0,
+            agents: vec![s],
+        }
+        .table();
+        let row = table.lines().nth(2).unwrap();
+        let cells: Vec<_> = row.split_whitespace().collect();
+        assert_eq!(
+            cells[..5],
+            ["1", "-", "-", "3.535534", "4.000000"],
+            "{table}"
+        );
+        a.record(3.9, &[1.0], &[0.0], &[0.0]);
+        let s = a.finish(1);
+        assert_eq!((s.tail_steps, s.tail_tracked_steps), (3, 1));
+        assert_eq!(s.tracking_error_rms_tail, 1.0);
     }
 }

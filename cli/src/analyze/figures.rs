@@ -7,20 +7,23 @@ use serde::Serialize;
 
 /// The `coop sim --summary-json` figures of one agent over the analysed horizon
 /// (`horizon_s`, s, on a grid of `dt_s`): [`SummaryAccumulator`] fed exactly as the
-/// simulator feeds it (every step; a step without tracking error counts only its
-/// control). A step that starts at or past the horizon (an incomplete run's agent that ran
-/// longer than the one cut first) counts only its control too, so that every agent's tail
-/// is the same last fraction of the same horizon.
+/// simulator feeds it (every step; a step without tracking error counts in the sync and
+/// control figures, as in the windows, and in `tail_steps` but not `tail_tracked_steps`).
+/// A step that starts at or past the horizon (an incomplete run's agent that ran longer
+/// than the one cut first) counts only its control, so that every agent's tail is the
+/// same last fraction of the same horizon.
 pub fn summary(a: &AgentSeries, (horizon_s, dt_s): (f64, f64), tail_fraction: f64) -> AgentSummary {
     let mut acc = SummaryAccumulator::for_horizon(horizon_s, tail_fraction);
     let dim = a.dim;
     let last_start_s = horizon_s - dt_s / 2.0;
     for k in 0..a.t.len() {
+        let (t, e, u) = (a.t[k], &a.e[k][..dim], &a.u[k][..dim]);
         match &a.tracking[k] {
-            Some(tr) if a.t[k] < last_start_s => {
-                acc.record(a.t[k], &tr[..dim], &a.e[k][..dim], &a.u[k][..dim])
+            _ if t >= last_start_s => acc.record_control(u),
+            Some(tr) => acc.record(t, &tr[..dim], e, u),
+            None => {
+                acc.record_untracked(t, e, u);
             }
-            _ => acc.record_control(&a.u[k][..dim]),
         }
     }
     acc.finish(a.node)

@@ -161,37 +161,100 @@ pub fn mcap_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, LoadError> {
     Ok(files)
 }
 
-/// Reads and merges the files named by `inputs`.
+/// Reads and merges the files named by `inputs`. They must be one run: the same scenario
+/// after overrides in every file (a field that differs is named), and a simulator's
+/// recording (which holds every node) alone.
 pub fn load(inputs: &[PathBuf]) -> Result<RunData, LoadError> {
     let label = inputs
         .iter()
         .map(|p| p.display().to_string())
         .collect::<Vec<_>>()
         .join(" ");
-    let mut scenario: Option<(Scenario, PathBuf)> = None;
+    let files = mcap_files(inputs)?;
+    let mut first: Option<(Scenario, serde_json::Value, PathBuf)> = None;
     let mut run = RunDataBuilder::default();
-    for path in mcap_files(inputs)? {
+    for path in files.iter().cloned() {
         let rec = Recording::read(&path)?;
         let s = scenario_of(&path, &rec)?;
-        match &scenario {
-            None => scenario = Some((s, path.clone())),
-            Some((first, first_path)) if first.spec.name != s.spec.name => {
-                return Err(LoadError::Scenario {
-                    path: path.clone(),
-                    reason: format!(
-                        "scenario {:?} differs from {:?} of {}: analyse one run at a time",
-                        s.spec.name,
-                        first.spec.name,
+        let mismatch = |reason: String| LoadError::Scenario {
+            path: path.clone(),
+            reason: format!("{reason}: analyse one run at a time"),
+        };
+        if files.len() > 1 && role_of(&rec) == "sim" {
+            return Err(mismatch(format!(
+                "a simulator's recording holds a whole run, named with {} other file(s)",
+                files.len() - 1
+            )));
+        }
+        let spec = serde_json::to_value(&s.spec).map_err(|e| mismatch(e.to_string()))?;
+        match &first {
+            None => first = Some((s, spec, path.clone())),
+            Some((_, first_spec, first_path)) => {
+                if let Some((field, here, there)) = first_difference(&spec, first_spec, "") {
+                    return Err(mismatch(format!(
+                        "scenario field {field} is {here} here and {there} in {}",
                         first_path.display()
-                    ),
-                });
+                    )));
+                }
             }
-            Some(_) => {}
         }
         run.add(path, &rec);
     }
-    let (scenario, _) = scenario.expect("mcap_files returns at least one file");
+    let (scenario, _, _) = first.expect("mcap_files returns at least one file");
     Ok(run.finish(label, scenario))
+}
+
+/// The `coop.process` role a file's writer recorded (empty without the record).
+fn role_of(rec: &Recording) -> String {
+    rec.metadata(PROCESS_METADATA)
+        .and_then(|m| m.get("role"))
+        .cloned()
+        .unwrap_or_default()
+}
+
+/// The first field (dotted path under `at`, in key order) where `a` and `b` differ, with
+/// the two values as JSON.
+fn first_difference(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    at: &str,
+) -> Option<(String, String, String)> {
+    use serde_json::Value;
+    let key = |k: &dyn std::fmt::Display| {
+        if at.is_empty() {
+            k.to_string()
+        } else {
+            format!("{at}.{k}")
+        }
+    };
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            keys.into_iter().find_map(|k| match (x.get(k), y.get(k)) {
+                (Some(u), Some(v)) => first_difference(u, v, &key(k)),
+                (u, v) => Some((key(k), shown(u), shown(v))),
+            })
+        }
+        (Value::Array(x), Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (u, v))| first_difference(u, v, &key(&i))),
+        _ if a == b => None,
+        _ => Some((
+            if at.is_empty() {
+                "(root)".into()
+            } else {
+                at.into()
+            },
+            a.to_string(),
+            b.to_string(),
+        )),
+    }
+}
+
+fn shown(v: Option<&serde_json::Value>) -> String {
+    v.map_or_else(|| "absent".into(), serde_json::Value::to_string)
 }
 
 /// The scenario attached to a file.
@@ -231,7 +294,7 @@ impl RunDataBuilder {
         let node: Option<u32> = get("node").parse().ok();
         let mut info = FileInfo {
             path,
-            role: get("role"),
+            role: role_of(rec),
             node,
             clock: get("clock"),
             complete: rec.is_complete(),

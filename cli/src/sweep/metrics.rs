@@ -55,10 +55,22 @@ impl RunMetrics {
                 part as f64 / settled.max(1) as f64
             })
         };
+        // A figure over no step (an agent stopped before the tail) is unmeasured, not 0.
+        fn measured(x: f64, yes: bool) -> f64 {
+            if yes {
+                x
+            } else {
+                f64::NAN
+            }
+        }
         RunMetrics {
-            tracking_rms_tail: worst(|a| a.tracking_error_rms_tail),
-            tracking_max_tail: worst(|a| a.tracking_error_max_tail),
-            sync_rms_tail: worst(|a| a.sync_error_rms_tail),
+            tracking_rms_tail: worst(|a| {
+                measured(a.tracking_error_rms_tail, a.tracking_measured())
+            }),
+            tracking_max_tail: worst(|a| {
+                measured(a.tracking_error_max_tail, a.tracking_measured())
+            }),
+            sync_rms_tail: worst(|a| measured(a.sync_error_rms_tail, a.sync_measured())),
             u_max: worst(|a| a.u_max),
             delivered_fraction: fraction(|e| e.delivered),
             dropped_fraction: fraction(|e| e.dropped.values().sum()),
@@ -181,6 +193,8 @@ mod tests {
             sync_error_rms_tail: 0.5,
             sync_error_max_tail: 1.0,
             u_max: u,
+            tail_steps: 10,
+            tail_tracked_steps: 10,
         }
     }
 
@@ -201,6 +215,16 @@ mod tests {
             ..summary
         };
         assert!(RunMetrics::new(&bad, None).tracking_rms_tail.is_nan());
+        // An agent with no step in the tail has no tail figures: not the best agent's 0.
+        let mut stopped = agent(2, 0.0, 1.0);
+        (stopped.tail_steps, stopped.tail_tracked_steps) = (0, 0);
+        let early = RunSummary {
+            agents: vec![agent(1, 0.1, 1.0), stopped],
+            ..bad
+        };
+        let m = RunMetrics::new(&early, None);
+        assert!(m.tracking_rms_tail.is_nan() && m.sync_rms_tail.is_nan());
+        assert!(!m.all_finite());
     }
 
     #[test]

@@ -9,8 +9,9 @@ use serde::Serialize;
 /// The verdict rule, as `--help` and `sweep.json` state it.
 pub const RULE: &str = "\
 Verdict of a run (worst agent: the largest figure over the followers):
-  diverged   the simulator stopped on a non-finite state, or a figure is not finite, or
-             the tail max tracking error |x_i - x_0| is above DIVERGED_ABOVE;
+  diverged   the simulator stopped on a non-finite state, or a figure is not finite (or
+             not measured: an agent with no step in the tail), or the tail max tracking
+             error |x_i - x_0| is above DIVERGED_ABOVE;
   converged  otherwise, when the tail RMS tracking error is below CONVERGED_BELOW;
   bounded    otherwise.
 A point takes the worst verdict of its reps (diverged > bounded > converged).
