@@ -118,7 +118,8 @@ pub fn run(
     // Every node of a scenario publishes the same shape: this node's own.
     let own = follower.follower().published();
     let shape = (own.dim as usize, own.orders as usize);
-    let inbox = Inbox::declare(session, key_scn, (edges, shape), observer)?;
+    let bound = scenario.spec.robustness.max_abs_state;
+    let inbox = Inbox::declare(session, key_scn, (edges, shape, bound), observer)?;
     let watch = Arc::new(NeighbourWatch::declare(session, key_scn, &sources)?);
     // Announce only now that the subscriptions are declared: Zenoh sends a session's
     // declarations to a peer in order, so a node that sees this token also knows where to

@@ -312,6 +312,7 @@ fn pong(o: &Opts) -> AnyResult<()> {
                 stage,
             }],
             (2, 3),
+            None,
         ),
         None,
     )?;
@@ -557,6 +558,7 @@ fn ping_phases(o: &Opts, session: &Session, scenario: &Scenario) -> AnyResult<()
                     }),
                 }],
                 (2, 3),
+                None,
             ),
             None,
         )?;

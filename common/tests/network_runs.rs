@@ -7,7 +7,7 @@
 
 use crate::support::load;
 use common::sample::Sample;
-use common::sim::{run_report, SimObserver};
+use common::sim::{run_report, SimError, SimObserver};
 use common::telemetry::StepTelemetry;
 
 #[test]
@@ -37,6 +37,47 @@ fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
     }
     let e = a.network.edge(3, 1).unwrap();
     eprintln!("edge 3->1 over 30 s: {e:?}");
+}
+
+/// Corruption that still decodes (a flipped exponent bit makes a neighbour's state huge)
+/// drives ch5's node 3 to divergence within a second at 30 % corruption on 2 -> 3; a
+/// bound on plausible states (`robustness.max_abs_state`, 100 rad, rad/s, rad/s^2 here)
+/// refuses those samples, counted as `implausible`, and the arms track. README figure
+/// ("Network impairment in the scenario"): node 3's tail RMS 0.062 with the bound. The
+/// bound changes nothing where no state reaches it: bit-identical on perfect links.
+#[test]
+fn a_state_bound_refuses_what_corruption_makes_implausible() {
+    let run = |sets: &[&str]| {
+        run_report(
+            &load("ch5_manipulators.toml", sets).unwrap(),
+            &mut common::sim::NoObserver,
+        )
+    };
+    let corrupt = "netem.edges=[{from=2,to=3,corrupt=0.3}]";
+    let bound = "robustness.max_abs_state=100";
+    match run(&[corrupt, "time.duration_s=5"]) {
+        Err(SimError::Diverged(d)) => assert_eq!(d.node, 3, "{d}"),
+        other => panic!("unbounded corruption should diverge: {other:?}"),
+    }
+    let bounded = run(&[corrupt, bound]).unwrap();
+    let e = bounded.network.edge(2, 3).unwrap();
+    let implausible = e.rejected["implausible"];
+    assert!(e.balanced, "{e:?}");
+    assert!(
+        implausible > e.corrupted / 200 && implausible < e.corrupted,
+        "{implausible} of {} corrupted samples refused as implausible: {e:?}",
+        e.corrupted
+    );
+    // Near the published 0.062 (the simulator is deterministic; the thesis-level 0.1 of
+    // the other ch5 tests is looser).
+    let node3 = &bounded.summary.agents[2];
+    assert!(node3.tracking_error_rms_tail < 1.3 * 0.062, "{node3:?}");
+    let short = ["time.duration_s=5"];
+    assert_eq!(
+        run(&short).unwrap().summary,
+        run(&[short[0], bound]).unwrap().summary,
+        "no state of a perfect run reaches the bound"
+    );
 }
 
 /// Node 4's samples (state) and the latest samples of its in-neighbours before `cut_s`.

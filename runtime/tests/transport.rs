@@ -107,7 +107,8 @@ impl Node {
             let observed = Arc::clone(&observed);
             Arc::new(move |e| observed.lock().unwrap().push(e.key.to_owned()))
         };
-        let inbox = Inbox::declare(session, scenario, (edges, (1, 2)), Some(observer)).unwrap();
+        let inbox =
+            Inbox::declare(session, scenario, (edges, (1, 2), None), Some(observer)).unwrap();
         Node {
             queue,
             publisher,
@@ -322,6 +323,7 @@ fn observer_sees_each_fate_with_the_raw_bytes() {
                 stage: Arc::new(SlotStage::new(Arc::clone(&slot))),
             }],
             (1, 2),
+            None,
         ),
         Some(observer),
     )

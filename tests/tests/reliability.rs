@@ -532,6 +532,10 @@ fn hostile_payloads() -> Vec<HostilePut> {
     // look stale to the inbox.
     let mut ahead = good;
     ahead.seq = 1 << 40;
+    // Well formed and finite, but a state no arm reaches (beyond the run's
+    // `robustness.max_abs_state`, HOSTILE_BOUND): what a flipped exponent bit decodes to.
+    let mut huge = good;
+    huge.x[0][1] = 1e200;
     let whole = msg(&good);
     vec![
         ("malformed", whole[..whole.len() / 2].to_vec(), att(&good)),
@@ -542,13 +546,19 @@ fn hostile_payloads() -> Vec<HostilePut> {
         ("wrong_version", version.encode(), att(&good)),
         ("bad_attachment", msg(&good), None),
         ("ahead_of_clock", msg(&ahead), att(&ahead)),
+        ("implausible", msg(&huge), att(&huge)),
     ]
 }
+
+/// The hostile-publisher run's `robustness.max_abs_state`: far above any state of ch5's
+/// arms, so the run is the unbounded one bit for bit.
+const HOSTILE_BOUND: &str = "robustness.max_abs_state=100";
 
 /// A hostile publisher on the run's Zenoh network (a raw session of the test) sends node
 /// 3's in-neighbours (agents 1 and 5) every kind of bad state: truncated CDR, oversized
 /// arrays, the wrong dimensions, NaN, another node's id, another wire version, no
-/// attachment, a sequence number far beyond the run's clock; then replays a genuine sample it captured earlier (its sequence number
+/// attachment, a sequence number far beyond the run's clock, a state beyond the run's
+/// bound on plausible states; then replays a genuine sample it captured earlier (its sequence number
 /// goes backwards); then floods node 3's key at 100x the nominal rate (100 000
 /// puts/s for 1 s). Every bad one is refused with its reason, counted and recorded; the
 /// replays pass the transport (they are genuine) and the inbox drops them as stale; the
@@ -565,7 +575,7 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
     let _serial = serial();
     let dir = RunDir::new("hostile");
     let duration_s = 8.0;
-    let launch = coop_launch(SCENARIO, duration_s, &dir, &[]);
+    let launch = coop_launch(SCENARIO, duration_s, &dir, &["--set", HOSTILE_BOUND]);
     let rogue = session::open(&TransportConfig::Embedded {
         listen: vec![],
         connect: vec![leader_endpoint(&dir)],
@@ -660,7 +670,10 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
 
     let sim = simulate(
         SCENARIO,
-        &[format!("time.duration_s={duration_s}")],
+        &[
+            format!("time.duration_s={duration_s}"),
+            HOSTILE_BOUND.into(),
+        ],
         &mut NoObserver,
     );
     eprintln!("{rounds} rounds of the battery, {flooded} flood puts at {flood_rate:.0}/s");

@@ -20,7 +20,7 @@
 use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_DIM, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
-use crate::wire::{check_seq, check_state, seq_horizon, NodeState, StateReject};
+use crate::wire::{check_magnitude, check_seq, check_state, seq_horizon, NodeState, StateReject};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -120,6 +120,10 @@ pub struct RxPolicy {
     /// Processing delay: the node's own state is read as old as its neighbours' samples
     /// (their weighted mean age), so the law sees `x_j(t - tau) - x_i(t - tau)` (THEORY.md 6).
     pub processing_delay: bool,
+    /// Largest magnitude of a stored sample's state values ([`check_magnitude`]), in the
+    /// state's units; beyond it a sample is refused as [`StateReject::Implausible`].
+    /// `None`: no bound.
+    pub max_abs_state: Option<f64>,
 }
 
 /// Fates of the samples offered on one edge. They balance ([`EdgeCounts::balanced`]):
@@ -219,10 +223,17 @@ pub struct InEdge {
     /// believed without forming the horizon again, which a store then does about once a
     /// second instead of at every sample.
     believed_seq: u64,
+    /// [`RxPolicy::max_abs_state`], infinite without a bound.
+    max_abs_state: f64,
 }
 
 impl InEdge {
-    fn new(source: u32, weight: f64, link: Option<Link<Sample>>, period_s: f64) -> Self {
+    fn new(
+        source: u32,
+        weight: f64,
+        link: Option<Link<Sample>>,
+        (period_s, max_abs_state): (f64, f64),
+    ) -> Self {
         InEdge {
             source,
             weight,
@@ -238,6 +249,7 @@ impl InEdge {
             shift: None,
             period_s,
             believed_seq: 0,
+            max_abs_state,
         }
     }
 
@@ -289,7 +301,8 @@ impl InEdge {
 
     /// Stores a released sample (`seq` as the transport carried it, `delay_s` added by
     /// netem), unless it is numbered beyond the clock at its release `arrived_s`
-    /// ([`StateReject::Ahead`], refused) or older than the one held
+    /// ([`StateReject::Ahead`], refused), carries a state value beyond the policy's bound
+    /// ([`StateReject::Implausible`], refused) or is older than the one held
     /// ([`SampleFate::Stale`]); the one it replaces is superseded if nobody read it. The
     /// only copy of the sample on its way into the slot.
     fn store(
@@ -307,9 +320,14 @@ impl InEdge {
             netem_delay_s: delay_s,
             at_s: arrived_s,
         };
-        if seq > self.believed_seq && !self.believes(seq, arrived_s) {
-            self.counts.rejected[StateReject::Ahead.index()] += 1;
-            event.fate = SampleFate::Rejected(StateReject::Ahead);
+        let refused = if seq > self.believed_seq && !self.believes(seq, arrived_s) {
+            Err(StateReject::Ahead)
+        } else {
+            check_magnitude(s, self.max_abs_state)
+        };
+        if let Err(reason) = refused {
+            self.counts.rejected[reason.index()] += 1;
+            event.fate = SampleFate::Rejected(reason);
             sink(&event);
             return;
         }
@@ -502,7 +520,8 @@ impl Inbox {
                 }
                 None => None,
             };
-            Ok(InEdge::new(source, weight, link, period_s))
+            let bound = policy.max_abs_state.unwrap_or(f64::INFINITY);
+            Ok(InEdge::new(source, weight, link, (period_s, bound)))
         };
         let edges = in_edges
             .iter()
@@ -1008,12 +1027,45 @@ mod tests {
         );
     }
 
+    /// A sample with a state value beyond `max_abs_state` (a corrupted exponent, say) is
+    /// refused as implausible and counted; the one held stays in use. Without a bound the
+    /// same sample is stored.
+    #[test]
+    fn a_state_beyond_the_bound_is_refused_as_implausible() {
+        let policy = RxPolicy {
+            max_abs_state: Some(100.0),
+            ..RxPolicy::default()
+        };
+        let mut ib = inbox(None, policy);
+        let mut events = Vec::new();
+        let mut sink = |e: &FateEvent| events.push(*e);
+        ib.offer(1, &sample(1, 0.0, 1.0), 60, 0.0, &mut sink);
+        let huge = sample(1, 0.01, 3.0e300);
+        ib.offer(1, &huge, 60, 0.01, &mut sink);
+        let nbh = ib.refresh(0.01, |_| true, &mut sink);
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 1.0);
+        let c = ib.edges()[0].counts();
+        assert_eq!((c.rejected(StateReject::Implausible), c.accepted), (1, 1));
+        assert!(c.balanced(), "{c:?}");
+        let fates: Vec<_> = events.iter().map(|e| (e.seq, e.fate)).collect();
+        assert!(fates.contains(&(huge.seq, SampleFate::Rejected(StateReject::Implausible))));
+        assert_eq!(
+            SampleFate::Rejected(StateReject::Implausible).reason(),
+            "implausible"
+        );
+        let mut unbounded = inbox(None, RxPolicy::default());
+        unbounded.offer(1, &huge, 60, 0.01, &mut |_| {});
+        let nbh = unbounded.refresh(0.01, |_| true, &mut |_| {});
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0e300);
+    }
+
     #[test]
     fn timeout_and_extrapolation() {
         let policy = RxPolicy {
             stale: StalePolicy::Extrapolate,
             link_timeout_s: Some(0.05),
             processing_delay: false,
+            max_abs_state: None,
         };
         let mut ib = inbox(None, policy);
         ib.offer(1, &sample(1, 0.0, 1.0), 60, 0.0, &mut |_| {});

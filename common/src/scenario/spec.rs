@@ -76,6 +76,13 @@ pub struct RobustnessSpec {
     /// samples (their weighted mean age), `x_j(t - tau) - x_i(t - tau)` as in the classical
     /// delay margin (THEORY.md 6). Default false: the own state is current.
     pub processing_delay: bool,
+    /// Largest magnitude a neighbour's state value (any component, any order, in the
+    /// state's units: rad, rad/s, rad/s^2 for an arm) may have: a sample beyond it is
+    /// refused as `implausible` (counted and logged as rejected), as validation against
+    /// the plant's envelope refuses a corrupted value that still decodes (a flipped
+    /// exponent bit). Absent: no bound.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub max_abs_state: Option<f64>,
 }
 
 impl RobustnessSpec {
@@ -85,6 +92,7 @@ impl RobustnessSpec {
             stale: self.stale,
             link_timeout_s: self.link_timeout_s,
             processing_delay: self.processing_delay,
+            max_abs_state: self.max_abs_state,
         }
     }
 }

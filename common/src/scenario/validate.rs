@@ -172,6 +172,9 @@ pub fn check(s: &ScenarioSpec) -> Check {
     if let Some(timeout) = s.robustness.link_timeout_s {
         positive("robustness.link_timeout_s", timeout)?;
     }
+    if let Some(bound) = s.robustness.max_abs_state {
+        positive("robustness.max_abs_state", bound)?;
+    }
     match s.disturbance {
         DisturbanceSpec::None => Ok(()),
         DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std),

@@ -25,17 +25,23 @@ pub enum StateReject {
     /// scenario, or from a host whose clock is over [`SEQ_LEAD_S`] fast). Kept, it would
     /// make every genuine sample after it look stale.
     Ahead,
+    /// A carried state value is larger in magnitude than the scenario's
+    /// `robustness.max_abs_state` ([`check_magnitude`]): well-formed and finite, but outside
+    /// any state the plant can reach (a flipped exponent bit, a broken sender). Used, it
+    /// would drive the law as if the neighbour were there.
+    Implausible,
 }
 
 impl StateReject {
     /// Every reason, in the order of [`StateReject::index`].
-    pub const ALL: [StateReject; 6] = [
+    pub const ALL: [StateReject; 7] = [
         StateReject::Malformed,
         StateReject::Version,
         StateReject::Shape,
         StateReject::NonFinite,
         StateReject::NodeMismatch,
         StateReject::Ahead,
+        StateReject::Implausible,
     ];
 
     /// Position in [`StateReject::ALL`], for per-reason counter arrays.
@@ -52,6 +58,7 @@ impl StateReject {
             StateReject::NonFinite => "non_finite",
             StateReject::NodeMismatch => "node_id_mismatch",
             StateReject::Ahead => "ahead_of_clock",
+            StateReject::Implausible => "implausible",
         }
     }
 }
@@ -81,6 +88,18 @@ pub fn seq_horizon(now_s: f64, period_s: f64) -> f64 {
 pub fn check_seq(seq: u64, horizon: f64) -> Result<(), StateReject> {
     if seq as f64 > horizon {
         Err(StateReject::Ahead)
+    } else {
+        Ok(())
+    }
+}
+
+/// Refuses `sample` as [`StateReject::Implausible`] when a carried state value (any
+/// order) is larger in magnitude than `max_abs` (`robustness.max_abs_state`, in the
+/// state's own units: rad, rad/s, ... for an arm). An infinite `max_abs` (no bound set)
+/// refuses nothing. Allocation-free: the inbox calls it on the loop thread.
+pub fn check_magnitude(sample: &Sample, max_abs: f64) -> Result<(), StateReject> {
+    if max_abs.is_finite() && sample.flat().any(|v| v.abs() > max_abs) {
+        Err(StateReject::Implausible)
     } else {
         Ok(())
     }
@@ -134,6 +153,18 @@ fn has_non_finite(bytes: &[u8]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_state_beyond_the_bound_is_implausible() {
+        let mut s = Sample::zeros(2, 2, 3);
+        s.x[2][1] = -120.0;
+        assert_eq!(check_magnitude(&s, 120.0), Ok(()));
+        assert_eq!(check_magnitude(&s, 119.9), Err(StateReject::Implausible));
+        assert_eq!(check_magnitude(&s, f64::INFINITY), Ok(()));
+        // Values outside the carried shape are not the state.
+        s.x[3][0] = 1e300;
+        assert_eq!(check_magnitude(&s, 120.0), Ok(()));
+    }
 
     #[test]
     fn the_horizon_is_the_period_a_second_ahead_plus_two() {

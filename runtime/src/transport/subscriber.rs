@@ -15,7 +15,11 @@
 //!    start ([`Inbox::set_clock`]): a number from the future would make the gap
 //!    accounting, and the inbox's order, take every genuine sample after it as old. (A
 //!    sample before that instant is not judged so here, and does not enter the gap
-//!    accounting; the inbox applies the same check to what it stores.)
+//!    accounting; the inbox applies the same check to what it stores);
+//! 6. no state value may be larger in magnitude than the scenario's
+//!    `robustness.max_abs_state`, if it sets one ([`Reject::Implausible`],
+//!    [`common::wire::check_magnitude`]; the inbox checks what it stores too, so that what
+//!    netem corrupts after this point is judged alike).
 //!
 //! An accepted sample goes to the edge's [`RxStage`]. Every sample, accepted or not, is
 //! counted in the edge's [`EdgeStats`] (atomics, readable from any thread) and shown to the
@@ -27,7 +31,7 @@ use std::sync::{Arc, Mutex, PoisonError};
 
 use common::node::ticked::scenario_seconds;
 use common::sample::Sample;
-use common::wire::{check_seq, check_state, seq_horizon, StateReject, SEQ_LEAD_S};
+use common::wire::{check_magnitude, check_seq, check_state, seq_horizon, StateReject, SEQ_LEAD_S};
 use zenoh::pubsub::Subscriber;
 use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
@@ -56,11 +60,14 @@ pub enum Reject {
     Attachment,
     /// The sequence number is beyond the receiver's clock ([`StateReject::Ahead`]).
     Ahead,
+    /// A state value beyond the scenario's `robustness.max_abs_state`
+    /// ([`StateReject::Implausible`]).
+    Implausible,
 }
 
 impl Reject {
     /// Every reason, in the order of [`Reject::index`].
-    pub const ALL: [Reject; 8] = [
+    pub const ALL: [Reject; 9] = [
         Reject::Malformed,
         Reject::Version,
         Reject::Shape,
@@ -69,6 +76,7 @@ impl Reject {
         Reject::ForeignSource,
         Reject::Attachment,
         Reject::Ahead,
+        Reject::Implausible,
     ];
 
     /// Position in [`Reject::ALL`], for per-reason counter arrays.
@@ -87,6 +95,7 @@ impl Reject {
             Reject::ForeignSource => "foreign_source",
             Reject::Attachment => "bad_attachment",
             Reject::Ahead => StateReject::Ahead.name(),
+            Reject::Implausible => StateReject::Implausible.name(),
         }
     }
 }
@@ -102,6 +111,7 @@ impl From<StateReject> for Reject {
             StateReject::NonFinite => Reject::NonFinite,
             StateReject::NodeMismatch => Reject::NodeMismatch,
             StateReject::Ahead => Reject::Ahead,
+            StateReject::Implausible => Reject::Implausible,
         }
     }
 }
@@ -321,14 +331,16 @@ pub struct Inbox {
 impl Inbox {
     /// Declares one subscriber per edge on `session`, for scenario `scenario`, every edge
     /// carrying samples of `shape` (`(dim, orders)`: other shapes are refused as
-    /// [`Reject::Shape`]). Each source may appear once; `observer`, if given, sees every
+    /// [`Reject::Shape`]) with state values at most `max_abs_state` in magnitude (the
+    /// scenario's `robustness.max_abs_state`; `None`: no bound; beyond it:
+    /// [`Reject::Implausible`]). Each source may appear once; `observer`, if given, sees every
     /// received sample. Sequence numbers are judged, and gaps and reordering counted, only
     /// from [`Inbox::set_clock`] on: an owner that never sets the clock gets every
     /// well-formed sample and no [`EdgeStats::missed`] or [`EdgeStats::out_of_order`].
     pub fn declare(
         session: &Session,
         scenario: &Scenario,
-        (edges, shape): (Vec<Edge>, (usize, usize)),
+        (edges, shape, max_abs_state): (Vec<Edge>, (usize, usize), Option<f64>),
         observer: Option<Observer>,
     ) -> Result<Inbox, TransportError> {
         let mut stats = Vec::with_capacity(edges.len());
@@ -349,6 +361,7 @@ impl Inbox {
                 key: key.clone(),
                 source: edge.source,
                 shape,
+                max_abs_state: max_abs_state.unwrap_or(f64::INFINITY),
                 stats: Arc::clone(&edge_stats),
                 stage: edge.stage,
                 observer: observer.clone(),
@@ -395,6 +408,8 @@ struct EdgeReceiver {
     source: u32,
     /// `(dim, orders)` of the samples the edge carries.
     shape: (usize, usize),
+    /// The largest state magnitude believed ([`check_magnitude`]); infinite: no bound.
+    max_abs_state: f64,
     stats: Arc<EdgeStats>,
     stage: Arc<dyn RxStage>,
     observer: Option<Observer>,
@@ -409,7 +424,7 @@ impl EdgeReceiver {
         let horizon = self.stats.horizon(rx_wall_ns);
         let verdict = judge(
             &self.key,
-            (self.source, self.shape, horizon),
+            (self.source, self.shape, (horizon, self.max_abs_state)),
             key,
             s.kind(),
             &payload,
@@ -450,7 +465,7 @@ impl EdgeReceiver {
 /// `edge_key`); see the module doc for the order of the checks.
 fn judge(
     edge_key: &str,
-    (source, shape, horizon): (u32, (usize, usize), f64),
+    (source, shape, (horizon, max_abs)): (u32, (usize, usize), (f64, f64)),
     key: &str,
     kind: SampleKind,
     payload: &[u8],
@@ -489,6 +504,13 @@ fn judge(
             ),
         )
     })?;
+    check_magnitude(&sample, max_abs).map_err(|r| {
+        let largest = sample.flat().map(f64::abs).fold(0.0, f64::max);
+        (
+            Reject::from(r),
+            format!("a state value of magnitude {largest:e} is beyond robustness.max_abs_state = {max_abs}"),
+        )
+    })?;
     Ok(sample)
 }
 
@@ -508,14 +530,22 @@ mod tests {
         s
     }
 
-    /// `judge` on edge 2 -> this node, whose clock allows seqs up to `horizon`.
+    /// `judge` on edge 2 -> this node, whose clock allows seqs up to `horizon`, without
+    /// a state bound.
     fn judge_at(
         horizon: f64,
         (key, kind): (&str, SampleKind),
         payload: &[u8],
         attachment: Option<&[u8]>,
     ) -> Result<Sample, (Reject, String)> {
-        judge(KEY, (2, SHAPE, horizon), key, kind, payload, attachment)
+        judge(
+            KEY,
+            (2, SHAPE, (horizon, f64::INFINITY)),
+            key,
+            kind,
+            payload,
+            attachment,
+        )
     }
 
     fn judge_put(payload: &[u8], attachment: Option<&[u8]>) -> Result<Sample, Reject> {
@@ -592,6 +622,19 @@ mod tests {
         assert_eq!(reason, Reject::Ahead);
         assert!(detail.contains("seq 5 is beyond 4"), "{detail}");
         assert_eq!(at(5.0), Ok(s));
+
+        // x[0][0] = 1.5 against a state bound: refused beyond it, accepted within.
+        let bounded = |max_abs| {
+            let edge = (2, SHAPE, (f64::NAN, max_abs));
+            judge(KEY, edge, KEY, SampleKind::Put, &good, Some(&att))
+        };
+        let (reason, detail) = bounded(1.0).unwrap_err();
+        assert_eq!(reason, Reject::Implausible);
+        assert!(
+            detail.contains("1.5e0 is beyond robustness.max_abs_state = 1"),
+            "{detail}"
+        );
+        assert_eq!(bounded(1.5), Ok(s));
     }
 
     #[test]
