@@ -59,6 +59,9 @@ fn a_state_bound_refuses_what_corruption_makes_implausible() {
         Err(SimError::Diverged(d)) => assert_eq!(d.node, 3, "{d}"),
         other => panic!("unbounded corruption should diverge: {other:?}"),
     }
+    // The time check needs no bound: extrapolating over a corrupted time's age diverged.
+    let extrapolate = "robustness.stale=\"extrapolate\"";
+    assert!(run(&[corrupt, bound, extrapolate]).is_ok());
     let bounded = run(&[corrupt, bound]).unwrap();
     let e = bounded.network.edge(2, 3).unwrap();
     let implausible = e.rejected["implausible"];

@@ -20,7 +20,9 @@
 use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_DIM, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
-use crate::wire::{check_magnitude, check_seq, check_state, seq_horizon, NodeState, StateReject};
+use crate::wire::{
+    check_magnitude, check_seq, check_state, check_time, seq_horizon, NodeState, StateReject,
+};
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
 
@@ -301,8 +303,9 @@ impl InEdge {
 
     /// Stores a released sample (`seq` as the transport carried it, `delay_s` added by
     /// netem), unless it is numbered beyond the clock at its release `arrived_s`
-    /// ([`StateReject::Ahead`], refused), carries a state value beyond the policy's bound
-    /// ([`StateReject::Implausible`], refused) or is older than the one held
+    /// ([`StateReject::Ahead`], refused), carries a time its number and the clock rule out
+    /// or a state value beyond the policy's bound ([`StateReject::Implausible`], refused:
+    /// [`check_time`], [`check_magnitude`]) or is older than the one held
     /// ([`SampleFate::Stale`]); the one it replaces is superseded if nobody read it. The
     /// only copy of the sample on its way into the slot.
     fn store(
@@ -323,7 +326,8 @@ impl InEdge {
         let refused = if seq > self.believed_seq && !self.believes(seq, arrived_s) {
             Err(StateReject::Ahead)
         } else {
-            check_magnitude(s, self.max_abs_state)
+            check_time(s.t, seq, arrived_s, self.period_s)
+                .and_then(|()| check_magnitude(s, self.max_abs_state))
         };
         if let Err(reason) = refused {
             self.counts.rejected[reason.index()] += 1;
@@ -998,7 +1002,7 @@ mod tests {
         forged.seq = 1 << 40;
         ib.offer(1, &forged, 60, 0.5, &mut sink);
         // Just inside the lead: 0.5 s + 1 s of periods (+2) is the most believed.
-        let mut near = sample(1, 0.5, 3.0);
+        let mut near = sample(1, 1.51, 3.0);
         near.seq = 152;
         ib.offer(1, &near, 60, 0.5, &mut sink);
         let nbh = ib.refresh(0.5, |_| true, &mut sink);
@@ -1029,7 +1033,7 @@ mod tests {
 
     /// A sample with a state value beyond `max_abs_state` (a corrupted exponent, say) is
     /// refused as implausible and counted; the one held stays in use. Without a bound the
-    /// same sample is stored.
+    /// same sample is stored; one with an impossible time is not.
     #[test]
     fn a_state_beyond_the_bound_is_refused_as_implausible() {
         let policy = RxPolicy {
@@ -1057,6 +1061,15 @@ mod tests {
         unbounded.offer(1, &huge, 60, 0.01, &mut |_| {});
         let nbh = unbounded.refresh(0.01, |_| true, &mut |_| {});
         assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0e300);
+        // A time the sample's number rules out (an exponent bit of t flipped: 0.02 s to
+        // 1e-21 s, an age of the whole run) is refused with or without a bound.
+        let mut early = sample(1, 0.02, 5.0);
+        early.t = 0.02 * 2f64.powi(-64);
+        unbounded.offer(1, &early, 60, 0.02, &mut |_| {});
+        let nbh = unbounded.refresh(0.02, |_| true, &mut |_| {});
+        assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0e300);
+        let c = unbounded.edges()[0].counts();
+        assert_eq!(c.rejected(StateReject::Implausible), 1);
     }
 
     #[test]

@@ -25,10 +25,12 @@ pub enum StateReject {
     /// scenario, or from a host whose clock is over [`SEQ_LEAD_S`] fast). Kept, it would
     /// make every genuine sample after it look stale.
     Ahead,
-    /// A carried state value is larger in magnitude than the scenario's
-    /// `robustness.max_abs_state` ([`check_magnitude`]): well-formed and finite, but outside
-    /// any state the plant can reach (a flipped exponent bit, a broken sender). Used, it
-    /// would drive the law as if the neighbour were there.
+    /// Well-formed and finite, but not a sample a sender can have published: a carried
+    /// state value larger in magnitude than the scenario's `robustness.max_abs_state`
+    /// ([`check_magnitude`]: outside any state the plant reaches), or a time `t` its
+    /// sequence number and the receiver's clock rule out ([`check_time`]). What a flipped
+    /// exponent bit decodes to, or a broken sender: used, it would drive the law as if
+    /// the neighbour were there, or extrapolate over an age it never had.
     Implausible,
 }
 
@@ -105,6 +107,24 @@ pub fn check_magnitude(sample: &Sample, max_abs: f64) -> Result<(), StateReject>
     }
 }
 
+/// Refuses a sample's time `t` (s) as [`StateReject::Implausible`] when its sender cannot
+/// have stamped it: before the period its sequence number `seq` follows (a node stamps
+/// the sample of its `k`-th step with `t >= k period`: one number per step, and a skipped
+/// tick advances `t` by more than a period), or past what a receiver at `now_s` believes
+/// any sender has reached ([`seq_horizon`] in time). Kept, a corrupted `t` gives the
+/// sample an age (`now - t`) it never had, and a law that extrapolates over it diverges.
+/// One period of slack below for rounding (the leader sums its periods).
+pub fn check_time(t: f64, seq: u64, now_s: f64, period_s: f64) -> Result<(), StateReject> {
+    let earliest = (seq as f64 - 1.0) * period_s;
+    let latest = seq_horizon(now_s, period_s) * period_s;
+    // Written so that NaN fails.
+    if t >= earliest && t <= latest {
+        Ok(())
+    } else {
+        Err(StateReject::Implausible)
+    }
+}
+
 /// Decodes `bytes` as the state of node `source` on an edge that carries samples of
 /// `(dim, orders)`: CDR, wire version, a possible shape and finite values
 /// ([`NodeState::decode_sample`]), the node id, then the edge's shape. The error carries
@@ -153,6 +173,22 @@ fn has_non_finite(bytes: &[u8]) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_time_the_sender_cannot_have_stamped_is_implausible() {
+        // Sample 3000 of a 1 kHz run (t = 3 s), received at 3.02 s.
+        let ok = |t| check_time(t, 3000, 3.02, 1e-3);
+        assert_eq!(ok(3.0), Ok(()));
+        assert_eq!(ok(3.5), Ok(()), "skipped ticks: t ahead of seq");
+        assert_eq!(ok(2.9990000001), Ok(()), "a period of rounding slack");
+        assert_eq!(ok(2.998), Err(StateReject::Implausible));
+        assert_eq!(ok(3.0 * 2f64.powi(-64)), Err(StateReject::Implausible));
+        assert_eq!(ok(4.0215), Ok(()), "within the clock's lead");
+        assert_eq!(ok(4.0225), Err(StateReject::Implausible));
+        assert_eq!(ok(f64::NAN), Err(StateReject::Implausible));
+        // The first sample (seq 0, t = 0) before the start.
+        assert_eq!(check_time(0.0, 0, -2.0, 1e-3), Ok(()));
+    }
 
     #[test]
     fn a_state_beyond_the_bound_is_implausible() {

@@ -11,7 +11,9 @@ mod node_state;
 mod start;
 mod time;
 
-pub use check::{check_magnitude, check_seq, check_state, seq_horizon, StateReject, SEQ_LEAD_S};
+pub use check::{
+    check_magnitude, check_seq, check_state, check_time, seq_horizon, StateReject, SEQ_LEAD_S,
+};
 pub use node_state::NodeState;
 pub use start::StartAnnouncement;
 pub use time::Time;
