@@ -22,14 +22,14 @@ pub struct AgentSummary {
     /// Max over the whole run of `|u_i|`.
     pub u_max: f64,
     /// Steps in the tail: the sync figures are over these. 0 (a run stopped before its
-    /// tail): the tail figures are not measured and read 0; tables print `-`.
-    #[serde(default)]
+    /// tail): the tail figures are not measured and read 0; tables print `-`. (Required
+    /// in JSON: a summary without the count, from an older build, is refused rather than
+    /// read as unmeasured.)
     pub tail_steps: u64,
     /// Steps in the tail with a known tracking error: the tracking figures are over these.
     /// 0 (nothing in the tail tracked, e.g. `coop analyze` of an unpinned agent without
     /// the leader's file): the tracking figures are not measured and read 0; tables
     /// print `-`.
-    #[serde(default)]
     pub tail_tracked_steps: u64,
 }
 

@@ -32,7 +32,7 @@ pub struct EdgeReport {
     /// Delivered with a flipped bit.
     pub corrupted: u64,
     /// Refused by validation, by reason (`malformed`, `wrong_version`, `bad_shape`,
-    /// `non_finite`, `node_id_mismatch`, `ahead_of_clock`).
+    /// `non_finite`, `node_id_mismatch`, `ahead_of_clock`, `implausible`).
     pub rejected: BTreeMap<String, u64>,
     /// Delivered and valid.
     pub accepted: u64,

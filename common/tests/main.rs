@@ -17,4 +17,5 @@ mod published;
 mod support;
 mod switching;
 mod thesis_pch;
+mod ticked;
 mod wire_props;

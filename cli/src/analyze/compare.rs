@@ -2,6 +2,7 @@
 //! filter), judged on the tracking error over the tail.
 
 use super::report::Analysis;
+use common::metrics::AgentSummary;
 use serde::Serialize;
 
 /// One agent in both runs.
@@ -9,15 +10,17 @@ use serde::Serialize;
 pub struct AgentComparison {
     /// Follower id.
     pub node: u32,
-    /// Tail RMS of `|x_i - x_0|` in A and B.
+    /// Tail RMS of `|x_i - x_0|` in A and B (`null`, NaN, where the run tracked no tail
+    /// step of the agent: not measured).
     pub tracking_error_rms_tail: [f64; 2],
-    /// Tail max of the same.
+    /// Tail max of the same (NaN likewise).
     pub tracking_error_max_tail: [f64; 2],
     /// Tail RMS of `|e_i|`.
     pub sync_error_rms_tail: [f64; 2],
     /// Max `|u_i|`.
     pub u_max: [f64; 2],
-    /// `"A"`, `"B"` or `"equal"`: lower tail tracking RMS.
+    /// `"A"`, `"B"` or `"equal"`: lower tail tracking RMS; `"unmeasured"` when either run
+    /// has no tracked tail step of the agent.
     pub better: &'static str,
 }
 
@@ -28,19 +31,41 @@ pub struct Comparison {
     pub runs: [String; 2],
     /// Per agent present in both.
     pub agents: Vec<AgentComparison>,
-    /// Mean over agents of the tail tracking RMS, A and B.
+    /// Mean over the agents measured in both runs of the tail tracking RMS, A and B (NaN
+    /// when there is none).
     pub mean_tracking_error_rms_tail: [f64; 2],
-    /// `"A"`, `"B"` or `"equal"` on that mean.
+    /// `"A"`, `"B"` or `"equal"` on that mean; `"unmeasured"` without one.
     pub better: &'static str,
 }
 
 fn better(a: f64, b: f64) -> &'static str {
-    if a < b {
+    if a.is_nan() || b.is_nan() {
+        "unmeasured"
+    } else if a < b {
         "A"
     } else if b < a {
         "B"
     } else {
         "equal"
+    }
+}
+
+/// A tail tracking figure, NaN where not measured (no tracked tail step): never a 0 that
+/// would win the comparison.
+fn tracked(a: &AgentSummary, x: f64) -> f64 {
+    if a.tracking_measured() {
+        x
+    } else {
+        f64::NAN
+    }
+}
+
+/// `x` in a table cell `width` wide, `-` for NaN (not measured).
+fn cell(x: f64, width: usize, decimals: usize) -> String {
+    if x.is_nan() {
+        format!("{:>width$}", "-")
+    } else {
+        format!("{x:>width$.decimals$}")
     }
 }
 
@@ -53,23 +78,30 @@ pub fn compare(a: &Analysis, b: &Analysis) -> Comparison {
         .iter()
         .filter_map(|x| {
             let y = b.summary.run.agents.iter().find(|y| y.node == x.node)?;
+            let rms = [
+                tracked(x, x.tracking_error_rms_tail),
+                tracked(y, y.tracking_error_rms_tail),
+            ];
             Some(AgentComparison {
                 node: x.node,
-                tracking_error_rms_tail: [x.tracking_error_rms_tail, y.tracking_error_rms_tail],
-                tracking_error_max_tail: [x.tracking_error_max_tail, y.tracking_error_max_tail],
+                tracking_error_rms_tail: rms,
+                tracking_error_max_tail: [
+                    tracked(x, x.tracking_error_max_tail),
+                    tracked(y, y.tracking_error_max_tail),
+                ],
                 sync_error_rms_tail: [x.sync_error_rms_tail, y.sync_error_rms_tail],
                 u_max: [x.u_max, y.u_max],
-                better: better(x.tracking_error_rms_tail, y.tracking_error_rms_tail),
+                better: better(rms[0], rms[1]),
             })
         })
         .collect();
-    let n = agents.len().max(1) as f64;
+    let both: Vec<&AgentComparison> = agents.iter().filter(|c| c.better != "unmeasured").collect();
+    // NaN (0 / 0) without an agent measured in both.
     let mean = |i: usize| {
-        agents
-            .iter()
+        both.iter()
             .map(|c| c.tracking_error_rms_tail[i])
             .sum::<f64>()
-            / n
+            / both.len() as f64
     };
     let means = [mean(0), mean(1)];
     Comparison {
@@ -96,12 +128,12 @@ pub fn table(c: &Comparison) -> String {
     );
     for a in &c.agents {
         out += &format!(
-            "{:>5} {:>14.6} {:>14.6} {:>14.6} {:>14.6} {:>12.3} {:>12.3} {:>7}\n",
+            "{:>5} {} {} {} {} {:>12.3} {:>12.3} {:>7}\n",
             a.node,
-            a.tracking_error_rms_tail[0],
-            a.tracking_error_rms_tail[1],
-            a.tracking_error_max_tail[0],
-            a.tracking_error_max_tail[1],
+            cell(a.tracking_error_rms_tail[0], 14, 6),
+            cell(a.tracking_error_rms_tail[1], 14, 6),
+            cell(a.tracking_error_max_tail[0], 14, 6),
+            cell(a.tracking_error_max_tail[1], 14, 6),
             a.u_max[0],
             a.u_max[1],
             a.better
@@ -110,6 +142,7 @@ pub fn table(c: &Comparison) -> String {
     let [ma, mb] = c.mean_tracking_error_rms_tail;
     out += &match c.better {
         "equal" => format!("A and B are equal: mean tail tracking RMS {ma:.6}\n"),
+        "unmeasured" => "no agent has tracked tail steps in both runs: no verdict\n".to_owned(),
         w => {
             let (win, lose) = if w == "A" { (ma, mb) } else { (mb, ma) };
             format!(
@@ -119,4 +152,33 @@ pub fn table(c: &Comparison) -> String {
         }
     };
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// An agent the run tracked no tail step of (its figures read 0) never wins, and its
+    /// cells print `-`.
+    #[test]
+    fn an_unmeasured_figure_never_wins() {
+        let mut a = AgentSummary {
+            node: 1,
+            tracking_error_rms_tail: 0.0,
+            tracking_error_max_tail: 0.0,
+            sync_error_rms_tail: 0.1,
+            sync_error_max_tail: 0.2,
+            u_max: 3.0,
+            tail_steps: 10,
+            tail_tracked_steps: 0,
+        };
+        let unmeasured = tracked(&a, a.tracking_error_rms_tail);
+        assert!(unmeasured.is_nan());
+        assert_eq!(better(unmeasured, 0.1), "unmeasured");
+        assert_eq!(better(0.1, unmeasured), "unmeasured");
+        assert_eq!(cell(unmeasured, 6, 2).trim(), "-");
+        a.tail_tracked_steps = 10;
+        assert_eq!(better(tracked(&a, 0.05), 0.1), "A");
+        assert_eq!(cell(0.05, 6, 2), "  0.05");
+    }
 }

@@ -1061,12 +1061,12 @@ mod tests {
         unbounded.offer(1, &huge, 60, 0.01, &mut |_| {});
         let nbh = unbounded.refresh(0.01, |_| true, &mut |_| {});
         assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0e300);
-        // A time the sample's number rules out (an exponent bit of t flipped: 0.02 s to
-        // 1e-21 s, an age of the whole run) is refused with or without a bound.
-        let mut early = sample(1, 0.02, 5.0);
-        early.t = 0.02 * 2f64.powi(-64);
-        unbounded.offer(1, &early, 60, 0.02, &mut |_| {});
-        let nbh = unbounded.refresh(0.02, |_| true, &mut |_| {});
+        // A time the sample's number rules out (an exponent bit of t flipped: 1.5 s to
+        // 8e-20 s, an age of the whole run) is refused with or without a bound.
+        let mut early = sample(1, 1.5, 5.0);
+        early.t = 1.5 * 2f64.powi(-64);
+        unbounded.offer(1, &early, 60, 1.5, &mut |_| {});
+        let nbh = unbounded.refresh(1.5, |_| true, &mut |_| {});
         assert_eq!(nbh.neighbours[0].sample.x[0][0], 3.0e300);
         let c = unbounded.edges()[0].counts();
         assert_eq!(c.rejected(StateReject::Implausible), 1);

@@ -35,8 +35,12 @@ pub struct TickedFollower {
     reference: Leader,
     /// Control period, s.
     dt: f64,
-    /// Index of the last executed tick (or of the period the loop started at).
-    last_index: u64,
+    /// The period the node's state has reached: its state is at `plant_period * dt`
+    /// (0, or the period it joined at, before its first step; `index + 1` after the step
+    /// of tick `index`).
+    plant_period: u64,
+    /// The period `reference` is at: the start of the last step.
+    reference_period: u64,
 }
 
 impl TickedFollower {
@@ -46,7 +50,8 @@ impl TickedFollower {
             follower: Follower::new(scenario, id)?,
             reference: scenario.build_leader(),
             dt: scenario.spec.time.control_dt_s,
-            last_index: 0,
+            plant_period: 0,
+            reference_period: 0,
         })
     }
 
@@ -56,7 +61,7 @@ impl TickedFollower {
     pub fn join_at(&mut self, k: u64) {
         self.follower.join_at(k);
         self.reference.advance_periods(k, self.dt);
-        self.last_index = k;
+        (self.plant_period, self.reference_period) = (k, k);
     }
 
     /// The follower (inbox, published sample, summary).
@@ -84,8 +89,11 @@ impl TickedFollower {
         let _ = self.follower.read(now_s, alive, sink);
     }
 
-    /// Phase "step" of tick `index` (read at `now_s`): the step covers the periods since
-    /// the last executed tick (at least one), and the reference advances over them.
+    /// Phase "step" of tick `index` (read at `now_s`): the step runs from where the node's
+    /// state is to the end of the tick's period, `(index + 1) dt`, so it covers the ticks
+    /// skipped since the last executed one (at least one period); its start time (the
+    /// telemetry's `t`, the tracking error against the reference there) and the published
+    /// sample's time (the end) are those of the plant, not ahead by the skipped periods.
     /// Allocation-free.
     pub fn step(
         &mut self,
@@ -94,13 +102,15 @@ impl TickedFollower {
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
         let dt = self.dt;
-        let t = index as f64 * dt;
-        let step_dt = index.saturating_sub(self.last_index).max(1) as f64 * dt;
-        if index > self.last_index {
+        let start = self.plant_period.min(index);
+        let t = start as f64 * dt;
+        let step_dt = (index + 1 - start) as f64 * dt;
+        if start > self.reference_period {
             self.reference
-                .advance((index - self.last_index) as f64 * dt);
+                .advance((start - self.reference_period) as f64 * dt);
+            self.reference_period = start;
         }
-        self.last_index = index;
+        self.plant_period = index + 1;
         self.follower
             .step((t, step_dt), now_s, &self.reference.sample(), on_step)
     }

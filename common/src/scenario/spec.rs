@@ -80,7 +80,10 @@ pub struct RobustnessSpec {
     /// state's units: rad, rad/s, rad/s^2 for an arm) may have: a sample beyond it is
     /// refused as `implausible` (counted and logged as rejected), as validation against
     /// the plant's envelope refuses a corrupted value that still decodes (a flipped
-    /// exponent bit). Absent: no bound.
+    /// exponent bit). It bounds the states as published (in a formation they include
+    /// each agent's offset), the leader's pin samples too, every order (a sinusoid's third derivative is
+    /// `A w^3`): set it above every state of the run, or a genuine sample is refused
+    /// (counted, so a bound set too low shows in the rejections). Absent: no bound.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_abs_state: Option<f64>,
 }

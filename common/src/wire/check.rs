@@ -108,15 +108,18 @@ pub fn check_magnitude(sample: &Sample, max_abs: f64) -> Result<(), StateReject>
 }
 
 /// Refuses a sample's time `t` (s) as [`StateReject::Implausible`] when its sender cannot
-/// have stamped it: before the period its sequence number `seq` follows (a node stamps
-/// the sample of its `k`-th step with `t >= k period`: one number per step, and a skipped
-/// tick advances `t` by more than a period), or past what a receiver at `now_s` believes
-/// any sender has reached ([`seq_horizon`] in time). Kept, a corrupted `t` gives the
-/// sample an age (`now - t`) it never had, and a law that extrapolates over it diverges.
-/// One period of slack below for rounding (the leader sums its periods).
+/// have stamped it: more than [`SEQ_LEAD_S`] before the period its sequence number `seq`
+/// follows (a node stamps the sample of its `k`-th step with `t >= k period`: one number
+/// per step, and a skipped tick advances `t` by more than a period; the lead covers a
+/// process whose wall and monotonic clocks disagreed when it joined a run under way, and
+/// the rounding of a long run), or past what a receiver at `now_s` believes any sender
+/// has reached ([`seq_horizon`] in time). Kept, a corrupted `t` (an exponent bit: 12 s
+/// becomes 7e-19 s) gives the sample an age (`now - t`) it never had, and a law that
+/// extrapolates over it diverges.
 pub fn check_time(t: f64, seq: u64, now_s: f64, period_s: f64) -> Result<(), StateReject> {
-    let earliest = (seq as f64 - 1.0) * period_s;
-    let latest = seq_horizon(now_s, period_s) * period_s;
+    let earliest = (seq as f64 - 1.0) * period_s - SEQ_LEAD_S;
+    // seq_horizon(now_s, period_s) * period_s, without its division: once per store.
+    let latest = now_s.max(0.0) + SEQ_LEAD_S + 2.0 * period_s;
     // Written so that NaN fails.
     if t >= earliest && t <= latest {
         Ok(())
@@ -180,8 +183,12 @@ mod tests {
         let ok = |t| check_time(t, 3000, 3.02, 1e-3);
         assert_eq!(ok(3.0), Ok(()));
         assert_eq!(ok(3.5), Ok(()), "skipped ticks: t ahead of seq");
-        assert_eq!(ok(2.9990000001), Ok(()), "a period of rounding slack");
-        assert_eq!(ok(2.998), Err(StateReject::Implausible));
+        assert_eq!(
+            ok(2.0),
+            Ok(()),
+            "the lead below: clocks that disagreed at a join"
+        );
+        assert_eq!(ok(1.998), Err(StateReject::Implausible));
         assert_eq!(ok(3.0 * 2f64.powi(-64)), Err(StateReject::Implausible));
         assert_eq!(ok(4.0215), Ok(()), "within the clock's lead");
         assert_eq!(ok(4.0225), Err(StateReject::Implausible));

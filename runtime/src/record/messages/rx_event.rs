@@ -15,8 +15,8 @@ pub enum Fate {
     /// Dropped by the network impairment (netem) model of its incoming edge.
     DroppedNetem = 1,
     /// Rejected by validation (malformed, wrong version, non-finite, wrong shape, another
-    /// node's id, no or a wrong attachment, numbered beyond the receiver's clock); the
-    /// event's `reason` says why.
+    /// node's id, no or a wrong attachment, numbered beyond the receiver's clock, an
+    /// implausible time or state); the event's `reason` says why.
     DroppedInvalid = 2,
     /// Arrived after a newer sample of the same sender (reordered or duplicated), so the
     /// neighbour slot kept the newer one.

@@ -1,0 +1,39 @@
+//! An agent's periods ([`common::node::ticked::TickedFollower`]) when its loop skips
+//! ticks: the step after the gap covers the skipped periods from where the plant is, and
+//! stamps what it publishes with the plant's time, not the skipped periods ahead.
+
+use crate::support::load;
+use common::node::ticked::TickedFollower;
+use common::wire::check_time;
+
+#[test]
+fn a_step_after_skipped_ticks_starts_where_the_plant_is() {
+    let s = load("ch5_manipulators.toml", &[]).unwrap();
+    let dt = s.spec.time.control_dt_s;
+    let mut f = TickedFollower::new(&s, 1).unwrap();
+    let mut steps = Vec::new();
+    // Ticks 0, 1, 2, then 1.5 s lost (1500 ticks skipped), then 1503 and 1504.
+    for index in [0u64, 1, 2, 1503, 1504] {
+        let now_s = index as f64 * dt;
+        f.read(now_s, |_| true, &mut |_| {});
+        f.step(index, now_s, |tel| steps.push(tel.t)).unwrap();
+        let published = f.follower().published();
+        assert!(
+            (published.t - (index + 1) as f64 * dt).abs() < 1e-12,
+            "tick {index}: published t = {} s",
+            published.t
+        );
+        // What the neighbours check it against: believable at its arrival.
+        let seq = published.seq;
+        assert_eq!(
+            check_time(published.t, seq, now_s + dt, dt),
+            Ok(()),
+            "tick {index}"
+        );
+    }
+    // The step of tick 1503 started where tick 2's ended, 3 dt, and ran to 1504 dt.
+    let want = [0.0, dt, 2.0 * dt, 3.0 * dt, 1504.0 * dt];
+    for (got, want) in steps.iter().zip(want) {
+        assert!((got - want).abs() < 1e-12, "{steps:?}");
+    }
+}
