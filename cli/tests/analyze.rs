@@ -450,6 +450,11 @@ fn write_two_process_run(dir: &Path) {
 /// An agent file with control steps only (`e = (0.3, 0.4)`, no tracking of their own, no
 /// samples) for node `node` of ch5 over 10 ms with `overrides`, at `dir/agent-<node>.mcap`.
 fn write_steps_only(dir: &Path, node: u32, overrides: &[&str]) {
+    write_steps_of_run(dir, node, overrides, None);
+}
+
+/// [`write_steps_only`], recording `run_id` as a launch does.
+fn write_steps_of_run(dir: &Path, node: u32, overrides: &[&str], run_id: Option<&str>) {
     std::fs::create_dir_all(dir).unwrap();
     let sets: Vec<String> = ["time.duration_s=0.01"]
         .iter()
@@ -457,9 +462,13 @@ fn write_steps_only(dir: &Path, node: u32, overrides: &[&str]) {
         .map(|o| o.to_string())
         .collect();
     let s = Scenario::load(&ch5(), &sets).unwrap();
+    let mut meta = meta(&s, ProcessRole::Agent, node);
+    if let Some(id) = run_id {
+        meta.extra.insert("run_id".into(), id.into());
+    }
     let agent = Recorder::create(
         dir.join(format!("agent-{node}.mcap")),
-        meta(&s, ProcessRole::Agent, node),
+        meta,
         RecorderConfig::simulator(),
     )
     .unwrap();
@@ -491,6 +500,9 @@ fn files_of_different_runs_are_refused() {
         .output()
         .unwrap());
     let sim = dir.join("sim").join("sim.mcap");
+    // Two launches of the same scenario: the same spec, another run id.
+    write_steps_of_run(&dir.join("run-a"), 2, &[], Some("a-1"));
+    write_steps_of_run(&dir.join("run-b"), 3, &[], Some("b-1"));
     for (inputs, what) in [
         (
             vec![run.clone(), other.clone()],
@@ -499,6 +511,10 @@ fn files_of_different_runs_are_refused() {
         (
             vec![sim.clone(), run.join("agent-1.mcap")],
             "simulator's recording",
+        ),
+        (
+            vec![dir.join("run-a"), dir.join("run-b")],
+            "recorded by run b-1, ",
         ),
     ] {
         let out = coop().arg("analyze").args(&inputs).output().unwrap();

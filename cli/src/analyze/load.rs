@@ -162,7 +162,8 @@ pub fn mcap_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, LoadError> {
 }
 
 /// Reads and merges the files named by `inputs`. They must be one run: the same scenario
-/// after overrides in every file (a field that differs is named), and a simulator's
+/// after overrides in every file (a field that differs is named), the same run id where
+/// files record one (`coop launch` gives every process of a run one), and a simulator's
 /// recording (which holds every node) alone.
 pub fn load(inputs: &[PathBuf]) -> Result<RunData, LoadError> {
     let label = inputs
@@ -172,6 +173,7 @@ pub fn load(inputs: &[PathBuf]) -> Result<RunData, LoadError> {
         .join(" ");
     let files = mcap_files(inputs)?;
     let mut first: Option<(Scenario, serde_json::Value, PathBuf)> = None;
+    let mut run_id: Option<(String, PathBuf)> = None;
     let mut run = RunDataBuilder::default();
     for path in files.iter().cloned() {
         let rec = Recording::read(&path)?;
@@ -185,6 +187,21 @@ pub fn load(inputs: &[PathBuf]) -> Result<RunData, LoadError> {
                 "a simulator's recording holds a whole run, named with {} other file(s)",
                 files.len() - 1
             )));
+        }
+        if let Some(id) = rec
+            .metadata(PROCESS_METADATA)
+            .and_then(|m| m.get("extra.run_id"))
+        {
+            match &run_id {
+                None => run_id = Some((id.clone(), path.clone())),
+                Some((other, at)) if other != id => {
+                    return Err(mismatch(format!(
+                        "recorded by run {id}, {} by run {other}",
+                        at.display()
+                    )))
+                }
+                Some(_) => {}
+            }
         }
         let spec = serde_json::to_value(&s.spec).map_err(|e| mismatch(e.to_string()))?;
         match &first {
