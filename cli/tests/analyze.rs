@@ -483,7 +483,8 @@ fn write_steps_of_run(dir: &Path, node: u32, overrides: &[&str], run_id: Option<
 }
 
 /// Files of different runs are refused (exit 2), naming the file and why: a field the
-/// overrides set differently, or a simulator's recording (a whole run) beside another.
+/// overrides set differently, another recorded run id, or a simulator's recording (a
+/// whole run) beside another.
 #[test]
 fn files_of_different_runs_are_refused() {
     let dir = tmp("mixed");
