@@ -345,9 +345,6 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
     ];
     let (mut total, mut steps) = (0, 0);
     let mut last = [[0u64; 2]; 2];
-    // The period the plant has reached: a step starts there (after a skipped tick, a
-    // period before the tick's own).
-    let mut plant = 0u64;
     for k in 0..STEPS {
         leader.advance(dt);
         if k % 7 == 6 {
@@ -360,7 +357,7 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
                 twin.offer(&leader.sample(), 100, now_s - 1e-4, &mut sink);
                 twin.read(now_s, |_| true, &mut sink);
                 twin.step(k, now_s, |tel| {
-                    assert_eq!(tel.t, plant as f64 * dt);
+                    assert_eq!(tel.t, k as f64 * dt);
                     *bits = [tel.u[0].to_bits(), tel.state[0].to_bits()];
                 })
                 .unwrap();
@@ -368,7 +365,6 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
             total += allocs;
         }
         assert_eq!(last[0], last[1], "the twins differ at tick {k}");
-        plant = k + 1;
         steps += 1;
     }
     assert_eq!(steps, STEPS - STEPS / 7);

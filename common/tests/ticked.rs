@@ -1,13 +1,14 @@
 //! An agent's periods ([`common::node::ticked::TickedFollower`]) when its loop skips
-//! ticks: the step after the gap covers the skipped periods from where the plant is, and
-//! stamps what it publishes with the plant's time, not the skipped periods ahead.
+//! ticks: the step after the gap runs the plant over the skipped periods from where it
+//! is, and stamps what it publishes with the plant's time, not the skipped periods
+//! ahead; its telemetry stays the tick's.
 
 use crate::support::load;
 use common::node::ticked::TickedFollower;
 use common::wire::check_time;
 
 #[test]
-fn a_step_after_skipped_ticks_starts_where_the_plant_is() {
+fn a_step_after_skipped_ticks_runs_the_plant_from_where_it_is() {
     let s = load("ch5_manipulators.toml", &[]).unwrap();
     let dt = s.spec.time.control_dt_s;
     let mut f = TickedFollower::new(&s, 1).unwrap();
@@ -31,8 +32,10 @@ fn a_step_after_skipped_ticks_starts_where_the_plant_is() {
             "tick {index}"
         );
     }
-    // The step of tick 1503 started where tick 2's ended, 3 dt, and ran to 1504 dt.
-    let want = [0.0, dt, 2.0 * dt, 3.0 * dt, 1504.0 * dt];
+    // Each step is the tick's in the telemetry (what `coop replay` and `coop analyze`
+    // key the records by); the plant of tick 1503 ran from 3 dt, where tick 2's ended,
+    // to 1504 dt, as the published time above says.
+    let want = [0.0, dt, 2.0 * dt, 1503.0 * dt, 1504.0 * dt];
     for (got, want) in steps.iter().zip(want) {
         assert!((got - want).abs() < 1e-12, "{steps:?}");
     }

@@ -142,11 +142,29 @@ impl Follower {
         reference: &Sample,
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
+        self.step_from(t, (t, dt), now_s, reference, on_step)
+    }
+
+    /// [`Follower::step`] of the period at `t` whose plant starts at `plant_start_s` (s)
+    /// and runs `dt` (s): an agent's step after skipped ticks, whose plant is where the
+    /// last executed step left it, before `t`, and runs to the end of the tick's period.
+    /// The telemetry, the summary and the tracking error are the tick's, at `t`; the
+    /// published sample's time is the plant's, `plant_start_s + dt`.
+    pub fn step_from(
+        &mut self,
+        plant_start_s: f64,
+        (t, dt): (f64, f64),
+        now_s: f64,
+        reference: &Sample,
+        on_step: impl FnOnce(&StepTelemetry),
+    ) -> Result<(), Diverged> {
         let (hops, q, own) = self.receive_context(now_s);
         let rx = rx_context(q, own.as_ref());
         let before = self.published.hops != NO_LEADER_PATH;
         self.path.record_path(hops != NO_LEADER_PATH, before);
-        let mut tel = self.node.step_rx(t, dt, &self.inbox.neighbourhood(), &rx);
+        let nbh = self.inbox.neighbourhood();
+        let mut tel = self.node.step_rx(plant_start_s, dt, &nbh, &rx);
+        tel.t = t;
         tel.leader_hops = hops;
         let dim = tel.dim as usize;
         for c in 0..dim {

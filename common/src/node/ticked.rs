@@ -35,12 +35,12 @@ pub struct TickedFollower {
     reference: Leader,
     /// Control period, s.
     dt: f64,
-    /// The period the node's state has reached: its state is at `plant_period * dt`
-    /// (0, or the period it joined at, before its first step; `index + 1` after the step
-    /// of tick `index`).
+    /// Index of the last executed tick (or of the period the loop started at).
+    last_index: u64,
+    /// The period the node's plant has reached: its state is at `plant_period * dt` (0,
+    /// or the period it joined at, before its first step; `index + 1` after the step of
+    /// tick `index`).
     plant_period: u64,
-    /// The period `reference` is at: the start of the last step.
-    reference_period: u64,
 }
 
 impl TickedFollower {
@@ -50,8 +50,8 @@ impl TickedFollower {
             follower: Follower::new(scenario, id)?,
             reference: scenario.build_leader(),
             dt: scenario.spec.time.control_dt_s,
+            last_index: 0,
             plant_period: 0,
-            reference_period: 0,
         })
     }
 
@@ -61,7 +61,7 @@ impl TickedFollower {
     pub fn join_at(&mut self, k: u64) {
         self.follower.join_at(k);
         self.reference.advance_periods(k, self.dt);
-        (self.plant_period, self.reference_period) = (k, k);
+        (self.last_index, self.plant_period) = (k, k);
     }
 
     /// The follower (inbox, published sample, summary).
@@ -89,12 +89,12 @@ impl TickedFollower {
         let _ = self.follower.read(now_s, alive, sink);
     }
 
-    /// Phase "step" of tick `index` (read at `now_s`): the step runs from where the node's
-    /// state is to the end of the tick's period, `(index + 1) dt`, so it covers the ticks
-    /// skipped since the last executed one (at least one period); its start time (the
-    /// telemetry's `t`, the tracking error against the reference there) and the published
-    /// sample's time (the end) are those of the plant, not ahead by the skipped periods.
-    /// Allocation-free.
+    /// Phase "step" of tick `index` (read at `now_s`): the control step of the tick at
+    /// `index dt` (its telemetry and tracking error there, the reference advanced to it),
+    /// whose plant runs from where the last executed step left it to the end of the
+    /// tick's period, `(index + 1) dt`: over the ticks skipped since (at least one
+    /// period), so that the published sample's time is the plant's, not ahead by the
+    /// skipped periods ([`Follower::step_from`]). Allocation-free.
     pub fn step(
         &mut self,
         index: u64,
@@ -102,16 +102,21 @@ impl TickedFollower {
         on_step: impl FnOnce(&StepTelemetry),
     ) -> Result<(), Diverged> {
         let dt = self.dt;
-        let start = self.plant_period.min(index);
-        let t = start as f64 * dt;
-        let step_dt = (index + 1 - start) as f64 * dt;
-        if start > self.reference_period {
+        let t = index as f64 * dt;
+        if index > self.last_index {
             self.reference
-                .advance((start - self.reference_period) as f64 * dt);
-            self.reference_period = start;
+                .advance((index - self.last_index) as f64 * dt);
         }
+        self.last_index = index;
+        let start = self.plant_period.min(index);
+        let plant_dt = (index + 1 - start) as f64 * dt;
         self.plant_period = index + 1;
-        self.follower
-            .step((t, step_dt), now_s, &self.reference.sample(), on_step)
+        self.follower.step_from(
+            start as f64 * dt,
+            (t, plant_dt),
+            now_s,
+            &self.reference.sample(),
+            on_step,
+        )
     }
 }
