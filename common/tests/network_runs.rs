@@ -75,6 +75,15 @@ fn a_state_bound_refuses_what_corruption_makes_implausible() {
     // the other ch5 tests is looser).
     let node3 = &bounded.summary.agents[2];
     assert!(node3.tracking_error_rms_tail < 1.3 * 0.062, "{node3:?}");
+    // A bound below what the leader publishes (amplitude 1 rad, 1 rad/s, 1 rad/s^2 here)
+    // is loaded with a warning; 100 is not.
+    let warned = |b: &str| load("ch5_manipulators.toml", &[b]).unwrap().warnings();
+    assert!(warned(bound).is_empty(), "{:?}", warned(bound));
+    let low = warned("robustness.max_abs_state=0.5");
+    assert!(
+        low.len() == 1 && low[0].contains("max_abs_state = 0.5 is below what the leader publishes"),
+        "{low:?}"
+    );
     let short = ["time.duration_s=5"];
     assert_eq!(
         run(&short).unwrap().summary,

@@ -153,9 +153,11 @@ impl Scenario {
     }
 
     /// What loading found worth a warning but not a refusal: phases of the switching
-    /// schedule without a spanning tree rooted at the leader.
+    /// schedule without a spanning tree rooted at the leader, and a
+    /// `robustness.max_abs_state` that the leader's own samples pass.
     pub fn warnings(&self) -> Vec<String> {
-        self.topology()
+        let mut out: Vec<String> = self
+            .topology()
             .without_spanning_tree()
             .into_iter()
             .map(|(at_s, e)| {
@@ -165,7 +167,39 @@ impl Scenario {
                      next switch"
                 )
             })
-            .collect()
+            .collect();
+        out.extend(self.state_bound_warning());
+        out
+    }
+
+    /// `robustness.max_abs_state` below the largest value the leader publishes over the
+    /// run (any component and order; plus the largest formation offset, which the
+    /// followers' positions carry): genuine samples would be refused as implausible. The
+    /// reference is stepped over the horizon as the leader process steps it.
+    fn state_bound_warning(&self) -> Option<String> {
+        let bound = self.spec.robustness.max_abs_state?;
+        let dt = self.spec.time.control_dt_s;
+        let mut leader = self.build_leader();
+        let mut peak = (0.0f64, 0.0f64);
+        for k in 0..=self.steps() {
+            let largest = leader.sample().flat().map(f64::abs).fold(0.0, f64::max);
+            if largest > peak.0 {
+                peak = (largest, k as f64 * dt);
+            }
+            leader.advance(dt);
+        }
+        let offset = (1..=self.spec.graph.nodes as u32)
+            .flat_map(|id| self.offset(id))
+            .map(f64::abs)
+            .fold(0.0, f64::max);
+        let (largest, at_s) = peak;
+        (largest + offset > bound).then(|| {
+            format!(
+                "robustness.max_abs_state = {bound} is below what the leader publishes \
+                 ({largest:.4} at t = {at_s:.3} s, plus formation offsets up to {offset}): \
+                 genuine samples will be refused as implausible"
+            )
+        })
     }
 
     /// The shape every node's samples have.

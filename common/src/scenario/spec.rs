@@ -83,7 +83,9 @@ pub struct RobustnessSpec {
     /// exponent bit). It bounds the states as published (in a formation they include
     /// each agent's offset), the leader's pin samples too, every order (a sinusoid's third derivative is
     /// `A w^3`): set it above every state of the run, or a genuine sample is refused
-    /// (counted, so a bound set too low shows in the rejections). Absent: no bound.
+    /// (counted, so a bound set too low shows in the rejections; loading warns when the
+    /// leader's samples over the run, plus the formation offsets, pass it). Absent: no
+    /// bound.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub max_abs_state: Option<f64>,
 }
