@@ -245,20 +245,33 @@ fn agrees_with_the_simulator(ran: &Ran, name: &str) {
     // simulator's. And the figures agree closely: the network delays a neighbour's state
     // by about one period (1 ms) against the simulator's exactly one step, which over a
     // 4 s run moves the tail RMS by 2e-5 to 1.5e-3 relative (measured on a quiet and on a
-    // loaded machine); the 2 % bound is >10x the worst of those.
+    // loaded machine); the 2 % bound is >10x the worst of those. A host that stalls every
+    // process at once runs the periods it skipped on one held control, which the
+    // simulator never does: in a run where the VM stole 100 ms in one second (106 of
+    // 9895 periods skipped by agent 1, every process alike), agent 1 ended 2.1 % off. So
+    // an agent that skipped more than 1 % of its periods is held to 5 %.
     for (node, &sim_rms) in reference {
         let real = rt[node];
+        let stats =
+            coop_tests::read_report(ran.dir.path(), ProcessRole::Agent, *node as u32).loop_stats;
+        let stalled = stats.skipped * 100 > stats.ticks_run;
+        let rel = if stalled { 0.05 } else { 0.02 };
         eprintln!(
-            "agent {node}: tail RMS real time {real:.6}, sim {sim_rms:.6}, rel diff {:.2e}",
-            (real - sim_rms).abs() / sim_rms
+            "agent {node}: tail RMS real time {real:.6}, sim {sim_rms:.6}, rel diff {:.2e} \
+             ({} of {} periods skipped)",
+            (real - sim_rms).abs() / sim_rms,
+            stats.skipped,
+            stats.ticks_run
         );
         assert!(
             real.is_finite() && real <= 2.0 * sim_rms,
             "agent {node}: tail RMS {real} > 2 x sim {sim_rms}"
         );
         assert!(
-            (real - sim_rms).abs() <= 0.02 * sim_rms,
-            "agent {node}: tail RMS {real} vs sim {sim_rms}"
+            (real - sim_rms).abs() <= rel * sim_rms,
+            "agent {node}: tail RMS {real} vs sim {sim_rms} (bound {rel}: {} of {} periods skipped)",
+            stats.skipped,
+            stats.ticks_run
         );
     }
 
