@@ -43,6 +43,29 @@ impl AgentSummary {
     pub fn sync_measured(&self) -> bool {
         self.tail_steps > 0
     }
+
+    /// This summary with the tail figures that were not measured set to NaN (they read 0),
+    /// so that no worst-agent figure, mean or comparison takes them for a result.
+    pub fn nan_if_unmeasured(&self) -> AgentSummary {
+        let mut a = self.clone();
+        if !a.tracking_measured() {
+            (a.tracking_error_rms_tail, a.tracking_error_max_tail) = (f64::NAN, f64::NAN);
+        }
+        if !a.sync_measured() {
+            (a.sync_error_rms_tail, a.sync_error_max_tail) = (f64::NAN, f64::NAN);
+        }
+        a
+    }
+}
+
+/// `x` right-aligned in `width` columns with `decimals` decimals, `-` for NaN (a figure
+/// that was not measured): the cells of the summary tables.
+pub fn cell(x: f64, width: usize, decimals: usize) -> String {
+    if x.is_nan() {
+        format!("{:>width$}", "-")
+    } else {
+        format!("{x:>width$.decimals$}")
+    }
 }
 
 /// A run's summary.
@@ -71,22 +94,14 @@ impl RunSummary {
             "u_max"
         );
         // A figure over no step is not 0: `-`.
-        let fig = |x: f64, measured: bool| {
-            if measured {
-                format!("{x:>14.6}")
-            } else {
-                format!("{:>14}", "-")
-            }
-        };
-        for a in &self.agents {
-            let (tr, sy) = (a.tracking_measured(), a.sync_measured());
+        for a in self.agents.iter().map(AgentSummary::nan_if_unmeasured) {
             out += &format!(
                 "{:>5} {} {} {} {} {:>10.3}\n",
                 a.node,
-                fig(a.tracking_error_rms_tail, tr),
-                fig(a.tracking_error_max_tail, tr),
-                fig(a.sync_error_rms_tail, sy),
-                fig(a.sync_error_max_tail, sy),
+                cell(a.tracking_error_rms_tail, 14, 6),
+                cell(a.tracking_error_max_tail, 14, 6),
+                cell(a.sync_error_rms_tail, 14, 6),
+                cell(a.sync_error_max_tail, 14, 6),
                 a.u_max
             );
         }

@@ -2,7 +2,7 @@
 //! filter), judged on the tracking error over the tail.
 
 use super::report::Analysis;
-use common::metrics::AgentSummary;
+use common::metrics::cell;
 use serde::Serialize;
 
 /// One agent in both runs.
@@ -50,25 +50,6 @@ fn better(a: f64, b: f64) -> &'static str {
     }
 }
 
-/// A tail tracking figure, NaN where not measured (no tracked tail step): never a 0 that
-/// would win the comparison.
-fn tracked(a: &AgentSummary, x: f64) -> f64 {
-    if a.tracking_measured() {
-        x
-    } else {
-        f64::NAN
-    }
-}
-
-/// `x` in a table cell `width` wide, `-` for NaN (not measured).
-fn cell(x: f64, width: usize, decimals: usize) -> String {
-    if x.is_nan() {
-        format!("{:>width$}", "-")
-    } else {
-        format!("{x:>width$.decimals$}")
-    }
-}
-
 /// Compares the analyses of two runs.
 pub fn compare(a: &Analysis, b: &Analysis) -> Comparison {
     let agents: Vec<AgentComparison> = a
@@ -78,17 +59,13 @@ pub fn compare(a: &Analysis, b: &Analysis) -> Comparison {
         .iter()
         .filter_map(|x| {
             let y = b.summary.run.agents.iter().find(|y| y.node == x.node)?;
-            let rms = [
-                tracked(x, x.tracking_error_rms_tail),
-                tracked(y, y.tracking_error_rms_tail),
-            ];
+            // Figures not measured are NaN: never a 0 that would win the comparison.
+            let (x, y) = (x.nan_if_unmeasured(), y.nan_if_unmeasured());
+            let rms = [x.tracking_error_rms_tail, y.tracking_error_rms_tail];
             Some(AgentComparison {
                 node: x.node,
                 tracking_error_rms_tail: rms,
-                tracking_error_max_tail: [
-                    tracked(x, x.tracking_error_max_tail),
-                    tracked(y, y.tracking_error_max_tail),
-                ],
+                tracking_error_max_tail: [x.tracking_error_max_tail, y.tracking_error_max_tail],
                 sync_error_rms_tail: [x.sync_error_rms_tail, y.sync_error_rms_tail],
                 u_max: [x.u_max, y.u_max],
                 better: better(rms[0], rms[1]),
@@ -157,6 +134,7 @@ pub fn table(c: &Comparison) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use common::metrics::AgentSummary;
 
     /// An agent the run tracked no tail step of (its figures read 0) never wins, and its
     /// cells print `-`.
@@ -172,13 +150,17 @@ mod tests {
             tail_steps: 10,
             tail_tracked_steps: 0,
         };
-        let unmeasured = tracked(&a, a.tracking_error_rms_tail);
+        let unmeasured = a.nan_if_unmeasured().tracking_error_rms_tail;
         assert!(unmeasured.is_nan());
         assert_eq!(better(unmeasured, 0.1), "unmeasured");
         assert_eq!(better(0.1, unmeasured), "unmeasured");
         assert_eq!(cell(unmeasured, 6, 2).trim(), "-");
         a.tail_tracked_steps = 10;
-        assert_eq!(better(tracked(&a, 0.05), 0.1), "A");
+        a.tracking_error_rms_tail = 0.05;
+        assert_eq!(
+            better(a.nan_if_unmeasured().tracking_error_rms_tail, 0.1),
+            "A"
+        );
         assert_eq!(cell(0.05, 6, 2), "  0.05");
     }
 }

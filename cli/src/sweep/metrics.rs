@@ -30,19 +30,21 @@ pub struct RunMetrics {
 impl RunMetrics {
     /// The worst-agent figures of `summary`, with the network's fractions if known.
     pub fn new(summary: &RunSummary, network: Option<&NetworkReport>) -> RunMetrics {
+        // A figure over no step (an agent stopped before the tail) is NaN, not 0.
+        let agents: Vec<_> = summary
+            .agents
+            .iter()
+            .map(common::metrics::AgentSummary::nan_if_unmeasured)
+            .collect();
         let worst = |f: fn(&common::metrics::AgentSummary) -> f64| {
             // NaN propagates (f64::max would hide it) so that the verdict sees it.
-            summary
-                .agents
-                .iter()
-                .map(f)
-                .fold(f64::NEG_INFINITY, |a, b| {
-                    if a.is_nan() || b.is_nan() {
-                        f64::NAN
-                    } else {
-                        a.max(b)
-                    }
-                })
+            agents.iter().map(f).fold(f64::NEG_INFINITY, |a, b| {
+                if a.is_nan() || b.is_nan() {
+                    f64::NAN
+                } else {
+                    a.max(b)
+                }
+            })
         };
         let fraction = |part: fn(&common::network_report::EdgeReport) -> u64| {
             network.map(|n| {
@@ -55,22 +57,10 @@ impl RunMetrics {
                 part as f64 / settled.max(1) as f64
             })
         };
-        // A figure over no step (an agent stopped before the tail) is unmeasured, not 0.
-        fn measured(x: f64, yes: bool) -> f64 {
-            if yes {
-                x
-            } else {
-                f64::NAN
-            }
-        }
         RunMetrics {
-            tracking_rms_tail: worst(|a| {
-                measured(a.tracking_error_rms_tail, a.tracking_measured())
-            }),
-            tracking_max_tail: worst(|a| {
-                measured(a.tracking_error_max_tail, a.tracking_measured())
-            }),
-            sync_rms_tail: worst(|a| measured(a.sync_error_rms_tail, a.sync_measured())),
+            tracking_rms_tail: worst(|a| a.tracking_error_rms_tail),
+            tracking_max_tail: worst(|a| a.tracking_error_max_tail),
+            sync_rms_tail: worst(|a| a.sync_error_rms_tail),
             u_max: worst(|a| a.u_max),
             delivered_fraction: fraction(|e| e.delivered),
             dropped_fraction: fraction(|e| e.dropped.values().sum()),
