@@ -322,15 +322,7 @@ pub fn run(
     // No more arrivals for the loop: what reached the queue after its last drain is
     // recorded and counted as lost there, and what arrives from now on is refused by the
     // closed queue (and recorded by the stage).
-    arrivals.close();
-    let mut late = 0u64;
-    let mut drain = || {
-        while let Some(a) = arrivals.pop() {
-            stage.record_drop(&a, wall_clock_ns(), "arrived after the last step");
-            late += 1;
-        }
-    };
-    drain();
+    stage.close_and_drain();
     let edges: Vec<EdgeReport> = inbox
         .stats()
         .iter()
@@ -356,7 +348,7 @@ pub fn run(
     // The subscriptions go; a callback that saw the queue open just before it closed may
     // still have pushed, so drain once more after undeclaring them.
     drop(inbox);
-    drain();
+    stage.close_and_drain();
     let report = ProcessReport {
         role: ProcessRole::Agent,
         node: id,
@@ -367,7 +359,7 @@ pub fn run(
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
         published,
         publish_dropped,
-        rx_queue_dropped: arrivals.dropped() + late,
+        rx_queue_dropped: stage.dropped(),
         edges,
         leader_path: Some(outcome.leader_path),
         host,

@@ -1,7 +1,8 @@
 //! An agent's periods ([`common::node::ticked::TickedFollower`]) when its loop skips
 //! ticks: the step after the gap runs the plant over the skipped periods from where it
 //! is, and stamps what it publishes with the plant's time, not the skipped periods
-//! ahead; its telemetry stays the tick's.
+//! ahead; its telemetry stays the tick's, and its tracking error compares the plant and
+//! the reference at one instant.
 
 use crate::support::load;
 use common::node::ticked::TickedFollower;
@@ -17,7 +18,17 @@ fn a_step_after_skipped_ticks_runs_the_plant_from_where_it_is() {
     for index in [0u64, 1, 2, 1503, 1504] {
         let now_s = index as f64 * dt;
         f.read(now_s, |_| true, &mut |_| {});
-        f.step(index, now_s, |tel| steps.push(tel.t)).unwrap();
+        // The tracking error compares the plant where it is (the end of the last executed
+        // period) with the reference at that time, stepped there period by period.
+        let plant = *f.follower().published();
+        let mut reference = s.build_leader();
+        reference.advance_periods((plant.t / dt).round() as u64, dt);
+        let want = plant.x[0][0] - reference.sample().x[0][0];
+        f.step(index, now_s, |tel| {
+            steps.push(tel.t);
+            assert_eq!(tel.tracking[0], want, "tick {index}");
+        })
+        .unwrap();
         let published = f.follower().published();
         assert!(
             (published.t - (index + 1) as f64 * dt).abs() < 1e-12,

@@ -119,7 +119,6 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let t_end = Arc::new(AtomicU64::new(0));
     let t_end_w = Arc::clone(&t_end);
     let loop_stop = stop.clone();
-    let mut last_index = join;
     let host = common.loop_host();
     let mut slow_step = common.faults.slow_step();
     let handle = spawn_loop(
@@ -130,12 +129,10 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
                 return Flow::Stop;
             }
             // Advance to the end of this period and publish x_0(t_{k+1}): followers read it at
-            // their next tick, as they read each other's states.
-            // (Saturating: the join period came from the wall clock and the tick index
-            // from the monotonic one, so a wall clock stepped back in between can put the
-            // first tick before it.)
-            leader.advance((tick.index + 1).saturating_sub(last_index) as f64 * dt);
-            last_index = tick.index + 1;
+            // their next tick, as they read each other's states. Over skipped ticks the
+            // reference is stepped period by period, as the simulator and every agent's
+            // replica step it ([`common::node::leader::Leader::catch_up`]).
+            leader.catch_up(tick.index + 1, dt);
             if let Some(slow) = &mut slow_step {
                 slow.step();
             }

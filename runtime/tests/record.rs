@@ -824,3 +824,65 @@ fn forged_lengths_are_refused_without_allocating_them() {
         eprintln!("{what}: {:?} in {:?}", r.end, t.elapsed());
     }
 }
+
+/// The agents' receive stage at the end of a run: a sample the full queue refused, one the
+/// loop never drained (found by [`QueueStage::close_and_drain`]) and one pushed after the
+/// queue closed are each counted in [`QueueStage::dropped`] and recorded as
+/// `dropped_queue` with their reason; the one the loop drained is neither.
+#[test]
+fn the_receive_stage_counts_and_records_what_the_loop_never_drained() {
+    use runtime::rt::handoff::Handoff;
+    use runtime::transport::stage::{QueueStage, RxStage};
+
+    let path = tmp("stage");
+    let _cleanup = Cleanup(vec![path.clone()]);
+    let config = RecorderConfig {
+        overflow: Overflow::Block,
+        ..RecorderConfig::real_time()
+    };
+    let rec = Recorder::create(
+        &path,
+        meta(ProcessRole::Agent, Some(1), Clock::Wall),
+        config,
+    )
+    .unwrap();
+    let queue = Arc::new(Handoff::new(2).unwrap());
+    let stage = QueueStage::new(Arc::clone(&queue), 1, Some(rec.handle()));
+    let deliver = |seq: u64| {
+        let mut s = Sample::zeros(2, 2, 3);
+        s.seq = seq;
+        stage.deliver(2, s, wall_clock_ns() as i64, &[0; 100]);
+    };
+    // Two fit, the third finds the queue full; the loop drains one.
+    for seq in 0..3 {
+        deliver(seq);
+    }
+    assert_eq!(queue.pop().map(|a| a.sample.seq), Some(0));
+    assert_eq!(stage.dropped(), 1);
+    // The run ends with seq 1 still queued; seq 3 comes after the queue closed.
+    stage.close_and_drain();
+    assert_eq!(stage.dropped(), 2);
+    deliver(3);
+    stage.close_and_drain();
+    assert_eq!(stage.dropped(), 3);
+    assert!(queue.pop().is_none());
+    drop(stage);
+    rec.close().unwrap();
+
+    let mut dropped = Vec::new();
+    for m in &Recording::read(&path).unwrap().messages {
+        if let Decoded::RxEvent(e) = m.decode().unwrap() {
+            assert_eq!(e.fate(), Some(Fate::DroppedQueue), "{e:?}");
+            dropped.push((e.seq, e.reason));
+        }
+    }
+    dropped.sort();
+    assert_eq!(
+        dropped,
+        [
+            (1, "arrived after the last step".to_owned()),
+            (2, "receive queue to the loop full or closed".to_owned()),
+            (3, "receive queue to the loop full or closed".to_owned()),
+        ]
+    );
+}

@@ -148,8 +148,10 @@ impl Follower {
     /// [`Follower::step`] of the period at `t` whose plant starts at `plant_start_s` (s)
     /// and runs `dt` (s): an agent's step after skipped ticks, whose plant is where the
     /// last executed step left it, before `t`, and runs to the end of the tick's period.
-    /// The telemetry, the summary and the tracking error are the tick's, at `t`; the
-    /// published sample's time is the plant's, `plant_start_s + dt`.
+    /// The telemetry and the summary are the tick's, at `t`; the tracking error is the
+    /// plant's state against `reference`, which the caller gives at the plant's time
+    /// `plant_start_s` (the two at one instant); the published sample's time is the
+    /// plant's, `plant_start_s + dt`, and so is a divergence's.
     pub fn step_from(
         &mut self,
         plant_start_s: f64,
@@ -180,7 +182,7 @@ impl Follower {
         if !self.published.is_finite() {
             return Err(Diverged {
                 node: self.published.node,
-                t: t + dt,
+                t: plant_start_s + dt,
             });
         }
         self.inbox.record_own(&self.published);

@@ -95,6 +95,8 @@ pub struct Leader {
     substeps: u32,
     t: f64,
     seq: u64,
+    /// Control periods advanced so far: the state is at the end of period `period - 1`.
+    period: u64,
 }
 
 impl Leader {
@@ -109,6 +111,7 @@ impl Leader {
             substeps,
             t: 0.0,
             seq: 0,
+            period: 0,
         }
     }
 
@@ -148,15 +151,36 @@ impl Leader {
         }
     }
 
-    /// Advances the leader by `dt` seconds.
+    /// Advances the leader by one control period of `dt` seconds: its next sample.
     pub fn advance(&mut self, dt: f64) {
+        self.step_period(dt);
+        self.seq += 1;
+    }
+
+    /// The next sample at the end of control period `k - 1` (time `k dt` as `k` periods of
+    /// `dt` sum to it), reached one period at a time from where the leader is: a loop that
+    /// skipped ticks publishes, bit for bit, the reference the simulator has at that
+    /// period (one step over the skipped periods would integrate the example-3.4.1 leader
+    /// with a longer step and sum its time otherwise), under one more sequence number. A
+    /// leader already there or past it only numbers the sample anew: a join period taken
+    /// from a wall clock that was then stepped back can be ahead of the ticker's index.
+    pub fn catch_up(&mut self, k: u64, dt: f64) {
+        while self.period < k {
+            self.step_period(dt);
+        }
+        self.seq += 1;
+    }
+
+    /// One control period of `dt` seconds: the integrated motion stepped over it, the
+    /// time and the period count advanced.
+    fn step_period(&mut self, dt: f64) {
         if let LeaderMotion::Ex1 { x } = &mut self.motion {
             *x = integrate(self.t, x, dt, self.substeps, |t, s| {
                 Ex1Leader.derivative_with_disturbance(s, t, 0.0, 0.0)
             });
         }
         self.t += dt;
-        self.seq += 1;
+        self.period += 1;
     }
 }
 
@@ -200,5 +224,44 @@ mod tests {
         }
         assert!(l.sample().is_finite());
         assert!(l.sample().x[0][0].abs() < 10.0, "{:?}", l.sample());
+    }
+
+    /// Catching up over skipped periods gives the state of stepping every period, bit for
+    /// bit, under one sequence number; catching up to a period already passed changes
+    /// nothing but the number.
+    #[test]
+    fn catching_up_steps_every_period_and_never_back() {
+        let motions = [
+            LeaderMotion::Ex1 {
+                x: Vector3::new(0.5, -0.2, 0.1),
+            },
+            LeaderMotion::Sinusoids(vec![Sinusoid {
+                amplitude: 1.0,
+                omega: 1.0,
+                phase: 0.3,
+                offset: 0.0,
+                rate: 0.1,
+            }]),
+        ];
+        let dt = 1e-3;
+        for motion in motions {
+            let mut every = Leader::new(motion.clone(), 1, 3, 1);
+            let mut skipping = Leader::new(motion, 1, 3, 1);
+            for k in 1..=700 {
+                every.advance(dt);
+                // Skips of up to 6 periods, then a tick after each.
+                if k % 7 == 0 {
+                    skipping.catch_up(k, dt);
+                }
+            }
+            let (a, b) = (every.sample(), skipping.sample());
+            assert_eq!((a.t.to_bits(), a.seq), (b.t.to_bits(), 700));
+            assert_eq!(b.seq, 100);
+            assert_eq!(format!("{:?}", a.x), format!("{:?}", b.x));
+            skipping.catch_up(650, dt);
+            let c = skipping.sample();
+            assert_eq!((c.t.to_bits(), c.seq), (b.t.to_bits(), 101));
+            assert_eq!(format!("{:?}", c.x), format!("{:?}", b.x));
+        }
     }
 }

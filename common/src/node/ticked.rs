@@ -35,8 +35,6 @@ pub struct TickedFollower {
     reference: Leader,
     /// Control period, s.
     dt: f64,
-    /// Index of the last executed tick (or of the period the loop started at).
-    last_index: u64,
     /// The period the node's plant has reached: its state is at `plant_period * dt` (0,
     /// or the period it joined at, before its first step; `index + 1` after the step of
     /// tick `index`).
@@ -50,7 +48,6 @@ impl TickedFollower {
             follower: Follower::new(scenario, id)?,
             reference: scenario.build_leader(),
             dt: scenario.spec.time.control_dt_s,
-            last_index: 0,
             plant_period: 0,
         })
     }
@@ -61,7 +58,7 @@ impl TickedFollower {
     pub fn join_at(&mut self, k: u64) {
         self.follower.join_at(k);
         self.reference.advance_periods(k, self.dt);
-        (self.last_index, self.plant_period) = (k, k);
+        self.plant_period = k;
     }
 
     /// The follower (inbox, published sample, summary).
@@ -90,11 +87,12 @@ impl TickedFollower {
     }
 
     /// Phase "step" of tick `index` (read at `now_s`): the control step of the tick at
-    /// `index dt` (its telemetry and tracking error there, the reference advanced to it),
-    /// whose plant runs from where the last executed step left it to the end of the
-    /// tick's period, `(index + 1) dt`: over the ticks skipped since (at least one
-    /// period), so that the published sample's time is the plant's, not ahead by the
-    /// skipped periods ([`Follower::step_from`]). Allocation-free.
+    /// `index dt` (its telemetry there), whose plant runs from where the last executed
+    /// step left it to the end of the tick's period, `(index + 1) dt`: over the ticks
+    /// skipped since (at least one period), so that the published sample's time is the
+    /// plant's, not ahead by the skipped periods ([`Follower::step_from`]). The tracking
+    /// error is the plant's state against the reference at the plant's time, stepped to
+    /// it period by period ([`Leader::catch_up`]). Allocation-free.
     pub fn step(
         &mut self,
         index: u64,
@@ -103,12 +101,10 @@ impl TickedFollower {
     ) -> Result<(), Diverged> {
         let dt = self.dt;
         let t = index as f64 * dt;
-        if index > self.last_index {
-            self.reference
-                .advance((index - self.last_index) as f64 * dt);
-        }
-        self.last_index = index;
         let start = self.plant_period.min(index);
+        // The reference where the plant is: the tracking error compares the two at one
+        // instant (the tick's own time after no skip).
+        self.reference.catch_up(start, dt);
         let plant_dt = (index + 1 - start) as f64 * dt;
         self.plant_period = index + 1;
         self.follower.step_from(

@@ -7,9 +7,12 @@
 //! so every sample's fate is decided on one thread. [`SlotStage`] writes straight into a
 //! latest-value slot, for transport tests and the latency benchmark.
 
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 
 use common::sample::Sample;
+
+use super::wall_clock_ns;
 
 use crate::record::{Fate, RecordHandle, RxReport};
 use crate::rt::handoff::Handoff;
@@ -56,11 +59,14 @@ pub struct Arrival {
 
 /// The agents' stage: pushes every accepted sample into the node's arrival queue (shared
 /// by all its edges). A full (or closed) queue drops the sample, counted by the queue and
-/// recorded as [`Fate::DroppedQueue`].
+/// recorded as [`Fate::DroppedQueue`]; so is what the loop never drained
+/// ([`QueueStage::close_and_drain`]).
 pub struct QueueStage {
     queue: Arc<Handoff<Arrival>>,
     node: u32,
     record: Option<RecordHandle>,
+    /// Samples [`QueueStage::close_and_drain`] found in the queue after the last step.
+    late: AtomicU64,
 }
 
 impl QueueStage {
@@ -70,7 +76,27 @@ impl QueueStage {
             queue,
             node,
             record,
+            late: AtomicU64::new(0),
         }
+    }
+
+    /// The end of the run, once the loop has drained the queue for the last time: closes
+    /// the queue (what a callback pushes from now on is refused, counted by the queue and
+    /// recorded) and records and counts as lost what reached it after that last drain.
+    /// Call it again once no callback can run (the subscriptions undeclared): a push
+    /// already past the queue's check of its flag still lands.
+    pub fn close_and_drain(&self) {
+        self.queue.close();
+        while let Some(a) = self.queue.pop() {
+            self.record_drop(&a, wall_clock_ns(), "arrived after the last step");
+            self.late.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Samples lost on the way to the loop: refused by the queue (full or closed) and
+    /// found in it after the last step.
+    pub fn dropped(&self) -> u64 {
+        self.queue.dropped() + self.late.load(Ordering::Relaxed)
     }
 }
 
