@@ -4,8 +4,14 @@
 //!
 //! Node 0 is the leader; followers are 1..=N. `a_ij > 0` iff node i *receives* from node j.
 
+use crate::sample::NO_LEADER_PATH;
 use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
+
+/// Most followers a graph may have: a node's distance from the leader travels in one byte
+/// ([`crate::sample::Sample::hops`]), and an estimate past N links must still fall short of
+/// [`NO_LEADER_PATH`] for a lost path to be told from a long one.
+pub const MAX_NODES: usize = NO_LEADER_PATH as usize - 1;
 
 /// A directed edge `from -> to`: node `to` receives `from`'s state with weight `a_{to,from}`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -56,6 +62,12 @@ pub enum GraphError {
     /// No followers at all.
     #[error("the graph has no followers")]
     Empty,
+    /// More followers than [`MAX_NODES`].
+    #[error("the graph has {n} followers; at most {MAX_NODES} are supported (a node's distance from the leader travels in one byte)")]
+    TooMany { n: usize },
+    /// `L + B` is singular in floating point although a spanning tree exists.
+    #[error("L+B is numerically singular (some weights or pin gains are too small against the others): Lemma 3.1's q = (L+B)^-1 1 is not a positive finite vector")]
+    Singular,
 }
 
 /// Graph Lyapunov quantities of Lemma 3.1.
@@ -89,6 +101,9 @@ impl Digraph {
     pub fn new(n: usize, edges: &[Edge], pins: &[Pin]) -> Result<Self, GraphError> {
         if n == 0 {
             return Err(GraphError::Empty);
+        }
+        if n > MAX_NODES {
+            return Err(GraphError::TooMany { n });
         }
         let check_node = |what: String, node: u32| {
             if node == 0 || node as usize > n {
@@ -254,15 +269,22 @@ impl Digraph {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// Lemma 3.1: `q = (L+B)^-1 1`, `p_i = 1/q_i`, `Q = P(L+B) + (L+B)^T P`.
-    pub fn lyapunov(&self) -> Result<GraphLyapunov, GraphError> {
+    /// Lemma 3.1's `q = (L+B)^-1 1` alone (one LU solve, what a follower's start needs);
+    /// an error without a spanning tree, or when `L + B` is singular in floating point
+    /// (`q` not positive and finite).
+    pub fn lyapunov_q(&self) -> Result<DVector<f64>, GraphError> {
         self.check_spanning_tree()?;
-        let lb = self.l_plus_b();
-        let q = lb
-            .clone()
+        self.l_plus_b()
             .lu()
             .solve(&DVector::from_element(self.n, 1.0))
-            .expect("L+B is nonsingular when a spanning tree exists");
+            .filter(|q| q.iter().all(|qi| qi.is_finite() && *qi > 0.0))
+            .ok_or(GraphError::Singular)
+    }
+
+    /// Lemma 3.1: `q = (L+B)^-1 1`, `p_i = 1/q_i`, `Q = P(L+B) + (L+B)^T P`.
+    pub fn lyapunov(&self) -> Result<GraphLyapunov, GraphError> {
+        let q = self.lyapunov_q()?;
+        let lb = self.l_plus_b();
         let p = q.map(|qi| 1.0 / qi);
         let pm = DMatrix::from_diagonal(&p);
         let q_matrix = &pm * &lb + lb.transpose() * &pm;
@@ -386,6 +408,32 @@ mod tests {
         );
         assert!(err.to_string().contains("[3, 4]"));
         assert!(g.lyapunov().is_err());
+    }
+
+    /// A spanning tree whose `L + B` rounds to singular (a pin gain 1e-20 against weights
+    /// of 1 on a 2-cycle: `d_1 + b_1 = 1` in floating point) is an error, not a panic; so
+    /// is a graph too large for the hop count.
+    #[test]
+    fn a_numerically_singular_or_oversized_graph_is_refused() {
+        let g = Digraph::new(
+            2,
+            &[e(1, 2), e(2, 1)],
+            &[Pin {
+                node: 1,
+                gain: 1e-20,
+            }],
+        )
+        .unwrap();
+        assert!(g.check_spanning_tree().is_ok());
+        assert_eq!(g.lyapunov_q().unwrap_err(), GraphError::Singular);
+        assert!(g.lyapunov().is_err());
+        assert_eq!(
+            Digraph::new(MAX_NODES + 1, &[], &[pin(1)]).unwrap_err(),
+            GraphError::TooMany { n: MAX_NODES + 1 }
+        );
+        let chain: Vec<Edge> = (1..MAX_NODES as u32).map(|i| e(i, i + 1)).collect();
+        let g = Digraph::new(MAX_NODES, &chain, &[pin(1)]).unwrap();
+        assert!(g.lyapunov_q().is_ok());
     }
 
     #[test]

@@ -26,7 +26,11 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "time.duration_s=0", "time.duration_s", "positive finite"),
     (CH5, "time.control_dt_s=-1.0", "time.control_dt_s", "positive finite"),
     (CH5, "time.control_dt_s=100.0", "time.control_dt_s", "longer than the run"),
-    (CH5, "time.plant_substeps=0", "time.plant_substeps", "at least 1"),
+    (CH5, "time.plant_substeps=0", "time.plant_substeps", "must be 1 to 10000"),
+    (CH5, "time.plant_substeps=4000000000", "time.plant_substeps", "must be 1 to 10000"),
+    (CH5, "time.duration_s=1e308", "time.duration_s", "periods; at most 1e8"),
+    (CH5, "graph.nodes=100000", "graph", "at most 254 are supported"),
+    (CH5, "graph.pins=[{node=1,gain=1e-20}]", "graph", "numerically singular"),
     (CH5, "metrics.tail_fraction=1.5", "metrics.tail_fraction", "(0, 1]"),
     (CH5, "graph.edges=[{from=1,to=9}]", "graph", "9"),
     (CH5, "graph.pins=[]", "graph", "no spanning tree"),
@@ -39,6 +43,9 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "agents=[{node=1,offset=[0.5,nan]}]", "agents.0.offset", "is NaN"),
     (CH5, "agents=[{node=1,offset=[0.5,inf]}]", "agents.0.offset", "value 1 is not finite"),
     (CH5, "robustness.link_timeout_s=0.0", "robustness.link_timeout_s", "positive finite"),
+    (CH5, "robustness.link_timeout_s=1e9", "robustness.link_timeout_s", "it never fires"),
+    (CH5, "netem.default.delay_ms=1e12", "netem (link 0->1)", "nothing it carries would arrive"),
+    (CH5, "netem.default={delay_ms=30000.0,jitter_ms=10001.0,jitter=\"uniform\"}", "netem (link", "is 40.001 s"),
     (CH3, "disturbance={kind=\"gaussian\",std=-1.0}", "disturbance.std", ">= 0"),
     (CH3, "disturbance.amplitude=-1.0", "disturbance.amplitude", ">= 0"),
     // check_model() and check_params()
@@ -78,11 +85,13 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "controller.c=[-1.0]", "controller.c", ">= 0"),
     (CH5, "controller.gamma_l2=0.0", "controller.gamma_l2", "positive finite"),
     (CH5, "controller.z=inf", "controller.z", "finite"),
+    (CH5, "controller.z=-0.25", "controller.z", ">= 0"),
     (CH5, "controller.l2_penalty={constant=inf}", "controller.l2_penalty.constant", "finite"),
     // The BCF law (chapter 3) and consensus.
     (CH5, "controller={kind=\"consensus\",gains=[1.0]}", "controller.kind", "needs an integrator model"),
     (CH3, "controller.lambda=[1.0]", "controller.lambda", "needs 2 entries"),
     (CH3, "controller.lambda=[1.0,inf]", "controller.lambda", "finite"),
+    (CH3, "controller.lambda=[1.0,-2.0]", "controller.lambda", "positive finite"),
     (CH3, "controller.c=0.0", "controller.c", "positive finite"),
     (CH3, "controller.gamma=0.0", "controller.gamma", "positive finite"),
     (CH3, "controller.g_lower=0.0", "controller.g_lower", "positive finite"),
@@ -92,6 +101,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH3, "controller.f_gain=-1.0", "controller.f_gain", ">= 0"),
     (CH3, "controller.g_gain=-1.0", "controller.g_gain", ">= 0"),
     (CONS, "controller.gains=[inf]", "controller.gains", "finite"),
+    (CONS, "controller.gains=[]", "controller.gains", "is empty"),
 ];
 
 #[test]
@@ -146,4 +156,22 @@ fn an_error_in_the_file_names_its_line() {
     // A field an override set has no line in the file.
     let e = Scenario::from_str(&text, "ch5.toml", &["time.duration_s=-1".into()]).unwrap_err();
     assert_eq!(e.line, None, "{e}");
+}
+
+/// Times loading takes but warns about: a horizon that is not a whole number of periods
+/// (with the run it gives), a tail window shorter than a period, a link timeout shorter
+/// than a period; the shipped scenario has none of them.
+#[test]
+fn times_that_are_likely_mistakes_are_warned_about() {
+    let warned = |sets: &[&str]| load(CH5, sets).unwrap().warnings().join("\n");
+    assert_eq!(warned(&[]), "");
+    let w = warned(&["time.duration_s=1.0", "time.control_dt_s=0.6"]);
+    assert!(
+        w.contains("not a whole number of 0.6 s periods: the run is 2 periods, 1.2 s"),
+        "{w}"
+    );
+    let w = warned(&["metrics.tail_fraction=1e-6"]);
+    assert!(w.contains("holds no 0.001 s period"), "{w}");
+    let w = warned(&["robustness.link_timeout_s=1e-4"]);
+    assert!(w.contains("shorter than a period"), "{w}");
 }

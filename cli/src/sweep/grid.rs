@@ -72,6 +72,9 @@ fn split_top_level(list: &str) -> Vec<String> {
     parts
 }
 
+/// Most points a grid may have.
+pub const MAX_POINTS: usize = 100_000;
+
 /// A point of the grid: one value per axis.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Point {
@@ -107,13 +110,30 @@ impl Grid {
                 ));
             }
         }
+        let sizes = axes.iter().map(|a| a.values.len());
+        if sizes
+            .clone()
+            .try_fold(1usize, usize::checked_mul)
+            .is_none_or(|n| n > MAX_POINTS)
+        {
+            let sizes: Vec<String> = sizes.map(|n| n.to_string()).collect();
+            return Err(format!(
+                "the grid has {} points, more than the {MAX_POINTS} a sweep takes (each is a \
+                 scenario loaded before anything runs): sweep fewer values",
+                sizes.join(" x ")
+            ));
+        }
         Ok(Grid { axes })
+    }
+
+    /// The number of points (at most [`MAX_POINTS`]).
+    pub fn point_count(&self) -> usize {
+        self.axes.iter().map(|a| a.values.len()).product()
     }
 
     /// Every point, the first axis varying slowest.
     pub fn points(&self) -> Vec<Point> {
-        let total: usize = self.axes.iter().map(|a| a.values.len()).product();
-        (0..total)
+        (0..self.point_count())
             .map(|index| {
                 let mut rest = index;
                 let mut choice = vec![0; self.axes.len()];
@@ -176,5 +196,19 @@ mod tests {
         assert!(Grid::new(vec![a.clone(), a.clone()], &[]).is_err());
         let e = Grid::new(vec![a], &["a = 3".into()]).unwrap_err();
         assert!(e.contains("--set a = 3"), "{e}");
+    }
+
+    /// A grid too large to plan is refused by its size, even one whose point count
+    /// overflows (16 axes of 16 values: 2^64 points).
+    #[test]
+    fn a_grid_too_large_is_refused_by_its_size() {
+        let values = (0..16).map(|v| v.to_string()).collect::<Vec<_>>().join(",");
+        let axes: Vec<Axis> = (0..16)
+            .map(|k| format!("k{k}={values}").parse().unwrap())
+            .collect();
+        let e = Grid::new(axes.clone(), &[]).unwrap_err();
+        assert!(e.contains("16 x 16"), "{e}");
+        assert!(Grid::new(axes[..4].to_vec(), &[]).is_ok());
+        assert!(Grid::new(axes[..5].to_vec(), &[]).is_err());
     }
 }

@@ -83,6 +83,9 @@ pub fn run(args: SweepArgs) -> ExitCode {
     }
 }
 
+/// Most runs (points x reps) a sweep may plan.
+const MAX_RUNS: usize = 1_000_000;
+
 /// Every run of the sweep and each point's thresholds, after loading every point's
 /// scenario once (so bad keys and values are refused before anything runs).
 fn plan(
@@ -91,6 +94,15 @@ fn plan(
     source: &str,
     grid: &Grid,
 ) -> Result<(Vec<Run>, Vec<Thresholds>, Scenario), BadInput> {
+    let total = grid.point_count().checked_mul(args.reps as usize);
+    if total.is_none_or(|n| n > MAX_RUNS) {
+        return Err(BadInput(format!(
+            "{} points x {} reps is more than the {MAX_RUNS} runs a sweep takes: sweep fewer \
+             values or reps",
+            grid.point_count(),
+            args.reps
+        )));
+    }
     let (mut runs, mut thresholds, mut first) = (Vec::new(), Vec::new(), None);
     for p in grid.points() {
         let point = grid.overrides(&p);

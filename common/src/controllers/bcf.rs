@@ -25,7 +25,8 @@ pub struct BcfGains {
     pub s: f64,
     /// Robustifying gain `mu` of Eq. (3.25).
     pub mu: f64,
-    /// e-modification leakage `kappa` of Eqs. (3.31-3.32).
+    /// Leakage `kappa` of Eqs. (3.31-3.32) (`-kappa F W`, without the `|r|` factor of
+    /// chapter 4's e-modification: a sigma-modification).
     pub kappa: f64,
     /// `F = f_gain I`, Eq. (3.31).
     pub f_gain: f64,

@@ -14,8 +14,9 @@
 //! For `Z = [[0, z I], [z I, I]]`: `g^+ Z g = I` and the IP-filtered error is
 //! `r = g^T Z dH~/dx~ = y~ + z dH~/dq~`; `Z = I` ("without IP") gives `r = y~`.
 //! Along solutions with exact parameters and no disturbance
-//! `H~' = -y~^T (D + C + K - M_dot(q_d')/2) y~`, non-increasing whenever the damping
-//! terms dominate `M_dot(q_d')/2` (they do in every shipped scenario).
+//! `H~' = -y~^T (D + C + K + M_dot(q, q_d')/2) y~` (THEORY.md 3: `H~` depends on time
+//! through `M(q)`, and the last term is `y~^T C(q, q_d') y~`), non-increasing whenever the
+//! damping terms dominate `-M_dot(q, q_d')/2` (they do in every shipped scenario).
 
 use crate::models::Mechanical;
 use crate::nn::flnn::{Flnn, FlnnConfig};
@@ -38,9 +39,11 @@ pub enum L2Penalty {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PchGains {
-    /// Shaped-potential stiffness `Kp` per joint (diagonal), N m/rad.
+    /// Shaped-potential stiffness `Kp` per joint (diagonal): generalised force per unit
+    /// of its coordinate (N m/rad for a revolute joint, N/m for a position).
     pub kp: Vec<f64>,
-    /// Damping injection `C` per joint (diagonal), N m s/rad.
+    /// Damping injection `C` per joint (diagonal): generalised force per unit of its
+    /// velocity (N m s/rad for a revolute joint, N s/m for a position).
     pub c: Vec<f64>,
     /// L2 attenuation level `gamma` of (4.26).
     pub gamma_l2: f64,
@@ -57,9 +60,11 @@ pub struct PchGains {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NominalPchGains {
-    /// Shaped-potential stiffness `Kp` per joint (diagonal), N m/rad.
+    /// Shaped-potential stiffness `Kp` per joint (diagonal): generalised force per unit
+    /// of its coordinate (N m/rad for a revolute joint, N/m for a position).
     pub kp: Vec<f64>,
-    /// Output feedback `C` per joint (diagonal), N m s/rad.
+    /// Output feedback `C` per joint (diagonal): generalised force per unit of its
+    /// velocity (N m s/rad for a revolute joint, N s/m for a position).
     pub c: Vec<f64>,
 }
 
@@ -351,7 +356,7 @@ mod tests {
     }
 
     /// With exact parameters and no disturbance, `H~` never increases along a closed-loop
-    /// solution, and its rate is `-y~^T (D + C + K - M_dot(q_d')/2) y~`.
+    /// solution, its dissipation matrix `D + C + K + M_dot(q, q_d')/2` staying positive.
     #[test]
     fn closed_loop_error_energy_is_non_increasing() {
         let m = arm();
@@ -378,9 +383,10 @@ mod tests {
             );
             let k_l2 = 0.5 * (1.0 / 0.01 + out.q_err.norm_squared());
             let m_dot_d = m.mass_derivative(&x.q, &reference(t).v);
-            let dissipation =
-                m.damping() + Matrix2::from_diagonal(&law.c) + Matrix2::identity() * k_l2
-                    - m_dot_d * 0.5;
+            let dissipation = m.damping()
+                + Matrix2::from_diagonal(&law.c)
+                + Matrix2::identity() * k_l2
+                + m_dot_d * 0.5;
             assert!(dissipation.symmetric_eigenvalues().min() > 0.0);
             h_prev = out.h_err;
             h0.get_or_insert(out.h_err);
@@ -396,6 +402,52 @@ mod tests {
         // Overdamped: (D + C + K) / Kp ~ 3.5 s, so 10 s removes well over 90 % of H~(0).
         let h0 = h0.unwrap();
         assert!(h_prev < 0.1 * h0, "H~ only fell from {h0} to {h_prev}");
+    }
+
+    /// The rate of `H~` along the closed loop (exact parameters, no disturbance) is
+    /// `-y~^T (D + C + K + M_dot(q, q_d')/2) y~` (THEORY.md 3), on random states: `H~`
+    /// differenced along the vector field `(q', q'', 1)` at `(q, q', t)` matches it, and
+    /// not the rate with the other sign of the `M_dot` term.
+    #[test]
+    fn error_energy_rate_has_the_mass_derivative_term_of_theory_3() {
+        let m = arm();
+        let law = law(true);
+        let reference = |t: f64| Reference {
+            q: Vector2::new(t.sin(), (2.0 * t).cos()),
+            v: Vector2::new(t.cos(), -2.0 * (2.0 * t).sin()),
+            a: Vector2::new(-t.sin(), -4.0 * (2.0 * t).cos()),
+        };
+        let energy = |q: &Vector2<f64>, v: &Vector2<f64>, t: f64| {
+            step(&law, &m, q, v, &reference(t), None, 1e-3).h_err
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut err, mut err_flipped) = (0.0f64, 0.0f64);
+        for _ in 0..200 {
+            let (q, v, t) = (
+                v2(&mut rng, 3.0),
+                v2(&mut rng, 3.0),
+                rng.random_range(0.0..6.0),
+            );
+            let out = step(&law, &m, &q, &v, &reference(t), None, 1e-3);
+            let a = m.acceleration(&q, &v, &out.u);
+            let h = 1e-6;
+            let along = (energy(&(q + v * h), &(v + a * h), t + h)
+                - energy(&(q - v * h), &(v - a * h), t - h))
+                / (2.0 * h);
+            let k_l2 = 0.5 * (1.0 / 0.01 + out.q_err.norm_squared());
+            let damping = m.damping() + Matrix2::from_diagonal(&law.c) + Matrix2::identity() * k_l2;
+            let m_dot = m.mass_derivative(&q, &reference(t).v) * 0.5;
+            let y = out.y_err;
+            let rate = |d: Matrix2<f64>| -(y.transpose() * d * y)[0];
+            let scale = 1.0 + along.abs();
+            err = err.max((along - rate(damping + m_dot)).abs() / scale);
+            err_flipped = err_flipped.max((along - rate(damping - m_dot)).abs() / scale);
+        }
+        assert!(err < 1e-6, "relative error {err}");
+        assert!(
+            err_flipped > 1e-3,
+            "the other sign fits too ({err_flipped})"
+        );
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //!
 //! with `u` the armature voltage (V). The chapter-3 controller does not know these
 //! parameters: its NNs learn `f` and `g`. An input disturbance `xi` enters as `w'' += xi`
-//! (rad/s^2), a load-torque rate `-xi J` seen through the rotor.
+//! (rad/s^3), a load-torque rate `-xi J` seen through the rotor.
 //!
 //! [`LinearPch2::dc_motor`]: super::linear_pch::LinearPch2::dc_motor
 

@@ -34,8 +34,8 @@ pub trait Brunovsky<const M: usize>: Send + Sync {
     /// Input gain `g(x, t) > 0` of the last state equation.
     fn g(&self, x: &SVector<f64, M>, t: f64) -> f64;
 
-    /// `x' ` under input `u` (disturbance already added to `u` by the caller where it
-    /// enters through the input; see [`Brunovsky::derivative_with_disturbance`]).
+    /// `x'` under input `u` and disturbance `xi`, which enters the last state equation
+    /// directly, not through `g` (thesis 3.1): `x_M' = f(x, t) + g(x, t) u + xi`.
     #[inline]
     fn derivative_with_disturbance(
         &self,

@@ -14,7 +14,7 @@ pub struct BcfTuning {
     pub f_gain: f64,
     /// `G = g_gain I`.
     pub g_gain: f64,
-    /// e-modification leakage `kappa`.
+    /// Leakage `kappa` of (3.31-3.32) (a sigma-modification: no `|r|` factor).
     pub kappa: f64,
 }
 

@@ -55,7 +55,7 @@ impl Follower {
         let graph = scenario.graph();
         published.hops = graph.leader_hops()[id as usize - 1]
             .map_or(NO_LEADER_PATH, |h| h.min(NO_LEADER_PATH as u32 - 1) as u8);
-        published.q = graph.lyapunov().map_or(0.0, |l| l.q[id as usize - 1]);
+        published.q = graph.lyapunov_q().map_or(0.0, |q| q[id as usize - 1]);
         inbox.record_own(&published);
         let spec = &scenario.spec;
         Ok(Follower {

@@ -472,7 +472,7 @@ pub struct Inbox {
 
 /// Worst delay a link with `cfg` adds, s (delay plus the largest jitter offset; a rate
 /// stage may hold messages longer, which then drop as `QueueFull`, counted).
-fn worst_delay_s(cfg: &EdgeConfig) -> f64 {
+pub fn worst_delay_s(cfg: &EdgeConfig) -> f64 {
     let jitter_span = match cfg.jitter {
         JitterDist::Uniform => 1.0,
         JitterDist::Normal => netem::NORMAL_JITTER_SIGMAS,

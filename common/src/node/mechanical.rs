@@ -142,7 +142,7 @@ impl<P: Mechanical<N>, const N: usize> Node for MechNode<P, N> {
         let d_plus_b = nbh.total_weight();
         for c in 0..N {
             tel.u[c] = out.u[c];
-            // Eq. (5.3): e_i = (d_i + b_i) (x_i - x_di).
+            // Eq. (5.9): e_i of (5.3) is (d_i + b_i) (x_i - x_di).
             tel.e[c] = d_plus_b * out.q_err[c];
             tel.r[c] = out.r[c];
             tel.state[c] = self.x.q[c];

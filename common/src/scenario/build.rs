@@ -169,6 +169,44 @@ impl Scenario {
             })
             .collect();
         out.extend(self.state_bound_warning());
+        out.extend(self.time_warnings());
+        out
+    }
+
+    /// Times that loading takes as given though they are likely not what was meant: a
+    /// horizon that is not a whole number of periods (the run is [`Scenario::steps`]
+    /// periods), a tail window shorter than a period (every tail figure unmeasured), and
+    /// a link timeout shorter than a period (links time out between two samples).
+    fn time_warnings(&self) -> Vec<String> {
+        let t = &self.spec.time;
+        let periods = t.duration_s / t.control_dt_s;
+        let mut out = Vec::new();
+        if (periods - periods.round()).abs() > 1e-9 * periods.max(1.0) {
+            out.push(format!(
+                "time.duration_s = {} s is not a whole number of {} s periods: the run is {} \
+                 periods, {} s",
+                t.duration_s,
+                t.control_dt_s,
+                self.steps(),
+                self.steps() as f64 * t.control_dt_s
+            ));
+        }
+        if self.spec.metrics.tail_fraction * periods < 1.0 {
+            out.push(format!(
+                "metrics.tail_fraction = {} of {} s holds no {} s period: every tail figure \
+                 will be unmeasured",
+                self.spec.metrics.tail_fraction, t.duration_s, t.control_dt_s
+            ));
+        }
+        if let Some(timeout) = self.spec.robustness.link_timeout_s {
+            if timeout < t.control_dt_s {
+                out.push(format!(
+                    "robustness.link_timeout_s = {timeout} s is shorter than a period ({} s): \
+                     every link times out between two of its samples",
+                    t.control_dt_s
+                ));
+            }
+        }
         out
     }
 
@@ -368,14 +406,14 @@ impl Scenario {
     ) -> Result<Box<dyn Node>, ScenarioError> {
         let law = match self.controller_of(id) {
             ControllerSpec::BcfNeuroAdaptive { gains, nn } => {
-                let lyap = self
+                let q = self
                     .graph()
-                    .lyapunov()
+                    .lyapunov_q()
                     .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
                 BrunovskyLaw::NeuroAdaptive {
                     gains: gains.clone(),
                     tuning: BcfTuning {
-                        p_i: lyap.p[id as usize - 1],
+                        p_i: 1.0 / q[id as usize - 1],
                         d_plus_b: 0.0,
                         f_gain: gains.f_gain,
                         g_gain: gains.g_gain,

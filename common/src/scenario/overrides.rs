@@ -4,6 +4,10 @@
 
 use super::ScenarioError;
 
+/// Most segments an override's key may have: no scenario field is nested deeper, and a
+/// key nested without bound would build (and re-serialise) a tree as deep.
+pub const MAX_KEY_SEGMENTS: usize = 16;
+
 /// Applies one `dotted.key=value` override. The value is read as TOML (`3`, `false`,
 /// `[1, 2]`, `"text"`, `{ kind = "none" }`); anything that is not valid TOML is taken as a
 /// string. Numeric path segments index arrays; missing tables are created.
@@ -16,6 +20,16 @@ pub fn apply_override(root: &mut toml::Table, assignment: &str) -> Result<(), Sc
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
         return Err(ScenarioError::new(key, "empty segment in the key"));
+    }
+    if parts.len() > MAX_KEY_SEGMENTS {
+        let head: String = key.chars().take(40).collect();
+        return Err(ScenarioError::new(
+            format!("{head}..."),
+            format!(
+                "the key has {} segments; a scenario's keys have at most {MAX_KEY_SEGMENTS}",
+                parts.len()
+            ),
+        ));
     }
     let (first, rest) = parts.split_first().expect("split yields one part at least");
     let mut value = Some(value);
@@ -105,5 +119,10 @@ mod tests {
         apply_override(&mut t, "agents.0.initial=[0.5, 0]").unwrap();
         assert_eq!(t["agents"][0]["initial"][0], toml::Value::Float(0.5));
         assert!(apply_override(&mut t, "agents.3.node=2").is_err());
+        // A key nested without bound is refused before any tree is built.
+        let deep = vec!["a"; 20_000].join(".") + "=1";
+        let e = apply_override(&mut t, &deep).unwrap_err();
+        assert!(e.message.contains("20000 segments"), "{e}");
+        assert!(!t.contains_key("a"));
     }
 }

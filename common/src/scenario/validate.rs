@@ -5,6 +5,7 @@ use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, Scenar
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::Digraph;
+use crate::node::inbox::worst_delay_s;
 use crate::scenario::NnSpec;
 
 type Check = Result<(), ScenarioError>;
@@ -70,6 +71,13 @@ fn finite(field: &str, v: f64) -> Check {
     }
 }
 
+/// Most control periods a run may have (`time.duration_s / time.control_dt_s`): about 28
+/// hours at 1 kHz, and a bound on what loading and a run can be asked to do.
+pub const MAX_PERIODS: u64 = 100_000_000;
+
+/// Most RK4 steps of the plant per control period (`time.plant_substeps`).
+pub const MAX_SUBSTEPS: u32 = 10_000;
+
 /// Every check that needs more than the types.
 pub fn check(s: &ScenarioSpec) -> Check {
     if s.name.is_empty()
@@ -94,10 +102,24 @@ pub fn check(s: &ScenarioSpec) -> Check {
             ),
         ));
     }
-    if s.time.plant_substeps == 0 {
+    let periods = s.time.duration_s / s.time.control_dt_s;
+    if periods > MAX_PERIODS as f64 {
+        return Err(ScenarioError::new(
+            "time.duration_s",
+            format!(
+                "{} s of {} s periods is {periods:.3e} periods; at most {MAX_PERIODS:.0e} are \
+                 supported (about 28 h at 1 kHz)",
+                s.time.duration_s, s.time.control_dt_s
+            ),
+        ));
+    }
+    if !(1..=MAX_SUBSTEPS).contains(&s.time.plant_substeps) {
         return Err(ScenarioError::new(
             "time.plant_substeps",
-            "must be at least 1 (got 0)",
+            format!(
+                "must be 1 to {MAX_SUBSTEPS} (got {})",
+                s.time.plant_substeps
+            ),
         ));
     }
     if !(s.metrics.tail_fraction > 0.0 && s.metrics.tail_fraction <= 1.0) {
@@ -108,7 +130,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
     }
     let g = Digraph::new(s.graph.nodes, &s.graph.edges, &s.graph.pins)
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
-    g.check_spanning_tree()
+    g.lyapunov_q()
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
     check_schedule(s)?;
 
@@ -171,6 +193,16 @@ pub fn check(s: &ScenarioSpec) -> Check {
     check_netem(s)?;
     if let Some(timeout) = s.robustness.link_timeout_s {
         positive("robustness.link_timeout_s", timeout)?;
+        if timeout > s.time.duration_s {
+            return Err(ScenarioError::new(
+                "robustness.link_timeout_s",
+                format!(
+                    "{timeout} s is longer than the run (time.duration_s = {} s): it never \
+                     fires; leave it out for no timeout",
+                    s.time.duration_s
+                ),
+            ));
+        }
     }
     if let Some(bound) = s.robustness.max_abs_state {
         positive("robustness.max_abs_state", bound)?;
@@ -402,7 +434,7 @@ fn check_pch_shaping(kp: &[f64], c: &[f64], family: Family) -> Check {
 fn check_pch(g: &PchGains, family: Family) -> Check {
     check_pch_shaping(&g.kp, &g.c, family)?;
     positive("controller.gamma_l2", g.gamma_l2)?;
-    finite("controller.z", g.z)?;
+    non_negative("controller.z", g.z)?;
     if let crate::controllers::pch_tracking::L2Penalty::Constant(w) = g.l2_penalty {
         finite("controller.l2_penalty.constant", w)?;
     }
@@ -428,8 +460,10 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                     ),
                 ));
             }
+            // Positive coefficients: necessary for a Hurwitz sliding surface (3.8), and
+            // sufficient up to order 3.
             for l in &gains.lambda {
-                finite("controller.lambda", *l)?;
+                positive("controller.lambda", *l)?;
             }
             positive("controller.c", gains.c)?;
             positive("controller.gamma", gains.gamma)?;
@@ -447,10 +481,18 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
         }
         ControllerSpec::PchNominal { gains } => check_pch_shaping(&gains.kp, &gains.c, family),
         ControllerSpec::Consensus(g) => {
-            if !matches!(family, Family::Brunovsky { .. }) {
+            let Family::Brunovsky { order } = family else {
                 return Err(ScenarioError::new(
                     "controller.kind",
                     format!("consensus needs an integrator model, not a {family}"),
+                ));
+            };
+            if g.gains.is_empty() {
+                return Err(ScenarioError::new(
+                    "controller.gains",
+                    format!(
+                        "is empty: order {order} takes 1 to {order} gains (missing ones are 0)"
+                    ),
                 ));
             }
             g.gains
@@ -520,6 +562,22 @@ fn check_netem(s: &ScenarioSpec) -> Check {
         );
         err
     })?;
+    // A link is sized for the messages its worst delay holds: one that delays beyond the
+    // run delivers nothing in it (and would be sized for periods the run does not have).
+    for id in &topology {
+        let worst = worst_delay_s(cfg.edge_config(*id));
+        if worst > s.time.duration_s {
+            return Err(ScenarioError::new(
+                format!("netem (link {id})"),
+                format!(
+                    "the link's worst delay, delay_ms plus the jitter's span, is {worst} s, \
+                     beyond the run's time.duration_s = {} s: nothing it carries would \
+                     arrive (loss = 1 is a link that delivers nothing)",
+                    s.time.duration_s
+                ),
+            ));
+        }
+    }
     for (i, sw) in cfg.switches.iter().enumerate() {
         if sw.at_s > s.time.duration_s {
             return Err(ScenarioError::new(
