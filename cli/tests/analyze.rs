@@ -75,7 +75,7 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
         .arg(dir.join("run"))
         .arg("--out")
         .arg(&out)
-        .args(["--window", "1:2"])
+        .args(["--window", "1:2", "--window", "1000:1001"])
         .output()
         .unwrap());
     assert!(stdout.contains("complete"), "{stdout}");
@@ -111,6 +111,13 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     let w = &got["windows"][0];
     assert_eq!(w["start_s"], 1.0);
     assert_eq!(w["agents"][0]["control"]["samples"], 1000);
+    // A window past the horizon holds no step: its figures are unmeasured, not 0.
+    let past = &got["windows"][1]["agents"][0];
+    assert_eq!(past["control"]["samples"], 0);
+    assert!(
+        past["tracking"]["rms"].is_null() && past["control"]["max"].is_null(),
+        "{past}"
+    );
     assert_eq!(got["effort"].as_array().unwrap().len(), 5);
     let u_max = got["effort"][0]["u_max"].as_f64().unwrap();
     assert_eq!(u_max, a[0]["u_max"].as_f64().unwrap());
@@ -718,4 +725,29 @@ fn truncated_and_corrupted_recordings_give_an_error_or_a_partial_result() {
             other => panic!("{what}: exit {other:?}\n{stdout}\n{stderr}"),
         }
     }
+    // The writer's metadata damaged (one flipped byte in its name): refused, naming the
+    // file, rather than analysed with a blank role and every edge lost.
+    let name = b"coop.process";
+    let at = whole
+        .windows(name.len())
+        .position(|w| w == name)
+        .expect("the metadata");
+    let mut damaged = whole.clone();
+    damaged[at + name.len() - 1] ^= 0x01;
+    let case = dir.join("metadata");
+    std::fs::create_dir_all(&case).unwrap();
+    std::fs::write(case.join("sim.mcap"), damaged).unwrap();
+    let out = coop()
+        .arg("analyze")
+        .arg(&case)
+        .args(["--no-plots", "--out"])
+        .arg(case.join("analysis"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("sim.mcap") && stderr.contains("no coop.process metadata"),
+        "{stderr}"
+    );
 }

@@ -22,7 +22,8 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     // NaN anywhere.
     (CH5, "controller.z=nan", "controller.z", "is NaN"),
     // check()
-    (CH5, "name=\"a b\"", "name", "must be non-empty letters"),
+    (CH5, "name=\"a b\"", "name", "must be 1 to 64 letters"),
+    (CH5, "name=\"nnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnnn\"", "name", "must be 1 to 64 letters"),
     (CH5, "time.duration_s=0", "time.duration_s", "positive finite"),
     (CH5, "time.control_dt_s=-1.0", "time.control_dt_s", "positive finite"),
     (CH5, "time.control_dt_s=100.0", "time.control_dt_s", "longer than the run"),

@@ -67,6 +67,8 @@ pub struct Link<T> {
     rate: Option<RateLimiter>,
     queue: ReleaseQueue<T>,
     stats: LinkStats,
+    /// Why the duplicate the last offer made was dropped, if it was ([`Link::copy_dropped`]).
+    copy_drop: Option<DropReason>,
 }
 
 fn stream(seed: u64, stream: u64) -> ChaCha8Rng {
@@ -100,6 +102,7 @@ impl<T> Link<T> {
             rate: RateLimiter::new(cfg, capacity),
             queue: ReleaseQueue::with_capacity(capacity),
             stats: LinkStats::default(),
+            copy_drop: None,
         })
     }
 
@@ -147,6 +150,13 @@ impl<T> Link<T> {
         self.clock_s
     }
 
+    /// Why the duplicate that the last [`Link::offer`] made was dropped (by the rate stage
+    /// or a full queue; counted in `stats` like every drop), `None` when it made none or
+    /// kept it: the copy's fate, for a caller that reports one per copy.
+    pub fn copy_dropped(&self) -> Option<DropReason> {
+        self.copy_drop
+    }
+
     fn reject(&mut self, reason: DropReason) -> Verdict {
         self.stats.dropped.add(reason);
         Verdict::Dropped(reason)
@@ -192,10 +202,12 @@ impl<T: Clone> Link<T> {
     /// Offers a message of `size_bytes` (used by `rate_bytes_per_s`) sent at `now_s`.
     /// Returns when it will be released, or why it was dropped (counted in `stats`).
     /// If the duplicate stage fires, a copy follows the original through delay and rate
-    /// with its own draws; the verdict is the original's, the copy shows in `stats`.
+    /// with its own draws; the verdict is the original's, the copy shows in `stats` (and,
+    /// dropped, in [`Link::copy_dropped`]).
     pub fn offer(&mut self, now_s: f64, size_bytes: usize, item: T) -> Verdict {
         let now_s = self.advance(now_s);
         self.stats.offered += 1;
+        self.copy_drop = None;
         if !self.up {
             return self.reject(DropReason::TopologyDown);
         }
@@ -209,8 +221,9 @@ impl<T: Clone> Link<T> {
             self.stats.duplicated += 1;
             let copy = item.clone();
             let verdict = self.schedule(now_s, size_bytes, false, item);
-            // The copy's own verdict is visible in the counters.
-            let _ = self.schedule(now_s, size_bytes, true, copy);
+            if let Verdict::Dropped(reason) = self.schedule(now_s, size_bytes, true, copy) {
+                self.copy_drop = Some(reason);
+            }
             verdict
         } else {
             self.schedule(now_s, size_bytes, false, item)

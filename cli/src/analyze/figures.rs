@@ -87,10 +87,13 @@ impl RmsMaxAcc {
         self.n += 1;
     }
 
+    /// The figures; over no sample they are not measured (NaN: `-` in tables, `null`
+    /// in JSON), not 0.
     fn finish(&self) -> RmsMax {
+        let measured = |x: f64| if self.n == 0 { f64::NAN } else { x };
         RmsMax {
-            rms: (self.sq / self.n.max(1) as f64).sqrt(),
-            max: self.max,
+            rms: measured((self.sq / self.n.max(1) as f64).sqrt()),
+            max: measured(self.max),
             samples: self.n,
         }
     }

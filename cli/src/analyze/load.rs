@@ -40,7 +40,7 @@ pub enum LoadError {
 pub struct FileInfo {
     /// The file.
     pub path: PathBuf,
-    /// `coop.process` role (`leader`, `agent`, `sim`; empty when the record is missing).
+    /// `coop.process` role (`leader`, `agent`, `sim`; empty when the record lacks it).
     pub role: String,
     /// Node id of the writing process (none for the simulator).
     pub node: Option<u32>,
@@ -287,8 +287,16 @@ fn scenario_of(path: &Path, rec: &Recording) -> Result<Scenario, LoadError> {
     })?;
     let text = std::str::from_utf8(&a.data)
         .map_err(|e| bad(format!("{SCENARIO_ATTACHMENT} is not UTF-8: {e}")))?;
-    let source = format!("{}:{SCENARIO_ATTACHMENT}", path.display());
-    Scenario::from_str(text, &source, &[]).map_err(|e| bad(e.to_string()))
+    // The file's path prefixes the message already (`LoadError::Scenario`).
+    let scenario =
+        Scenario::from_str(text, SCENARIO_ATTACHMENT, &[]).map_err(|e| bad(e.to_string()))?;
+    if rec.metadata(PROCESS_METADATA).is_none() {
+        return Err(bad(format!(
+            "no {PROCESS_METADATA} metadata (the writer's role, node and clock): not a coop \
+             recording, or its header is damaged"
+        )));
+    }
+    Ok(scenario)
 }
 
 #[derive(Default)]

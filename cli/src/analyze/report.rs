@@ -5,7 +5,7 @@ use super::figures::{self, Effort, SettleRule, Settling, Window, WindowFigures};
 use super::load::{FileInfo, RunData};
 use super::network::{self, EdgeFigures, ProcessFigures};
 use super::series::{self, AgentSeries, LeaderSeries};
-use common::metrics::RunSummary;
+use common::metrics::{cell, RunSummary};
 use serde::Serialize;
 use std::io::Write;
 use std::path::Path;
@@ -238,13 +238,13 @@ pub fn tables(a: &Analysis) -> String {
     );
     for (st, ef) in s.settling.iter().zip(&s.effort) {
         out += &format!(
-            "{:>5} {:>12.6} {:>12.6} {:>12} {:>12.4} {:>14.4}\n",
+            "{:>5} {:>12.6} {:>12.6} {:>12} {} {:>14.4}\n",
             st.node,
             st.peak,
             st.threshold,
             st.settling_time_s
                 .map_or("not settled".into(), |t| format!("{t:.3}")),
-            ef.u_rms,
+            cell(ef.u_rms, 12, 4),
             ef.u_sq_integral
         );
     }
@@ -268,14 +268,14 @@ pub fn tables(a: &Analysis) -> String {
         );
         for f in &w.agents {
             out += &format!(
-                "{:>5} {:>12.6} {:>12.6} {:>12.6} {:>12.6} {:>10.3} {:>10.3} {:>8}\n",
+                "{:>5} {} {} {} {} {} {} {:>8}\n",
                 f.node,
-                f.tracking.rms,
-                f.tracking.max,
-                f.sync.rms,
-                f.sync.max,
-                f.control.rms,
-                f.control.max,
+                cell(f.tracking.rms, 12, 6),
+                cell(f.tracking.max, 12, 6),
+                cell(f.sync.rms, 12, 6),
+                cell(f.sync.max, 12, 6),
+                cell(f.control.rms, 10, 3),
+                cell(f.control.max, 10, 3),
                 f.control.samples
             );
         }

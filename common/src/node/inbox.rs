@@ -180,8 +180,9 @@ impl EdgeCounts {
         self.rejected[reason.index()]
     }
 
-    /// Samples that never reached a step because netem dropped them or validation refused
-    /// them (what a live view calls lost on this edge).
+    /// Copies (samples and their netem duplicates) that never reached a step because
+    /// netem dropped them or validation refused them (what a live view calls lost on this
+    /// edge; a dropped duplicate of a sample that arrived counts too).
     pub fn lost(&self) -> u64 {
         self.dropped.iter().chain(&self.rejected).sum()
     }
@@ -700,7 +701,12 @@ impl Inbox {
         Some(match &mut edge.link {
             Some(link) => {
                 let verdict = link.offer(now_s, bytes, *sample);
-                if let Verdict::Dropped(reason) = verdict {
+                // The original's drop, then its duplicate's (each copy has one fate).
+                let original = match verdict {
+                    Verdict::Dropped(reason) => Some(reason),
+                    _ => None,
+                };
+                for reason in original.into_iter().chain(link.copy_dropped()) {
                     sink(&FateEvent {
                         node,
                         source,
@@ -1133,11 +1139,27 @@ mod tests {
             "[default]\ndelay_ms = 30.0\njitter_ms = 20.0\nduplicate = 0.1\nloss = { model = \"bernoulli\", p = 0.2 }\ncorrupt = 0.3\n",
         )
         .unwrap();
+        // Duplicates behind a rate stage of one message in the queue: a copy that finds
+        // its original still serialising is dropped, and has its fate too.
+        let cfg_rate: NetemConfig = toml::from_str(
+            "[default]\ndelay_ms = 5.0\nduplicate = 0.5\nrate_msgs_per_s = 200.0\nqueue_limit = 1\n",
+        )
+        .unwrap();
         let (ib, events) = drive(&cfg, RxPolicy::default(), |_, _| {});
         let (jittered, jitter_events) = drive(&cfg_jitter, RxPolicy::default(), |_, _| {});
+        let (limited, rate_events) = drive(&cfg_rate, RxPolicy::default(), |_, _| {});
         let stale = jittered.edges()[0].counts().stale;
         assert!(stale > 100, "jitter reorders and duplicates: {stale} stale");
-        for (ib, events) in [(&ib, &events), (&jittered, &jitter_events)] {
+        let c = limited.edges()[0].counts();
+        assert!(
+            c.duplicated > 100 && c.dropped(DropReason::RateLimit) > 100,
+            "{c:?}"
+        );
+        for (ib, events) in [
+            (&ib, &events),
+            (&jittered, &jitter_events),
+            (&limited, &rate_events),
+        ] {
             for e in ib.edges().iter().chain(ib.leader()) {
                 let c = e.counts();
                 assert!(c.balanced(), "{c:?}");

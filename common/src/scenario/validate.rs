@@ -71,6 +71,9 @@ fn finite(field: &str, v: f64) -> Check {
     }
 }
 
+/// Longest scenario name: it is part of Zenoh key expressions and of file names.
+pub const MAX_NAME_LEN: usize = 64;
+
 /// Most control periods a run may have (`time.duration_s / time.control_dt_s`): about 28
 /// hours at 1 kHz, and a bound on what loading and a run can be asked to do.
 pub const MAX_PERIODS: u64 = 100_000_000;
@@ -81,6 +84,7 @@ pub const MAX_SUBSTEPS: u32 = 10_000;
 /// Every check that needs more than the types.
 pub fn check(s: &ScenarioSpec) -> Check {
     if s.name.is_empty()
+        || s.name.len() > MAX_NAME_LEN
         || !s
             .name
             .chars()
@@ -88,7 +92,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
     {
         return Err(ScenarioError::new(
             "name",
-            format!("`{}` must be non-empty letters, digits, `_` or `-` (it is part of key expressions and file names)", s.name),
+            format!("`{}` must be 1 to {MAX_NAME_LEN} letters, digits, `_` or `-` (it is part of key expressions and file names)", s.name.chars().take(80).collect::<String>()),
         ));
     }
     positive("time.duration_s", s.time.duration_s)?;

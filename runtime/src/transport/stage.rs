@@ -132,6 +132,21 @@ impl RxStage for QueueStage {
                 rx_wall_ns,
                 "receive queue to the loop full or closed",
             );
+            // Said as it happens (on Zenoh's thread, never the loop's): at the first
+            // refusal and at every tenfold count after it.
+            let refused = self.queue.dropped();
+            if refused
+                .checked_ilog10()
+                .is_some_and(|e| 10u64.pow(e) == refused)
+                && !self.queue.is_closed()
+            {
+                tracing::warn!(
+                    node = self.node,
+                    source = sample.node,
+                    "the receive queue to the loop is full: {refused} sample(s) dropped so \
+                     far (counted in the report's rx_queue_dropped, recorded as dropped_queue)"
+                );
+            }
         }
     }
 }

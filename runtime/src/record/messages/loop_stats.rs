@@ -36,7 +36,8 @@ pub struct EdgeRxStats {
     pub missed: u64,
     /// Received, then refused by validation on arrival (every reason), before the inbox.
     pub refused: u64,
-    /// Samples offered to the edge's netem link (or, without one, handed over).
+    /// Copies offered to the edge's netem link: samples plus the duplicates netem made (or,
+    /// without a link, the samples handed over).
     pub offered: u64,
     /// Dropped by netem (every reason).
     pub dropped_netem: u64,
@@ -66,7 +67,7 @@ impl EdgeRxStats {
 uint32 source          # sending node (0 = leader)
 uint64 missed          # sequence numbers skipped between accepted samples
 uint64 refused         # received, refused by validation on arrival
-uint64 offered         # offered to the edge's netem link
+uint64 offered         # copies offered to the edge's netem link (duplicates included)
 uint64 dropped_netem   # dropped by netem, every reason
 uint64 delivered       # released by the link
 uint64 corrupted       # released with a flipped bit
