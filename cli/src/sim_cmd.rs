@@ -247,6 +247,15 @@ fn create_recorder(dir: &Path, scenario: &Scenario) -> anyhow::Result<Recorder> 
 fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
     use anyhow::Context;
     let started = std::time::Instant::now();
+    // Every output is created before the run, so that a path that cannot be written fails
+    // at once rather than after the whole simulation.
+    let summary_file = match &args.summary_json {
+        Some(path) => Some(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
+        ),
+        None => None,
+    };
     let csv = match &args.csv {
         Some(path) => {
             let file = std::fs::File::create(path)
@@ -322,13 +331,15 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
             n.steps, n.mean_iterations, n.max_iterations
         );
     }
-    if let Some(path) = &args.summary_json {
+    if let (Some(mut file), Some(path)) = (summary_file, &args.summary_json) {
+        use std::io::Write;
         let json = if impaired || report.nlsr.is_some() {
             serde_json::to_string_pretty(&report)?
         } else {
             serde_json::to_string_pretty(summary)?
         };
-        std::fs::write(path, json).with_context(|| format!("cannot write {}", path.display()))?;
+        file.write_all(json.as_bytes())
+            .with_context(|| format!("cannot write {}", path.display()))?;
     }
     Ok(())
 }

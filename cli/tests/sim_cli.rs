@@ -256,3 +256,25 @@ fn an_impaired_run_prints_the_edge_table_and_reports_the_network_in_json() {
     assert!(v.get("network").is_none(), "{v}");
     assert!(!String::from_utf8_lossy(&out.stdout).contains("at_end"));
 }
+
+/// An output path that cannot be written fails before the run, not after it.
+#[test]
+fn an_unwritable_output_fails_before_the_run() {
+    let out = coop()
+        .arg("sim")
+        .arg(scenarios().join("ch5_manipulators.toml"))
+        .args(["--summary-json", "/nonexistent/dir/summary.json"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("cannot create /nonexistent/dir/summary.json"),
+        "{err}"
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        !stdout.contains("simulated"),
+        "the run did not start: {stdout}"
+    );
+}
