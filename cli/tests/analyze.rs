@@ -692,17 +692,21 @@ fn truncated_and_corrupted_recordings_give_an_error_or_a_partial_result() {
             )
         })
         .chain([("bits flipped".to_string(), flipped)]);
-    for (k, (what, bytes)) in variants.enumerate() {
-        let case = dir.join(format!("case{k}"));
+    // `coop analyze` of `bytes` as the `sim.mcap` of a run directory `name`.
+    let analyze = |name: &str, bytes: Vec<u8>| {
+        let case = dir.join(name);
         std::fs::create_dir_all(&case).unwrap();
         std::fs::write(case.join("sim.mcap"), bytes).unwrap();
-        let out = coop()
+        coop()
             .arg("analyze")
             .arg(&case)
             .args(["--no-plots", "--out"])
             .arg(case.join("analysis"))
             .output()
-            .unwrap();
+            .unwrap()
+    };
+    for (k, (what, bytes)) in variants.enumerate() {
+        let out = analyze(&format!("case{k}"), bytes);
         let (stdout, stderr) = (
             String::from_utf8_lossy(&out.stdout),
             String::from_utf8_lossy(&out.stderr),
@@ -734,16 +738,7 @@ fn truncated_and_corrupted_recordings_give_an_error_or_a_partial_result() {
         .expect("the metadata");
     let mut damaged = whole.clone();
     damaged[at + name.len() - 1] ^= 0x01;
-    let case = dir.join("metadata");
-    std::fs::create_dir_all(&case).unwrap();
-    std::fs::write(case.join("sim.mcap"), damaged).unwrap();
-    let out = coop()
-        .arg("analyze")
-        .arg(&case)
-        .args(["--no-plots", "--out"])
-        .arg(case.join("analysis"))
-        .output()
-        .unwrap();
+    let out = analyze("metadata", damaged);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(

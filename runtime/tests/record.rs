@@ -51,6 +51,11 @@ fn meta(role: ProcessRole, node: Option<u32>, clock: Clock) -> RecorderMeta {
     }
 }
 
+/// A recorder of agent 1 (wall clock) writing `path` with `config`.
+fn agent_recorder(path: &Path, config: RecorderConfig) -> Recorder {
+    Recorder::create(path, meta(ProcessRole::Agent, Some(1), Clock::Wall), config).unwrap()
+}
+
 fn step(node: u32, i: u64) -> StepTelemetry {
     let mut s = StepTelemetry::new(node, 2, 4);
     s.t = i as f64 * 1e-3;
@@ -129,16 +134,14 @@ struct Written {
 
 /// Writes every record kind through both handles of an agent (node 1) recorder.
 fn write_all_kinds(path: &Path, steps: u64) -> Written {
-    let rec = Recorder::create(
+    // Back-pressure, so that the counts do not depend on the writer's speed.
+    let rec = agent_recorder(
         path,
-        meta(ProcessRole::Agent, Some(1), Clock::Wall),
-        // Back-pressure, so that the counts do not depend on the writer's speed.
         RecorderConfig {
             overflow: Overflow::Block,
             ..RecorderConfig::real_time()
         },
-    )
-    .unwrap();
+    );
     let sink = rec.step_sink();
     let handle = rec.handle();
     let tx: Arc<str> = "coop/rt/1/state".into();
@@ -500,12 +503,7 @@ fn real_time_mode_counts_every_loss_in_the_file() {
         message_queue_capacity: 2,
         ..RecorderConfig::real_time()
     };
-    let rec = Recorder::create(
-        &path,
-        meta(ProcessRole::Agent, Some(1), Clock::Wall),
-        config,
-    )
-    .unwrap();
+    let rec = agent_recorder(&path, config);
     let sink = rec.step_sink();
     let handle = rec.handle();
     let t0 = wall_clock_ns();
@@ -677,12 +675,7 @@ fn sigkill_child() {
     let Ok(path) = std::env::var(KILL_CHILD_ENV) else {
         return;
     };
-    let rec = Recorder::create(
-        &path,
-        meta(ProcessRole::Agent, Some(1), Clock::Wall),
-        RecorderConfig::real_time(),
-    )
-    .unwrap();
+    let rec = agent_recorder(Path::new(&path), RecorderConfig::real_time());
     let sink = rec.step_sink();
     let handle = rec.handle();
     let topic: Arc<str> = "coop/rt/1/state".into();
@@ -836,16 +829,13 @@ fn the_receive_stage_counts_and_records_what_the_loop_never_drained() {
 
     let path = tmp("stage");
     let _cleanup = Cleanup(vec![path.clone()]);
-    let config = RecorderConfig {
-        overflow: Overflow::Block,
-        ..RecorderConfig::real_time()
-    };
-    let rec = Recorder::create(
+    let rec = agent_recorder(
         &path,
-        meta(ProcessRole::Agent, Some(1), Clock::Wall),
-        config,
-    )
-    .unwrap();
+        RecorderConfig {
+            overflow: Overflow::Block,
+            ..RecorderConfig::real_time()
+        },
+    );
     let queue = Arc::new(Handoff::new(2).unwrap());
     let stage = QueueStage::new(Arc::clone(&queue), 1, Some(rec.handle()));
     let deliver = |seq: u64| {
