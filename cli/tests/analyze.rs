@@ -65,6 +65,39 @@ fn figure_size(panels: u32) -> (u32, u32) {
     (1200, 40 + 320 * panels)
 }
 
+/// A horizon that is not a whole number of periods (2.0005 s at 1 ms: the simulator runs
+/// 2001 periods, the last starting at 2.000 s, 500 of them in the tail from 1.500375 s):
+/// the analysis counts the tail over the periods the run had, as the simulator does.
+#[test]
+fn a_horizon_between_periods_is_analysed_over_the_periods_run() {
+    let dir = tmp("half-period");
+    let sim = sim_record(&dir, &["time.duration_s=2.0005"]);
+    let out = dir.join("out");
+    ok(coop()
+        .arg("analyze")
+        .arg(dir.join("run"))
+        .args(["--no-plots", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    let got = json(&out.join("summary.json"));
+    let (a, b) = (
+        sim["agents"].as_array().unwrap(),
+        got["agents"].as_array().unwrap(),
+    );
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(b) {
+        assert_eq!(x["tail_steps"], 500, "{x}");
+        for k in [
+            "tail_steps",
+            "tracking_error_rms_tail",
+            "sync_error_max_tail",
+        ] {
+            assert_eq!(x[k], y[k], "node {} {k}", x["node"]);
+        }
+    }
+}
+
 #[test]
 fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     let dir = tmp("sim");
@@ -573,6 +606,16 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     let got = json(&out.join("summary.json"));
     assert_eq!(got["complete"], true, "{stdout}");
     assert_eq!(got["files"].as_array().unwrap().len(), 2);
+    // Only agent 1 of ch5's five has a file: the others are named as missing.
+    assert_eq!(
+        got["missing_nodes"],
+        serde_json::json!([2, 3, 4, 5]),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("MISSING: follower(s) [2, 3, 4, 5]"),
+        "{stdout}"
+    );
     // Tracking from the two files' samples joined on t: |(0.5, -1)| everywhere.
     let a = &got["agents"][0];
     assert_eq!(a["node"], 1);

@@ -6,16 +6,21 @@ use common::metrics::{AgentSummary, SummaryAccumulator};
 use serde::Serialize;
 
 /// The `coop sim --summary-json` figures of one agent over the analysed horizon
-/// (`horizon_s`, s, on a grid of `dt_s`): [`SummaryAccumulator`] fed exactly as the
-/// simulator feeds it (every step; a step without tracking error counts in the sync and
-/// control figures, as in the windows, and in `tail_steps` but not `tail_tracked_steps`).
-/// A step that starts at or past the horizon (an incomplete run's agent that ran longer
-/// than the one cut first) counts only its control, so that every agent's tail is the
-/// same last fraction of the same horizon.
-pub fn summary(a: &AgentSeries, (horizon_s, dt_s): (f64, f64), tail_fraction: f64) -> AgentSummary {
+/// (`horizon_s`, s): [`SummaryAccumulator`] fed exactly as the simulator feeds it (every
+/// step; a step without tracking error counts in the sync and control figures, as in the
+/// windows, and in `tail_steps` but not `tail_tracked_steps`). A step that starts at or
+/// after `last_start_s` (s) counts only its control: the caller puts it half a period
+/// before the end of the last period analysed, which is the run's last period for a
+/// complete run (past the horizon when the horizon is not a whole number of periods, as
+/// in the simulator) and the horizon of an incomplete one (where an agent that ran longer
+/// than the one cut first keeps its tail to the same periods as every other agent).
+pub fn summary(
+    a: &AgentSeries,
+    (horizon_s, last_start_s): (f64, f64),
+    tail_fraction: f64,
+) -> AgentSummary {
     let mut acc = SummaryAccumulator::for_horizon(horizon_s, tail_fraction);
     let dim = a.dim;
-    let last_start_s = horizon_s - dt_s / 2.0;
     for k in 0..a.t.len() {
         let (t, e, u) = (a.t[k], &a.e[k][..dim], &a.u[k][..dim]);
         match &a.tracking[k] {
@@ -168,7 +173,12 @@ pub fn settling(a: &AgentSeries, rule: SettleRule) -> Settling {
             .zip(&a.tracking)
             .filter_map(|(&t, x)| x.as_ref().map(|x| (t, norm(x, a.dim))))
             .collect();
-    let peak = norms.iter().map(|&(_, n)| n).fold(0.0, f64::max);
+    // No tracked step: nothing measured (NaN), not a peak of 0.
+    let peak = if norms.is_empty() {
+        f64::NAN
+    } else {
+        norms.iter().map(|&(_, n)| n).fold(0.0, f64::max)
+    };
     let threshold = match rule {
         SettleRule::Absolute(x) => x,
         SettleRule::FractionOfPeak(f) => f * peak,
@@ -212,7 +222,12 @@ pub fn effort(a: &AgentSeries, dt: f64) -> Effort {
         node: a.node,
         u_rms: f.rms,
         u_max: f.max,
-        u_sq_integral: acc.sq * dt,
+        // Like the RMS and max: over no step, not measured.
+        u_sq_integral: if f.samples == 0 {
+            f64::NAN
+        } else {
+            acc.sq * dt
+        },
     }
 }
 

@@ -2,6 +2,7 @@
 //! fates and data age (from the agents' wall-clock files), and loop timing.
 
 use super::load::{Logged, RunData, Stamped};
+use netem::DropReason;
 use runtime::record::{Fate, HistogramSummary, RxEvent};
 use serde::Serialize;
 use std::collections::{BTreeMap, BTreeSet};
@@ -93,7 +94,8 @@ pub struct NetemFigures {
     /// Mean of `added_delay`, ms.
     pub added_delay_mean_ms: Option<f64>,
     /// Fraction of the samples offered to the link (distinct sequence numbers that
-    /// reached it) that netem dropped.
+    /// reached it) that its loss model dropped: what `loss` configures. Drops for other
+    /// reasons (outage, rate, queue, topology) are in the edge's fates by reason.
     pub measured_loss: f64,
 }
 
@@ -103,10 +105,17 @@ impl NetemFigures {
     /// on the queue to the loop; duplicates share a seq), with `cfg` its configuration.
     fn of(cfg: &netem::EdgeConfig, on_link: &[&RxEvent]) -> NetemFigures {
         let offered: BTreeSet<u64> = on_link.iter().map(|e| e.seq).collect();
-        let dropped = on_link
+        // Distinct samples the loss model dropped (it acts before the duplicate stage, so
+        // a lost sample has no copy; a copy dropped later by the rate stage shares its
+        // original's seq and is not a loss).
+        let lost: BTreeSet<u64> = on_link
             .iter()
-            .filter(|e| e.fate() == Some(Fate::DroppedNetem))
-            .count();
+            .filter(|e| {
+                e.fate() == Some(Fate::DroppedNetem) && e.reason == DropReason::Loss.as_str()
+            })
+            .map(|e| e.seq)
+            .collect();
+        let dropped = lost.len();
         let delays: Vec<i64> = on_link
             .iter()
             .filter(|e| e.fate() != Some(Fate::DroppedNetem))
@@ -323,7 +332,36 @@ pub fn processes(run: &RunData) -> Vec<ProcessFigures> {
 
 #[cfg(test)]
 mod tests {
-    use super::Distribution;
+    use super::{Distribution, NetemFigures};
+    use runtime::record::{Fate, RxEvent, RxReport};
+
+    /// The measured loss is the loss model's, over distinct samples: a duplicate the rate
+    /// stage dropped, or a drop for another reason, is not a loss.
+    #[test]
+    fn measured_loss_counts_the_loss_models_drops_once_per_sample() {
+        let event = |seq: u64, fate: Fate, reason: &str| {
+            let r = RxReport {
+                node: 2,
+                source: 1,
+                seq,
+                fate,
+                netem_delay_ns: 0,
+                age_used_ns: -1,
+                payload_size: 100,
+            };
+            RxEvent::from_report(&r, reason)
+        };
+        let events = [
+            event(0, Fate::Delivered, ""),
+            event(0, Fate::DroppedNetem, "rate_limit"),
+            event(1, Fate::DroppedNetem, "loss"),
+            event(2, Fate::DroppedNetem, "outage"),
+            event(3, Fate::Delivered, ""),
+        ];
+        let on_link: Vec<&RxEvent> = events.iter().collect();
+        let f = NetemFigures::of(&netem::EdgeConfig::default(), &on_link);
+        assert_eq!(f.measured_loss, 0.25);
+    }
 
     #[test]
     fn nearest_rank_percentiles() {

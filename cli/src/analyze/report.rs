@@ -40,6 +40,9 @@ pub struct Summary {
     pub run: RunSummary,
     /// True when every file was closed and the data reach the scenario's horizon.
     pub complete: bool,
+    /// Followers of the scenario with no control step in the files read (a file not
+    /// named, or lost): not in `agents`, and said so in the tables.
+    pub missing_nodes: Vec<u32>,
     /// The scenario's horizon, s.
     pub scenario_duration_s: f64,
     /// Tail fraction used.
@@ -111,9 +114,16 @@ pub fn analyse(run: RunData, opts: &Options) -> Analysis {
     } else {
         covered.max(0.0)
     };
+    // The end of the last period analysed: the run's last (`Scenario::steps` of them, as
+    // the simulator runs) when it reached the end, else the horizon it covers.
+    let end_s = if reaches_end {
+        run.scenario.steps() as f64 * dt
+    } else {
+        horizon
+    };
     let agents_summary = agents
         .iter()
-        .map(|a| figures::summary(a, (horizon, dt), tail_fraction))
+        .map(|a| figures::summary(a, (horizon, end_s - dt / 2.0), tail_fraction))
         .collect();
     let summary = Summary {
         run: RunSummary {
@@ -122,6 +132,9 @@ pub fn analyse(run: RunData, opts: &Options) -> Analysis {
             agents: agents_summary,
         },
         complete: reaches_end && run.complete(),
+        missing_nodes: (1..=spec.graph.nodes as u32)
+            .filter(|n| !agents.iter().any(|a| a.node == *n))
+            .collect(),
         scenario_duration_s: duration,
         tail_fraction,
         tail_start_s: horizon * (1.0 - tail_fraction),
@@ -226,6 +239,13 @@ pub fn tables(a: &Analysis) -> String {
             s.run.duration_s, s.scenario_duration_s
         );
     }
+    if !s.missing_nodes.is_empty() {
+        out += &format!(
+            "MISSING: follower(s) {:?} of the scenario have no control step in the files read \
+             (not analysed; name their files too)\n",
+            s.missing_nodes
+        );
+    }
     out += &s.run.table();
     out += &format!(
         "tail: last {:.0} % (t >= {:.3} s)\n",
@@ -238,14 +258,17 @@ pub fn tables(a: &Analysis) -> String {
     );
     for (st, ef) in s.settling.iter().zip(&s.effort) {
         out += &format!(
-            "{:>5} {:>12.6} {:>12.6} {:>12} {} {:>14.4}\n",
+            "{:>5} {} {} {:>12} {} {}\n",
             st.node,
-            st.peak,
-            st.threshold,
-            st.settling_time_s
-                .map_or("not settled".into(), |t| format!("{t:.3}")),
+            cell(st.peak, 12, 6),
+            cell(st.threshold, 12, 6),
+            match st.settling_time_s {
+                Some(t) => format!("{t:.3}"),
+                None if st.peak.is_nan() => "-".into(),
+                None => "not settled".into(),
+            },
             cell(ef.u_rms, 12, 4),
-            ef.u_sq_integral
+            cell(ef.u_sq_integral, 14, 4)
         );
     }
     for g in &s.tracking_gaps {

@@ -46,12 +46,14 @@ impl RunMetrics {
                 }
             })
         };
+        // Over the copies (samples and netem duplicates) whose link decided their fate by
+        // the end: not those still on a link (in flight, or flushed at the end).
         let fraction = |part: fn(&common::network_report::EdgeReport) -> u64| {
             network.map(|n| {
                 let settled: u64 = n
                     .edges
                     .iter()
-                    .map(|e| e.offered.saturating_sub(e.in_flight))
+                    .map(|e| (e.offered + e.duplicated).saturating_sub(e.in_flight + e.flushed))
                     .sum();
                 let part: u64 = n.edges.iter().map(part).sum();
                 part as f64 / settled.max(1) as f64
@@ -161,10 +163,19 @@ impl Spread {
     /// The spread of `values`, `None` when there are none.
     pub fn of(values: &[f64]) -> Option<Spread> {
         let n = values.len();
+        // A NaN rep makes every figure NaN (f64::min and max would pass over it).
+        let nan = values.iter().any(|v| v.is_nan());
+        let fold = |start: f64, pick: fn(f64, f64) -> f64| {
+            if nan {
+                f64::NAN
+            } else {
+                values.iter().copied().fold(start, pick)
+            }
+        };
         (n > 0).then(|| Spread {
             mean: values.iter().sum::<f64>() / n as f64,
-            min: values.iter().copied().fold(f64::INFINITY, f64::min),
-            max: values.iter().copied().fold(f64::NEG_INFINITY, f64::max),
+            min: fold(f64::INFINITY, f64::min),
+            max: fold(f64::NEG_INFINITY, f64::max),
             reps: n,
         })
     }
@@ -222,5 +233,37 @@ mod tests {
         let s = Spread::of(&[1.0, 3.0, 2.0]).unwrap();
         assert_eq!((s.mean, s.min, s.max, s.reps), (2.0, 1.0, 3.0, 3));
         assert_eq!(Spread::of(&[]), None);
+        // A NaN rep shows in every figure, not only the mean.
+        let s = Spread::of(&[f64::NAN, 0.05]).unwrap();
+        assert!(s.mean.is_nan() && s.min.is_nan() && s.max.is_nan());
+    }
+
+    /// The fractions are over the copies the links decided: those still on a link at the
+    /// end (flushed) are in neither part, a duplicate is a copy like its original, and
+    /// the two parts add up to 1.
+    #[test]
+    fn link_fractions_are_over_the_copies_the_links_decided() {
+        use common::network_report::{EdgeReport, NetworkReport};
+        let summary = RunSummary {
+            scenario: "s".into(),
+            duration_s: 1.0,
+            agents: vec![agent(1, 0.1, 1.0)],
+        };
+        // 1000 offered and 100 duplicates: 250 still on the link at the end, 170 dropped.
+        let edge = EdgeReport {
+            offered: 1000,
+            duplicated: 100,
+            flushed: 250,
+            dropped: [("loss".to_owned(), 170)].into(),
+            delivered: 680,
+            ..EdgeReport::default()
+        };
+        let network = NetworkReport {
+            edges: vec![edge],
+            ..NetworkReport::default()
+        };
+        let m = RunMetrics::new(&summary, Some(&network));
+        assert_eq!(m.delivered_fraction, Some(0.8));
+        assert_eq!(m.dropped_fraction, Some(0.2));
     }
 }

@@ -8,6 +8,8 @@ use anyhow::Context;
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
 use common::sim::{self, NoObserver, SimError};
+use runtime::process::report::{Ended, ProcessReport};
+use runtime::record::ProcessRole;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -43,7 +45,8 @@ pub fn rep_seed(base: u64, rep: u32) -> u64 {
 pub enum Outcome {
     /// To the horizon, with its figures.
     Finished(RunMetrics),
-    /// The simulator stopped on a non-finite state (`SimError::Diverged`).
+    /// The simulator stopped on a non-finite state (`SimError::Diverged`), or, in a
+    /// launch, an agent's report says it diverged.
     Diverged {
         /// The node whose state went non-finite.
         node: u32,
@@ -117,6 +120,21 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
         .with_context(|| format!("cannot read {}", path.display()))?;
     let summary: RunSummary =
         serde_json::from_str(&text).with_context(|| format!("cannot parse {}", path.display()))?;
+    // An agent that diverged stopped at its last finite state, so its figures can look
+    // settled: its report says how it ended, and the run is diverged as in the simulator.
+    for a in &summary.agents {
+        let path = dir.join(ProcessReport::file_name(ProcessRole::Agent, a.node));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let report: ProcessReport = serde_json::from_str(&text)
+            .with_context(|| format!("cannot parse {}", path.display()))?;
+        if report.ended == Ended::Diverged {
+            return Ok(Outcome::Diverged {
+                node: a.node,
+                t_s: report.t_end_s,
+            });
+        }
+    }
     Ok(Outcome::Finished(RunMetrics::new(&summary, None)))
 }
 
