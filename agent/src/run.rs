@@ -164,23 +164,10 @@ pub fn run(
         );
     }
 
-    // Publish path, with every sent message recorded by the publisher thread.
-    let first = *follower.follower().published();
-    let state_out = process.publish(args, first)?;
-    let tx = state_out.tx();
-
     let dt = scenario.spec.time.control_dt_s;
-    // From now on the transport refuses numbers beyond this node's clock (the inbox
-    // does the same to what it stores).
-    inbox.set_clock(start_ns, dt);
-    let steps = scenario.steps();
-    let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
-    let outcome_w = Arc::clone(&outcome);
-    let loop_arrivals = Arc::clone(&arrivals);
-    let loop_watch = Arc::clone(&watch);
-    let loop_sources = sources.clone();
     // A run under way (this agent was restarted): enter at the current period, the
-    // reference replica advanced to it period by period.
+    // reference replica advanced to it period by period, and the first sample numbered
+    // and timed there (published below).
     let join = start::join_period(start_ns, dt, scenario.steps());
     if join > 0 {
         follower.join_at(join);
@@ -189,6 +176,22 @@ pub fn run(
             join as f64 * dt
         );
     }
+
+    // Publish path, with every sent message recorded by the publisher thread.
+    let first = *follower.follower().published();
+    let state_out = process.publish(args, first)?;
+    let tx = state_out.tx();
+
+    // From now on the transport refuses numbers beyond this node's clock (the inbox
+    // does the same to what it stores).
+    inbox.set_clock(start_ns, dt);
+    let steps = scenario.steps();
+    let outcome: Arc<Mutex<Option<LoopOutcome>>> = Arc::new(Mutex::new(None));
+    let outcome_w = Arc::clone(&outcome);
+    let loop_arrivals = Arc::clone(&arrivals);
+    let drain_per_tick = arrivals.capacity();
+    let loop_watch = Arc::clone(&watch);
+    let loop_sources = sources.clone();
     if let Some(s) = &steps_sink {
         let log_ns = wall_clock_ns().max(0) as u64;
         s.push_input(log_ns, &LoopInput::new(id, join, InputKind::Start, 0));
@@ -226,8 +229,11 @@ pub fn run(
             };
             // Phase "read": what arrived since the last tick enters the edges' netem links
             // at its arrival time, then the inbox releases what is due now.
-            // Each is a recorded input, in the order offered.
-            while let Some(a) = loop_arrivals.pop() {
+            // Each is a recorded input, in the order offered. At most a queue's worth per
+            // tick: a flood that keeps the queue full cannot hold the tick in this loop
+            // (what is left waits for the next tick, or is dropped by the full queue,
+            // counted).
+            for a in std::iter::from_fn(|| loop_arrivals.pop()).take(drain_per_tick) {
                 if let Some(s) = &steps_sink {
                     let input = LoopInput {
                         seq: a.sample.seq,
@@ -323,8 +329,14 @@ pub fn run(
     // recorded and counted as lost there, and what arrives from now on is refused by the
     // closed queue (and recorded by the stage).
     stage.close_and_drain();
-    let edges: Vec<EdgeReport> = inbox
-        .stats()
+    // The subscriptions go; a callback that saw the queue open just before it closed may
+    // still have pushed, so drain once more after undeclaring them, and read the edges'
+    // counts only then. (Zenoh's undeclaration does not wait for a callback already
+    // running: one that started in the last instant can still count after this.)
+    let edge_stats = inbox.stats().to_vec();
+    drop(inbox);
+    stage.close_and_drain();
+    let edges: Vec<EdgeReport> = edge_stats
         .iter()
         .map(|e| EdgeReport {
             source: e.source(),
@@ -345,10 +357,6 @@ pub fn run(
                 .unwrap_or_default(),
         })
         .collect();
-    // The subscriptions go; a callback that saw the queue open just before it closed may
-    // still have pushed, so drain once more after undeclaring them.
-    drop(inbox);
-    stage.close_and_drain();
     let report = ProcessReport {
         role: ProcessRole::Agent,
         node: id,

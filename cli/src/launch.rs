@@ -208,7 +208,9 @@ pub fn run(args: LaunchArgs) -> ExitCode {
     if let Some(d) = args.duration {
         set.push(format!("time.duration_s={d}"));
     }
-    let scenario = match Scenario::load(&args.scenario, &set) {
+    let scenario = match Scenario::load(&args.scenario, &set)
+        .and_then(|s| runtime::process::args::check_runnable(&s).map(|()| s))
+    {
         Ok(s) => s,
         Err(e) => {
             eprintln!("coop launch: {e}");

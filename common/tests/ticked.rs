@@ -51,3 +51,24 @@ fn a_step_after_skipped_ticks_runs_the_plant_from_where_it_is() {
         assert!((got - want).abs() < 1e-12, "{steps:?}");
     }
 }
+
+/// A restarted agent that joins at period k publishes, before its first step, its initial
+/// state timed and numbered there, so that its neighbours believe it (numbered 0 and timed
+/// 0 it would be stale, and refused as implausible past the first second); its steps go
+/// on from there.
+#[test]
+fn a_follower_joining_a_run_under_way_is_believed_from_its_first_sample() {
+    let s = load("ch5_manipulators.toml", &[]).unwrap();
+    let dt = s.spec.time.control_dt_s;
+    let mut f = TickedFollower::new(&s, 2).unwrap();
+    let k = 5000;
+    f.join_at(k);
+    let first = *f.follower().published();
+    assert_eq!((first.seq, first.t), (k, k as f64 * dt));
+    assert_eq!(check_time(first.t, first.seq, first.t + dt, dt), Ok(()));
+    f.read(first.t, |_| true, &mut |_| {});
+    f.step(k, first.t, |_| {}).unwrap();
+    let next = f.follower().published();
+    assert_eq!(next.seq, k + 1);
+    assert!((next.t - (k + 1) as f64 * dt).abs() < 1e-9, "{}", next.t);
+}

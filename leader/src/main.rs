@@ -12,7 +12,7 @@ use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::start::{self, StartBeacon};
 use runtime::transport::{liveliness, wall_clock_ns};
 use std::process::ExitCode;
-use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -22,9 +22,9 @@ use std::time::Duration;
 struct LeaderArgs {
     #[command(flatten)]
     common: ProcessArgs,
-    /// Time between "everyone is alive" and scenario t = 0, ms: long enough for the
-    /// announcement and the initial states to reach every process.
-    #[arg(long, default_value_t = 1000)]
+    /// Time between "everyone is alive" and scenario t = 0, ms (at most a day): long
+    /// enough for the announcement and the initial states to reach every process.
+    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(0..=86_400_000))]
     start_delay_ms: u64,
 }
 
@@ -118,6 +118,8 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
     let steps = scenario.steps();
     let t_end = Arc::new(AtomicU64::new(0));
     let t_end_w = Arc::clone(&t_end);
+    let completed = Arc::new(AtomicBool::new(false));
+    let completed_w = Arc::clone(&completed);
     let loop_stop = stop.clone();
     let host = common.loop_host();
     let mut slow_step = common.faults.slow_step();
@@ -126,6 +128,9 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         move |tick| {
             if tick.index >= steps || loop_stop.raised() {
                 t_end_w.store((tick.index as f64 * dt).to_bits(), Ordering::Relaxed);
+                // Said here, not inferred from the time: a horizon between two periods
+                // ends the run at a time other than the horizon.
+                completed_w.store(tick.index >= steps, Ordering::Relaxed);
                 return Flow::Stop;
             }
             // Advance to the end of this period and publish x_0(t_{k+1}): followers read it at
@@ -149,10 +154,11 @@ fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessR
         role: ProcessRole::Leader,
         node: 0,
         scenario: scenario.spec.name.clone(),
-        ended: if t_end_s + 1e-9 < scenario.spec.time.duration_s {
-            Ended::Signal
-        } else {
+        // The loop thread was joined (`wait_for_loop`): its store is seen.
+        ended: if completed.load(Ordering::Relaxed) {
             Ended::Completed
+        } else {
+            Ended::Signal
         },
         t_end_s,
         summary: None,

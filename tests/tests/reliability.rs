@@ -794,7 +794,59 @@ fn every_binary_refuses_bad_files_and_arguments_with_exit_2() {
         )
     };
     let good = scenario_path(SCENARIO).display().to_string();
+    // Node 1 hears 17 followers and the leader: more sources than an agent handles.
+    let wide_edges = format!(
+        "graph.edges=[{}]",
+        (2..=18)
+            .map(|j| format!("{{from={j},to=1}}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let wide_pins = format!(
+        "graph.pins=[{}]",
+        (1..=18)
+            .map(|j| format!("{{node={j}}}"))
+            .collect::<Vec<_>>()
+            .join(",")
+    );
+    let wide = [
+        "--set",
+        "graph.nodes=18",
+        "--set",
+        wide_edges.as_str(),
+        "--set",
+        wide_pins.as_str(),
+    ];
+    let wide_agent: Vec<&str> = ["--scenario", good.as_str(), "--node", "1"]
+        .into_iter()
+        .chain(wide)
+        .collect();
+    let wide_launch: Vec<&str> = ["launch", good.as_str()].into_iter().chain(wide).collect();
     for (bin_name, args, expected) in [
+        ("agent", wide_agent, "follower 1 hears 18 sources"),
+        ("coop", wide_launch, "follower 1 hears 18 sources"),
+        (
+            "agent",
+            vec![
+                "--scenario",
+                &good,
+                "--node",
+                "1",
+                "--wait-timeout-s",
+                "inf",
+            ],
+            "--wait-timeout-s",
+        ),
+        (
+            "leader",
+            vec!["--scenario", &good, "--rt-priority", "100"],
+            "--rt-priority",
+        ),
+        (
+            "leader",
+            vec!["--scenario", &good, "--start-delay-ms", "99999999999999"],
+            "--start-delay-ms",
+        ),
         ("coop", vec!["sim", &f], want.as_str()),
         ("coop", vec!["launch", &f], want.as_str()),
         (

@@ -77,8 +77,11 @@ impl Follower {
     /// crash, its plant starting again from the scenario's initial state): it numbers its
     /// samples from `k` on, so that receivers that heard its previous incarnation (whose
     /// sequence numbers never passed the period it reached) take the new ones as newer
-    /// instead of stale.
-    pub fn join_at(&mut self, k: u64) {
+    /// instead of stale. The sample it publishes before its first step is its initial
+    /// state at the time it joins, `t_s` (s), numbered `k`, so that it is believed too.
+    pub fn join_at(&mut self, k: u64, t_s: f64) {
+        self.published.seq = self.published.seq - self.seq_offset + k;
+        self.published.t = t_s;
         self.seq_offset = k;
     }
 

@@ -56,7 +56,7 @@ impl TickedFollower {
     /// `k` on ([`Follower::join_at`]), the reference advanced to it period by period
     /// (`k = 0`, the run's start: nothing changes).
     pub fn join_at(&mut self, k: u64) {
-        self.follower.join_at(k);
+        self.follower.join_at(k, k as f64 * self.dt);
         self.reference.advance_periods(k, self.dt);
         self.plant_period = k;
     }

@@ -1,7 +1,9 @@
 //! The command line common to `agent` and `leader`.
 
 use crate::process::report::HostReport;
+use crate::record::MAX_EDGES;
 use crate::record::{Clock, ProcessRole, Recorder, RecorderConfig, RecorderMeta};
+use crate::rt::sample_age::MAX_NEIGHBOURS;
 use crate::rt::sched::{CpuLatencyHold, Grant};
 use crate::rt::sleep_policy::SleepPolicy;
 use crate::rt::steal::StealMonitor;
@@ -10,7 +12,7 @@ use crate::rt::LoopConfig;
 use crate::transport::publisher::PublishOptions;
 use crate::transport::session::TransportConfig;
 use anyhow::Context;
-use common::scenario::Scenario;
+use common::scenario::{Scenario, ScenarioError};
 use std::path::PathBuf;
 use std::time::Duration;
 use zenoh::qos::CongestionControl;
@@ -41,8 +43,9 @@ pub struct ProcessArgs {
     /// How the loop waits for each deadline: `sleep`, `sleep_then_spin:<ns>`, `spin`.
     #[arg(long, default_value = "sleep_then_spin:50000")]
     pub sleep: SleepPolicy,
-    /// SCHED_FIFO priority of the loop thread (0: do not ask). Refusal is reported, not fatal.
-    #[arg(long, default_value_t = 80)]
+    /// SCHED_FIFO priority of the loop thread, 1 to 99 (0: do not ask). Refusal is
+    /// reported, not fatal.
+    #[arg(long, default_value_t = 80, value_parser = clap::value_parser!(i32).range(0..=99))]
     pub rt_priority: i32,
     /// What a state put does when Zenoh's queue for a destination is full: `drop` it (the
     /// default: state is a latest-value signal, and a cut link then neither holds up the
@@ -61,8 +64,8 @@ pub struct ProcessArgs {
     /// not wake a halted vCPU for each tick (BENCHMARKS.md "On-time loops").
     #[arg(long, default_value = "0", value_parser = parse_cpu_latency)]
     pub cpu_latency_us: CpuLatency,
-    /// How long to wait for neighbours and for the start, s.
-    #[arg(long, default_value_t = 15.0)]
+    /// How long to wait for neighbours and for the start, s (0 to 86400).
+    #[arg(long, default_value_t = 15.0, value_parser = parse_wait_timeout)]
     pub wait_timeout_s: f64,
     /// The run this process belongs to (`coop launch` gives every process, and every
     /// restart of one, the same id), recorded in the MCAP metadata as `extra.run_id`.
@@ -71,6 +74,48 @@ pub struct ProcessArgs {
     /// Fault-injection test hooks (off by default).
     #[command(flatten)]
     pub faults: crate::process::faults::FaultArgs,
+}
+
+/// Shortest control period a process runs, s: its loop keeps whole nanoseconds, and no
+/// host wakes on time at a finer period.
+pub const MIN_PERIOD_S: f64 = 1e-6;
+
+/// Refuses, as bad input, a scenario that the simulator runs but the processes cannot: a
+/// control period under [`MIN_PERIOD_S`], or a follower that hears more sources (its in-neighbours over every phase of the graph, and
+/// the leader if pinned) than an agent keeps per-source figures for (its sample-age
+/// histograms and the per-edge counts of its final `LoopStats`). Every binary checks it at
+/// load, so such a run fails before any process starts rather than once it has.
+pub fn check_runnable(scenario: &Scenario) -> Result<(), ScenarioError> {
+    let bad = |field: &str, message: String| ScenarioError {
+        file: scenario.source.clone(),
+        line: None,
+        field: field.into(),
+        message,
+    };
+    let dt = scenario.spec.time.control_dt_s;
+    if dt < MIN_PERIOD_S {
+        return Err(bad(
+            "time.control_dt_s",
+            format!("{dt} s is shorter than the {MIN_PERIOD_S} s a process's loop can keep"),
+        ));
+    }
+    let most = MAX_NEIGHBOURS.min(MAX_EDGES);
+    let topology = scenario.topology();
+    for i in 1..=scenario.spec.graph.nodes as u32 {
+        let (edges, pin) = topology.in_edges(i);
+        let sources = edges.len() + usize::from(pin.is_some());
+        if sources > most {
+            return Err(bad(
+                "graph",
+                format!(
+                    "follower {i} hears {sources} sources (in-neighbours over every phase, and \
+                     the leader if pinned); an agent process handles at most {most} (coop sim \
+                     has no such limit)"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// The host conditions a process keeps while its loop runs ([`ProcessArgs::loop_host`]).
@@ -105,6 +150,18 @@ pub enum Congestion {
 /// The `--cpu-latency-us` setting: a bound in us, or no request.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct CpuLatency(pub Option<u32>);
+
+/// Longest `--wait-timeout-s`, s: a day (deadlines are formed by adding it to clocks).
+const MAX_WAIT_S: f64 = 86_400.0;
+
+fn parse_wait_timeout(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if (0.0..=MAX_WAIT_S).contains(&v) => Ok(v),
+        _ => Err(format!(
+            "expected seconds from 0 to {MAX_WAIT_S}, got {s:?}"
+        )),
+    }
+}
 
 fn parse_cpu_latency(s: &str) -> Result<CpuLatency, String> {
     match s.trim() {
@@ -152,8 +209,10 @@ impl ProcessArgs {
     }
 
     /// Loads the scenario with the overrides.
-    pub fn load_scenario(&self) -> Result<Scenario, common::scenario::ScenarioError> {
-        Scenario::load(&self.scenario, &self.set)
+    pub fn load_scenario(&self) -> Result<Scenario, ScenarioError> {
+        let scenario = Scenario::load(&self.scenario, &self.set)?;
+        check_runnable(&scenario)?;
+        Ok(scenario)
     }
 
     /// Transport configuration from the flags.

@@ -199,10 +199,11 @@ impl StateOut {
     }
 
     /// Stops the publisher after it sent what is queued: `(published, dropped)`, the
-    /// samples sent and those the queue refused.
+    /// samples sent and those never sent: refused by the queue, or put and failed (Zenoh
+    /// returned an error; each is also logged, throttled).
     pub fn shutdown(self) -> (u64, u64) {
         self.queue.close();
-        let published = self.publisher.shutdown().published();
-        (published, self.queue.dropped())
+        let stats = self.publisher.shutdown();
+        (stats.published(), self.queue.dropped() + stats.failed())
     }
 }

@@ -80,7 +80,8 @@ pub struct ProcessReport {
     pub loop_stats: LoopStatsSnapshot,
     /// Samples published.
     pub published: u64,
-    /// Samples the loop could not hand to the publisher (queue full).
+    /// Samples never sent: the loop could not hand them to the publisher (queue full), or
+    /// their put failed.
     pub publish_dropped: u64,
     /// Accepted samples lost between the receive callbacks and the loop (arrival queue
     /// full, or arrived after the last step); each is recorded as `dropped_queue`.

@@ -132,8 +132,8 @@ pub struct LoopStats {
     /// Accepted samples lost between the receive callbacks and the loop (arrival queue
     /// full, or arrived after the last step); the final report's count.
     pub rx_dropped_queue: u64,
-    /// Own samples the loop could not hand to the publisher (its queue full); the final
-    /// report's count.
+    /// Own samples never sent: the loop could not hand them to the publisher (its queue
+    /// full) or their put failed; the final report's count.
     pub publish_dropped: u64,
     /// Lateness of the tick start against its deadline, ns.
     pub lateness_ns: HistogramSummary,
@@ -226,7 +226,7 @@ impl LoopStats {
              uint64 rx_dropped_invalid\n\
              uint64 rx_dropped_stale\n\
              uint64 rx_dropped_queue  # lost between the receive callbacks and the loop\n\
-             uint64 publish_dropped   # own samples the publisher's queue refused\n\
+             uint64 publish_dropped   # own samples never sent (publisher queue full, put failed)\n\
              {h} lateness_ns\n\
              {h} compute_ns\n\
              {h} neighbour_age_ns\n\
