@@ -25,6 +25,13 @@ const EXIT_BAD_INPUT: u8 = 2;
 fn main() -> ExitCode {
     runtime::process::init_logging();
     let args = AgentArgs::parse();
+    let stop = match runtime::process::lifecycle::install_stop(&args.common) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("agent {}: {e:#}", args.node);
+            return ExitCode::FAILURE;
+        }
+    };
     let scenario = match args.common.load_scenario() {
         Ok(s) => s,
         Err(e) => {
@@ -42,7 +49,7 @@ fn main() -> ExitCode {
     for w in scenario.warnings() {
         eprintln!("agent {}: WARNING: {w}", args.node);
     }
-    match run::run(&args.common, &scenario, args.node) {
+    match run::run(&args.common, &scenario, args.node, stop) {
         Ok(None) => {
             println!(
                 "agent {}: stopped by a signal before the run started",

@@ -19,7 +19,7 @@ use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
 use runtime::process::live::{EdgeGauges, StepGauge};
-use runtime::process::signals::wait_unless_stopped;
+use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
     Direction, Fate, InputKind, LoopInput, MessageSchema, ProcessRole, RxReport,
@@ -57,8 +57,9 @@ pub fn run(
     args: &ProcessArgs,
     scenario: &Scenario,
     id: u32,
+    stop: StopFlag,
 ) -> anyhow::Result<Option<ProcessReport>> {
-    let process = Process::open(args, scenario, ProcessRole::Agent, id)?;
+    let process = Process::open(args, scenario, (ProcessRole::Agent, id), stop)?;
     let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
     let record = process.record.clone();
     let steps_sink = process.step_sink();

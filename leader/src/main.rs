@@ -4,7 +4,7 @@
 
 use clap::Parser;
 use common::scenario::Scenario;
-use runtime::process::signals::wait_unless_stopped;
+use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::histogram::HistogramSummary;
@@ -31,6 +31,13 @@ struct LeaderArgs {
 fn main() -> ExitCode {
     runtime::process::init_logging();
     let args = LeaderArgs::parse();
+    let stop = match runtime::process::lifecycle::install_stop(&args.common) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("leader: {e:#}");
+            return ExitCode::FAILURE;
+        }
+    };
     let scenario = match args.common.load_scenario() {
         Ok(s) => s,
         Err(e) => {
@@ -38,7 +45,7 @@ fn main() -> ExitCode {
             return ExitCode::from(2);
         }
     };
-    match run(&args, &scenario) {
+    match run(&args, &scenario, stop) {
         Ok(None) => {
             println!("leader: stopped by a signal before the run started");
             ExitCode::SUCCESS
@@ -63,9 +70,13 @@ fn main() -> ExitCode {
 }
 
 /// `Ok(None)`: stopped by a signal before the run started.
-fn run(args: &LeaderArgs, scenario: &Scenario) -> anyhow::Result<Option<ProcessReport>> {
+fn run(
+    args: &LeaderArgs,
+    scenario: &Scenario,
+    stop: StopFlag,
+) -> anyhow::Result<Option<ProcessReport>> {
     let common = &args.common;
-    let process = Process::open(common, scenario, ProcessRole::Leader, 0)?;
+    let process = Process::open(common, scenario, (ProcessRole::Leader, 0), stop)?;
     let (stop, key_scn, session) = (&process.stop, &process.key, &process.session);
     let _token = liveliness::announce(session, key_scn, 0)?;
     let followers: Vec<u32> = (1..=scenario.spec.graph.nodes as u32).collect();

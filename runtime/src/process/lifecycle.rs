@@ -1,5 +1,6 @@
 //! The life of an `agent` or `leader` process around its loop, shared by both: open
-//! ([`Process::open`]: signal handlers, the Zenoh session, the MCAP recorder), publish
+//! ([`install_stop`]: the signal handlers, before anything else; [`Process::open`]: the
+//! Zenoh session, the MCAP recorder), publish
 //! ([`Process::publish`]: the state publisher thread, fed through a bounded queue the loop
 //! pushes into without blocking), and close ([`Process::close`]: the final loop statistics
 //! on the record, the recorder closed, the report written). What differs (waiting for the
@@ -39,17 +40,24 @@ pub struct Process {
     node: u32,
 }
 
+/// Installs the SIGINT/SIGTERM handlers for a process with `args` ([`StopFlag::install`]):
+/// the first thing a binary does after parsing its arguments, before it loads the
+/// scenario, so that no signal finds the default action (death without a report).
+pub fn install_stop(args: &ProcessArgs) -> anyhow::Result<StopFlag> {
+    StopFlag::install(args.faults.fault_ignore_sigterm).context("installing signal handlers")
+}
+
 impl Process {
-    /// Installs the signal handlers, opens the session and, with `--out`, the recorder
-    /// `<out>/<role>-<node>.mcap` (see [`ProcessArgs::recorder`] for a restarted process).
+    /// Opens the session and, with `--out`, the recorder `<out>/<role>-<node>.mcap` (see
+    /// [`ProcessArgs::recorder`] for a restarted process), under the stop flag the binary
+    /// installed first thing ([`install_stop`]), so that a signal at any moment of the
+    /// start-up is honoured.
     pub fn open(
         args: &ProcessArgs,
         scenario: &Scenario,
-        role: ProcessRole,
-        node: u32,
+        (role, node): (ProcessRole, u32),
+        stop: StopFlag,
     ) -> anyhow::Result<Process> {
-        let stop = StopFlag::install(args.faults.fault_ignore_sigterm)
-            .context("installing signal handlers")?;
         let key = keys::Scenario::new(&scenario.spec.name)?;
         let session = crate::transport::session::open(&args.transport())?;
         let recorder = args.recorder(scenario, role, node)?;
