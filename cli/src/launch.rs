@@ -208,9 +208,7 @@ pub fn run(args: LaunchArgs) -> ExitCode {
     if let Some(d) = args.duration {
         set.push(format!("time.duration_s={d}"));
     }
-    let scenario = match Scenario::load(&args.scenario, &set)
-        .and_then(|s| runtime::process::args::check_runnable(&s).map(|()| s))
-    {
+    let scenario = match runtime::process::args::load_runnable(&args.scenario, &set) {
         Ok(s) => s,
         Err(e) => {
             eprintln!("coop launch: {e}");
@@ -478,6 +476,17 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
     failure
 }
 
+/// Agent `node`'s end-of-run report in the run directory `out`.
+pub fn agent_report(out: &Path, node: u32) -> anyhow::Result<ProcessReport> {
+    let path = out.join(ProcessReport::file_name(
+        runtime::record::ProcessRole::Agent,
+        node,
+    ));
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("agent {node} wrote no report ({})", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("cannot read {}", path.display()))
+}
+
 /// The run summary from the agents' reports.
 fn collect_summary(
     scenario: &Scenario,
@@ -486,16 +495,8 @@ fn collect_summary(
 ) -> anyhow::Result<RunSummary> {
     let mut agents = Vec::new();
     for i in 1..=scenario.spec.graph.nodes as u32 {
-        let path = out.join(ProcessReport::file_name(
-            runtime::record::ProcessRole::Agent,
-            i,
-        ));
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("agent {i} wrote no report ({})", path.display()))?;
-        let report: ProcessReport = serde_json::from_str(&text)
-            .with_context(|| format!("cannot read {}", path.display()))?;
         agents.push(
-            report
+            agent_report(out, i)?
                 .summary
                 .with_context(|| format!("agent {i}'s report has no summary"))?,
         );

@@ -8,8 +8,7 @@ use anyhow::Context;
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
 use common::sim::{self, NoObserver, SimError};
-use runtime::process::report::{Ended, ProcessReport};
-use runtime::record::ProcessRole;
+use runtime::process::report::Ended;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -123,11 +122,7 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
     // An agent that diverged stopped at its last finite state, so its figures can look
     // settled: its report says how it ended, and the run is diverged as in the simulator.
     for a in &summary.agents {
-        let path = dir.join(ProcessReport::file_name(ProcessRole::Agent, a.node));
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("cannot read {}", path.display()))?;
-        let report: ProcessReport = serde_json::from_str(&text)
-            .with_context(|| format!("cannot parse {}", path.display()))?;
+        let report = crate::launch::agent_report(&dir, a.node)?;
         if report.ended == Ended::Diverged {
             return Ok(Outcome::Diverged {
                 node: a.node,

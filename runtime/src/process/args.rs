@@ -76,6 +76,17 @@ pub struct ProcessArgs {
     pub faults: crate::process::faults::FaultArgs,
 }
 
+/// The scenario at `path` with `overrides`, as a process of this runtime (or the launcher
+/// of them) loads it: [`Scenario::load`], then [`check_runnable`].
+pub fn load_runnable(
+    path: &std::path::Path,
+    overrides: &[String],
+) -> Result<Scenario, ScenarioError> {
+    let scenario = Scenario::load(path, overrides)?;
+    check_runnable(&scenario)?;
+    Ok(scenario)
+}
+
 /// Shortest control period a process runs, s: its loop keeps whole nanoseconds, and no
 /// host wakes on time at a finer period.
 pub const MIN_PERIOD_S: f64 = 1e-6;
@@ -210,9 +221,7 @@ impl ProcessArgs {
 
     /// Loads the scenario with the overrides.
     pub fn load_scenario(&self) -> Result<Scenario, ScenarioError> {
-        let scenario = Scenario::load(&self.scenario, &self.set)?;
-        check_runnable(&scenario)?;
-        Ok(scenario)
+        load_runnable(&self.scenario, &self.set)
     }
 
     /// Transport configuration from the flags.
