@@ -272,4 +272,29 @@ mod tests {
         let exact = settling(&agent(&[0.0, 0.0]), SettleRule::FractionOfPeak(0.1));
         assert_eq!((exact.peak, exact.settling_time_s), (0.0, Some(0.0)));
     }
+
+    /// An agent with no step that knew the leader (never pinned, no path) and a run of no
+    /// step at all: settling and effort are unmeasured (NaN, none), not a settled 0.
+    #[test]
+    fn settling_and_effort_over_no_step_are_unmeasured() {
+        let mut blind = agent(&[0.3, 0.2]);
+        blind.tracking = vec![None; 2];
+        let s = settling(&blind, SettleRule::FractionOfPeak(0.1));
+        assert!(s.peak.is_nan() && s.threshold.is_nan(), "{s:?}");
+        assert_eq!(s.settling_time_s, None);
+        let absolute = settling(&blind, SettleRule::Absolute(0.1));
+        assert_eq!((absolute.threshold, absolute.settling_time_s), (0.1, None));
+        // Its effort is measured: the steps ran, only the leader was unknown.
+        assert_eq!(effort(&blind, 0.1).u_sq_integral, 0.0);
+        let empty = agent(&[]);
+        let e = effort(&empty, 0.1);
+        assert!(
+            e.u_rms.is_nan() && e.u_max.is_nan() && e.u_sq_integral.is_nan(),
+            "{e:?}"
+        );
+        assert_eq!(
+            settling(&empty, SettleRule::Absolute(0.1)).settling_time_s,
+            None
+        );
+    }
 }

@@ -150,3 +150,64 @@ impl RxStage for QueueStage {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// What a tracing subscriber writes, kept for the test to read.
+    #[derive(Clone, Default)]
+    struct Captured(Arc<Mutex<Vec<u8>>>);
+
+    impl std::io::Write for Captured {
+        fn write(&mut self, bytes: &[u8]) -> std::io::Result<usize> {
+            self.0.lock().unwrap().extend_from_slice(bytes);
+            Ok(bytes.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    /// A full receive queue says so on the first refusal and at every tenfold count (1,
+    /// 10, 100), not at every sample, and stays quiet once closed; every refusal and what
+    /// the loop never drained are counted.
+    #[test]
+    fn a_full_queue_warns_at_the_first_drop_and_at_every_tenfold_count() {
+        let log = Captured::default();
+        let writer = log.clone();
+        let subscriber = tracing_subscriber::fmt()
+            .with_writer(move || writer.clone())
+            .with_ansi(false)
+            .finish();
+        let stage = QueueStage::new(Arc::new(Handoff::new(1).unwrap()), 2, None);
+        let sample = |seq| Sample {
+            seq,
+            ..Sample::zeros(1, 1, 2)
+        };
+        tracing::subscriber::with_default(subscriber, || {
+            // The first is queued, the next 150 refused.
+            for seq in 0..151 {
+                stage.deliver(1, sample(seq), 0, &[0; 8]);
+            }
+            stage.close_and_drain();
+            stage.deliver(1, sample(151), 0, &[0; 8]);
+        });
+        let text = String::from_utf8(log.0.lock().unwrap().clone()).unwrap();
+        let warnings: Vec<&str> = text
+            .lines()
+            .filter(|l| l.contains("the receive queue to the loop is full"))
+            .collect();
+        assert_eq!(warnings.len(), 3, "{text}");
+        for (line, count) in warnings.iter().zip([1, 10, 100]) {
+            assert!(
+                line.contains(&format!(": {count} sample(s) dropped")),
+                "{line}"
+            );
+            assert!(line.contains("WARN"), "{line}");
+        }
+        // 150 refused while open, 1 refused once closed, 1 found in the queue at the end.
+        assert_eq!(stage.dropped(), 152);
+    }
+}
