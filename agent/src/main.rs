@@ -5,6 +5,7 @@
 mod run;
 
 use clap::Parser;
+use common::metrics::cell;
 use runtime::process::ProcessArgs;
 use std::process::ExitCode;
 
@@ -61,7 +62,7 @@ fn main() -> ExitCode {
             let s = report.summary.as_ref();
             println!(
                 "agent {}: {} at t = {:.3} s; ticks {}, overruns {}, published {} (dropped {}), \
-                 arrivals dropped {}; sync_rms_tail {:.6}, u_max {:.3}",
+                 arrivals dropped {}; sync_rms_tail {}, u_max {:.3}",
                 report.node,
                 report.ended.name(),
                 report.t_end_s,
@@ -70,7 +71,12 @@ fn main() -> ExitCode {
                 report.published,
                 report.publish_dropped,
                 report.rx_queue_dropped,
-                s.map_or(f64::NAN, |s| s.sync_error_rms_tail),
+                // `-` when the run stopped before its tail (not measured, reads 0).
+                cell(
+                    s.map_or(f64::NAN, |s| s.nan_if_unmeasured().sync_error_rms_tail),
+                    0,
+                    6
+                ),
                 s.map_or(f64::NAN, |s| s.u_max),
             );
             ExitCode::SUCCESS

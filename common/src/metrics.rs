@@ -5,21 +5,28 @@
 use serde::{Deserialize, Serialize};
 
 /// Per-agent figures. Norms are Euclidean over the position components; "tail" is the
-/// last `metrics.tail_fraction` (default 25 %) of the horizon.
+/// last `metrics.tail_fraction` (default 25 %) of the horizon. A figure that is not
+/// finite (an agent whose `u` overflowed as it diverged) is `null` in JSON and reads back
+/// as `+inf` ([`magnitude`]).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct AgentSummary {
     /// Follower id.
     pub node: u32,
     /// RMS over the tail of `|position part of x_i - x_0|` (q for mechanical agents,
     /// x_{i,1} for Brunovsky agents; `x_i - o_i - x_0` in a formation).
+    #[serde(with = "magnitude")]
     pub tracking_error_rms_tail: f64,
     /// Max over the tail of the same.
+    #[serde(with = "magnitude")]
     pub tracking_error_max_tail: f64,
     /// RMS over the tail of `|position part of e_i|`.
+    #[serde(with = "magnitude")]
     pub sync_error_rms_tail: f64,
     /// Max over the tail of the same.
+    #[serde(with = "magnitude")]
     pub sync_error_max_tail: f64,
     /// Max over the whole run of `|u_i|`.
+    #[serde(with = "magnitude")]
     pub u_max: f64,
     /// Steps in the tail: the sync figures are over these. 0 (a run stopped before its
     /// tail): the tail figures are not measured and read 0; tables print `-`. (Required
@@ -55,6 +62,28 @@ impl AgentSummary {
             (a.sync_error_rms_tail, a.sync_error_max_tail) = (f64::NAN, f64::NAN);
         }
         a
+    }
+}
+
+/// The JSON form of a nonnegative figure (a norm, an RMS, a maximum): a number when it
+/// is finite, else `null` (JSON has no infinity), which reads back as `+inf`, since a
+/// magnitude that is not finite is unbounded whether it was `inf` or `NaN`. Without this
+/// a summary or report of a diverged agent could be written but not read.
+pub mod magnitude {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    /// `x`, or `null` when it is not finite.
+    pub fn serialize<S: Serializer>(x: &f64, s: S) -> Result<S::Ok, S::Error> {
+        if x.is_finite() {
+            s.serialize_f64(*x)
+        } else {
+            s.serialize_none()
+        }
+    }
+
+    /// A number, or `+inf` for `null`.
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::INFINITY))
     }
 }
 
@@ -241,5 +270,33 @@ mod tests {
         let s = a.finish(1);
         assert_eq!((s.tail_steps, s.tail_tracked_steps), (3, 1));
         assert_eq!(s.tracking_error_rms_tail, 1.0);
+    }
+
+    /// A diverged agent's summary (`u` overflowed) is written and read back: its
+    /// non-finite figures as `null` in JSON and `+inf` after, the finite ones exactly.
+    #[test]
+    fn non_finite_figures_round_trip_through_json_as_unbounded() {
+        let s = AgentSummary {
+            node: 3,
+            tracking_error_rms_tail: f64::NAN,
+            tracking_error_max_tail: f64::NEG_INFINITY,
+            sync_error_rms_tail: 0.125,
+            sync_error_max_tail: 0.25,
+            u_max: f64::INFINITY,
+            tail_steps: 2,
+            tail_tracked_steps: 2,
+        };
+        let json = serde_json::to_string(&s).unwrap();
+        assert!(json.contains("\"u_max\":null"), "{json}");
+        let back: AgentSummary = serde_json::from_str(&json).unwrap();
+        assert_eq!(back.u_max, f64::INFINITY);
+        assert_eq!(back.tracking_error_max_tail, f64::INFINITY);
+        assert_eq!(back.tracking_error_rms_tail, f64::INFINITY);
+        assert_eq!(back.sync_error_rms_tail, s.sync_error_rms_tail);
+        assert_eq!(back.sync_error_max_tail, 0.25);
+        assert_eq!(back.tail_steps, 2);
+        // A number where a figure belongs is still required to be one.
+        let bad = json.replace("\"u_max\":null", "\"u_max\":\"big\"");
+        assert!(serde_json::from_str::<AgentSummary>(&bad).is_err());
     }
 }

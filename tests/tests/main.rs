@@ -11,4 +11,5 @@ mod netem_launch;
 mod reliability;
 mod replay;
 mod security;
+mod sweep;
 mod top;

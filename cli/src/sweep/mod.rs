@@ -46,8 +46,9 @@ pub struct SweepArgs {
     /// Runs at once, in-process [default: the available parallelism].
     #[arg(long, conflicts_with = "runtime", value_parser = clap::value_parser!(u32).range(1..))]
     jobs: Option<u32>,
-    /// Run every point as a real `coop launch` (leader and agent processes on Zenoh), one
-    /// at a time, into DIR/runs/pNNN-rR/; its `[netem]` is not applied (see coop launch).
+    /// Run every point as a real `coop launch` (leader and agent processes on Zenoh, which
+    /// apply `[netem]` and `[robustness]` as the simulator does), one at a time, into
+    /// DIR/runs/pNNN-rR/; an agent whose report says it diverged makes the run diverged.
     #[arg(long)]
     runtime: bool,
     /// Converged when the worst tail RMS tracking error is below this, position units
