@@ -30,6 +30,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "time.plant_substeps=0", "time.plant_substeps", "must be 1 to 10000"),
     (CH5, "time.plant_substeps=4000000000", "time.plant_substeps", "must be 1 to 10000"),
     (CH5, "time.duration_s=1e308", "time.duration_s", "periods; at most 1e8"),
+    (CH3, "time.plant_substeps=5000", "time.plant_substeps", "2.500e9 plant steps per node; at most 1e9"),
     (CH5, "graph.nodes=100000", "graph", "at most 254 are supported"),
     (CH5, "graph.pins=[{node=1,gain=1e-20}]", "graph", "numerically singular"),
     (CH5, "metrics.tail_fraction=1.5", "metrics.tail_fraction", "(0, 1]"),
@@ -47,6 +48,8 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "robustness.link_timeout_s=1e9", "robustness.link_timeout_s", "it never fires"),
     (CH5, "netem.default.delay_ms=1e12", "netem (link 0->1)", "nothing it carries would arrive"),
     (CH5, "netem.default={delay_ms=30000.0,jitter_ms=10001.0,jitter=\"uniform\"}", "netem (link", "is 40.001 s"),
+    (CH3, "netem.default.delay_ms=3000.0", "netem (link", "is 3 s, 1.500e5 periods of time.control_dt_s = 0.00002 s to hold; at most 1e5"),
+    (CH3, "robustness={processing_delay=true,link_timeout_s=5.0}", "robustness.processing_delay", "is 5 s, 2.500e5 periods"),
     (CH3, "disturbance={kind=\"gaussian\",std=-1.0}", "disturbance.std", ">= 0"),
     (CH3, "disturbance.amplitude=-1.0", "disturbance.amplitude", ">= 0"),
     // check_model() and check_params()
@@ -55,6 +58,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH4, "model.nominal.mass=0.0", "model.nominal.mass", "positive finite"),
     (CH4, "model.nominal.damping=-1.0", "model.nominal.damping", ">= 0"),
     (CH4, "model.uncertainty.mass=-1.0", "model.uncertainty.mass", "fraction > -1"),
+    (CH4, "model.nominal.mass=1e308", "model.uncertainty.mass", "= inf: not finite"),
     (CH5, "model.nominal.m1=-1.0", "model.nominal.m1", "positive finite"),
     ("dc_motors.toml", "model.params.inductance=0.0", "model.params.inductance", "positive finite"),
     ("dc_motors.toml", "model.params.friction=-0.1", "model.params.friction", ">= 0"),
@@ -68,6 +72,8 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     ("ch4_auv.toml", "model.params.drag_v=-131.0", "model.params.drag_v", ">= 0"),
     ("ch4_auv.toml", "model.nominal=\"guessed\"", "model", "unknown variant `guessed`, expected `rigid_body` or `exact`"),
     ("ch4_auv.toml", "model.initial=[0.0,0.0,0.0,0.0,0.0,0.0]", "model.initial", "has 6 values; a 6-DOF mechanical system has 12 states"),
+    ("ch4_auv.toml", "model.initial=[-100.0,0.0,10.0,0.0,1.5707963267948966,0.0,0.0,0.0,0.0,0.0,0.0,0.0]", "model.initial", "pitch (value 4) is 1.5707963267948966 rad"),
+    ("ch4_auv.toml", "agents=[{node=1,initial=[0.0,0.0,0.0,0.0,-2.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0]}]", "agents.0.initial", "J(eta) is singular"),
     (CH4, "leader.value=[1.0,2.0]", "leader.value", "has 2 components"),
     (CH4, "leader.value=[inf]", "leader.value", "finite"),
     (CH5, "leader={kind=\"ex1\",initial=[0.0,0.0,0.0]}", "leader.kind", "third-order Brunovsky"),
@@ -79,6 +85,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "controller.nn.kappa=-1.0", "controller.nn.kappa", ">= 0"),
     (CH3, "controller.nn.w_f0=inf", "controller.nn.w_f0", "finite"),
     (CH3, "controller.nn.w_g0=inf", "controller.nn.w_g0", "finite"),
+    (CH3, "controller.nn.w_g0=0.0", "controller.nn.w_g0", "must be positive (got 0)"),
     // check_pch_shaping() and check_pch()
     (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
     (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),
@@ -102,7 +109,10 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH3, "controller.f_gain=-1.0", "controller.f_gain", ">= 0"),
     (CH3, "controller.g_gain=-1.0", "controller.g_gain", ">= 0"),
     (CONS, "controller.gains=[inf]", "controller.gains", "finite"),
-    (CONS, "controller.gains=[]", "controller.gains", "is empty"),
+    (CONS, "controller.gains=[]", "controller.gains", "has 0 gains: order 1 takes 1 to 1"),
+    (CONS, "controller.gains=[1.0,-50.0]", "controller.gains", "has 2 gains"),
+    // overrides
+    (CONS, " =3", "", "of the override ` =3`"),
 ];
 
 #[test]
@@ -154,9 +164,40 @@ fn an_error_in_the_file_names_its_line() {
         ("graph.bogus", Some(line)),
         "{e}"
     );
-    // A field an override set has no line in the file.
+    // A field an override set has no line in the file, however the error writes its
+    // indices.
     let e = Scenario::from_str(&text, "ch5.toml", &["time.duration_s=-1".into()]).unwrap_err();
     assert_eq!(e.line, None, "{e}");
+    let cons = std::fs::read_to_string(scenario_path(CONS)).unwrap();
+    let e = Scenario::from_str(&cons, "c.toml", &["agents.0.node=-3".into()]).unwrap_err();
+    assert_eq!((e.field.as_str(), e.line), ("agents[0].node", None), "{e}");
+    // A missing top-level field is named alone.
+    let e = Scenario::from_str(&text.replace("seed = 1\n", ""), "ch5.toml", &[]).unwrap_err();
+    assert_eq!(e.to_string(), "ch5.toml: missing field `seed`");
+    // A bad setting inside a `[[netem.edges]]` rule is named, with its own line.
+    for (setting, field, message) in [
+        (
+            "delay_ms = \"5\"",
+            "netem.edges[0].delay_ms",
+            "invalid type: string \"5\", expected f64",
+        ),
+        (
+            "queue_limit = -1",
+            "netem.edges[0].queue_limit",
+            "invalid value: integer `-1`",
+        ),
+        (
+            "loss = { model = \"bernouli\", p = 0.1 }",
+            "netem.edges[0].loss.model",
+            "unknown variant `bernouli`",
+        ),
+    ] {
+        let broken = format!("{text}\n[[netem.edges]]\nfrom = 0\nto = 1\n{setting}\n");
+        let line = broken.lines().position(|l| l == setting).unwrap() + 1;
+        let e = Scenario::from_str(&broken, "ch5.toml", &[]).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), (field, Some(line)), "{e}");
+        assert!(e.message.starts_with(message), "{e}");
+    }
 }
 
 /// Times loading takes but warns about: a horizon that is not a whole number of periods

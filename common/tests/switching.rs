@@ -135,4 +135,12 @@ fn bad_schedules_are_refused_naming_the_phase() {
         let e = load("consensus_integrators.toml", &[over]).expect_err(over);
         assert_eq!(e.field, field, "{over}: {e}");
     }
+    // At most 10000 phases (each keeps its weight matrix).
+    let phases: Vec<String> = (1..=10_001)
+        .map(|k| format!("{{at_s={}}}", k as f64 * 1e-3))
+        .collect();
+    let over = format!("graph.schedule=[{}]", phases.join(","));
+    let e = load("consensus_integrators.toml", &[&over]).expect_err("10001 phases");
+    assert_eq!(e.field, "graph.schedule", "{e}");
+    assert!(e.message.starts_with("has 10001 phases of 5 nodes"), "{e}");
 }

@@ -1,6 +1,7 @@
 //! Where in the scenario file a field is: the line a [`super::ScenarioError`] names next to
 //! the file and the field path, so that an editor jumps to it.
 
+use super::ScenarioError;
 use toml_edit::{ImDocument, Item};
 
 /// The 1-based line of the deepest part of `field` (a dotted path as the errors give it:
@@ -23,6 +24,38 @@ pub fn line_of_field(text: &str, field: &str) -> Option<usize> {
         span = item.span().or(span);
     }
     span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
+}
+
+/// `err` at a `[[netem.edges]]` rule as a whole (`netem.edges[2]`: serde loses the path
+/// inside the rule's flattened edge settings) made precise when the settings alone show
+/// it: `netem.edges[2].delay_ms`, with serde's message for that field. Any other error,
+/// or one the settings alone do not reproduce (in `from` or `to`), is `err` unchanged.
+pub fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError {
+    let Some(k) = err
+        .field
+        .strip_prefix("netem.edges[")
+        .and_then(|rest| rest.strip_suffix(']'))
+        .and_then(|k| k.parse::<usize>().ok())
+    else {
+        return err;
+    };
+    let rule = root
+        .get("netem")
+        .and_then(|n| n.get("edges"))
+        .and_then(|e| e.get(k))
+        .and_then(toml::Value::as_table);
+    let Some(mut settings) = rule.cloned() else {
+        return err;
+    };
+    settings.remove("from");
+    settings.remove("to");
+    match serde_path_to_error::deserialize::<_, netem::EdgeConfig>(toml::Value::Table(settings)) {
+        Err(inner) if inner.path().iter().next().is_some() => ScenarioError::new(
+            format!("{}.{}", err.field, inner.path()),
+            inner.into_inner().message().to_owned(),
+        ),
+        _ => err,
+    }
 }
 
 /// One step of a field path.

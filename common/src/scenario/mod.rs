@@ -81,11 +81,16 @@ impl Scenario {
         source: &str,
         overrides: &[String],
     ) -> Result<Scenario, ScenarioError> {
-        // A field an override set has no line in the file.
+        // A field an override set has no line in the file. Errors write indices as
+        // `agents[0]` or `agents.0`, overrides as `agents.0`: compared segment by segment.
         let overridden = |field: &str| {
+            let field = field.replace('[', ".").replace(']', "");
             overrides.iter().any(|o| {
                 let key = o.split('=').next().unwrap_or("").trim();
-                !key.is_empty() && field.starts_with(key)
+                !key.is_empty()
+                    && field
+                        .strip_prefix(key)
+                        .is_some_and(|rest| rest.is_empty() || rest.starts_with(['.', ' ']))
             })
         };
         let fail = |mut e: ScenarioError| {
@@ -111,13 +116,13 @@ impl Scenario {
         } else {
             toml::to_string(&value).map_err(|e| fail(ScenarioError::new("", e.to_string())))?
         };
-        let spec: ScenarioSpec = serde_path_to_error::deserialize(toml::Value::Table(value))
-            .map_err(|e| {
+        let spec: ScenarioSpec =
+            serde_path_to_error::deserialize(toml::Value::Table(value.clone())).map_err(|e| {
+                // The root's path prints as `.`: a missing top-level field names itself.
                 let field = e.path().to_string();
-                fail(ScenarioError::new(
-                    field,
-                    e.into_inner().message().to_owned(),
-                ))
+                let field = if field == "." { String::new() } else { field };
+                let err = ScenarioError::new(field, e.into_inner().message().to_owned());
+                fail(location::inside_edge_rule(&value, err))
             })?;
         validate::check(&spec).map_err(fail)?;
         Ok(Scenario {

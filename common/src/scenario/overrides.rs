@@ -19,7 +19,10 @@ pub fn apply_override(root: &mut toml::Table, assignment: &str) -> Result<(), Sc
     let value = parse_value(raw.trim());
     let parts: Vec<&str> = key.split('.').collect();
     if parts.iter().any(|p| p.is_empty()) {
-        return Err(ScenarioError::new(key, "empty segment in the key"));
+        return Err(ScenarioError::new(
+            key,
+            format!("empty segment in the key of the override `{assignment}`"),
+        ));
     }
     if parts.len() > MAX_KEY_SEGMENTS {
         let head: String = key.chars().take(40).collect();

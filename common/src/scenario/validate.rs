@@ -5,7 +5,7 @@ use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, Scenar
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::Digraph;
-use crate::node::inbox::worst_delay_s;
+use crate::node::inbox::{worst_delay_s, OWN_HISTORY_S};
 use crate::scenario::NnSpec;
 
 type Check = Result<(), ScenarioError>;
@@ -81,6 +81,30 @@ pub const MAX_PERIODS: u64 = 100_000_000;
 /// Most RK4 steps of the plant per control period (`time.plant_substeps`).
 pub const MAX_SUBSTEPS: u32 = 10_000;
 
+/// Most RK4 steps of a plant over the run (periods x `time.plant_substeps`): each bound
+/// alone allows 1e12.
+pub const MAX_PLANT_STEPS: f64 = 1e9;
+
+/// Most control periods a buffer sized by a time may hold: a netem link's worst delay, or
+/// the own-state history of `robustness.processing_delay`, over `time.control_dt_s`. Each
+/// is allocated when the node is built (nothing grows in the loop), about 200 bytes per
+/// period, twice for a link (duplicates): 100 s at 1 kHz.
+pub const MAX_BUFFERED_PERIODS: f64 = 100_000.0;
+
+/// Most phases of `[[graph.schedule]]`.
+pub const MAX_PHASES: usize = 10_000;
+
+/// Most entries of the dense weight matrices the phases keep (phases x nodes^2): 80 MB.
+pub const MAX_PHASE_ENTRIES: usize = 10_000_000;
+
+/// Index of the pitch angle `theta` in a 6-DOF vehicle's state `[x, y, z, phi, theta,
+/// psi, ...]`.
+const AUV_PITCH: usize = 4;
+
+/// Largest |pitch| of a 6-DOF vehicle's initial attitude, rad: `J(eta)` (4.7) is singular
+/// at +-pi/2 (`cos theta = 0`).
+pub const MAX_PITCH_RAD: f64 = std::f64::consts::FRAC_PI_2 - 1e-3;
+
 /// Every check that needs more than the types.
 pub fn check(s: &ScenarioSpec) -> Check {
     if s.name.is_empty()
@@ -122,6 +146,17 @@ pub fn check(s: &ScenarioSpec) -> Check {
             "time.plant_substeps",
             format!(
                 "must be 1 to {MAX_SUBSTEPS} (got {})",
+                s.time.plant_substeps
+            ),
+        ));
+    }
+    let plant_steps = periods * f64::from(s.time.plant_substeps);
+    if plant_steps > MAX_PLANT_STEPS {
+        return Err(ScenarioError::new(
+            "time.plant_substeps",
+            format!(
+                "{} substeps in each of {periods:.3e} periods is {plant_steps:.3e} plant steps \
+                 per node; at most {MAX_PLANT_STEPS:.0e} are supported",
                 s.time.plant_substeps
             ),
         ));
@@ -187,6 +222,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
         }
         if let Some(init) = &a.initial {
             check_initial(&format!("{field}.initial"), init, f)?;
+            check_pitch(&format!("{field}.initial"), model, init)?;
         }
         if let Some(offset) = &a.offset {
             check_offset(&format!("{field}.offset"), offset, family)?;
@@ -208,6 +244,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
             ));
         }
     }
+    check_own_history(s)?;
     if let Some(bound) = s.robustness.max_abs_state {
         positive("robustness.max_abs_state", bound)?;
     }
@@ -281,6 +318,14 @@ fn check_params<T: serde::Serialize>(
                 format!("must be a fraction > -1 (true = nominal x (1 + fraction)); got {v}"),
             ));
         }
+        let nominal = n.get(k).and_then(toml::Value::as_float).unwrap_or(0.0);
+        let truth = nominal * (1.0 + v);
+        if !truth.is_finite() {
+            return Err(ScenarioError::new(
+                format!("{field}.uncertainty.{k}"),
+                format!("makes the true value nominal x (1 + {v}) = {truth}: not finite"),
+            ));
+        }
     }
     Ok(())
 }
@@ -340,7 +385,26 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
         } => check_params(field, nominal, uncertainty, &["damping", "stiffness"])?,
     }
     check_initial(&format!("{field}.initial"), m.initial(), family)?;
+    check_pitch(&format!("{field}.initial"), m, m.initial())?;
     Ok(family)
+}
+
+/// A 6-DOF vehicle's initial pitch is inside (-pi/2, pi/2), where the Euler-angle
+/// transformation `J(eta)` (thesis 4.7, `models::auv`) is regular.
+fn check_pitch(field: &str, m: &ModelSpec, initial: &[f64]) -> Check {
+    if let (ModelSpec::Auv { .. }, Some(&pitch)) = (m, initial.get(AUV_PITCH)) {
+        if pitch.abs() > MAX_PITCH_RAD {
+            return Err(ScenarioError::new(
+                field,
+                format!(
+                    "pitch (value {AUV_PITCH}) is {pitch} rad; |pitch| must be below pi/2 \
+                     (at most {MAX_PITCH_RAD:.4}), where the Euler-angle transformation \
+                     J(eta) is singular"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_leader(l: &LeaderSpec, family: Family) -> Check {
@@ -477,7 +541,19 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
             non_negative("controller.kappa", gains.kappa)?;
             non_negative("controller.f_gain", gains.f_gain)?;
             non_negative("controller.g_gain", gains.g_gain)?;
-            check_nn(nn)
+            check_nn(nn)?;
+            // The law divides by g^ = W_g^T phi(x) (3.27), which starts at w_g0 sum(phi).
+            if nn.w_g0 <= 0.0 {
+                return Err(ScenarioError::new(
+                    "controller.nn.w_g0",
+                    format!(
+                        "must be positive (got {}): the law divides by the estimate of g, \
+                         W_g^T phi(x), which starts at w_g0 times the sum of the features",
+                        nn.w_g0
+                    ),
+                ));
+            }
+            Ok(())
         }
         ControllerSpec::PchNeuroAdaptive { gains, nn } => {
             check_pch(gains, family)?;
@@ -491,11 +567,12 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                     format!("consensus needs an integrator model, not a {family}"),
                 ));
             };
-            if g.gains.is_empty() {
+            if g.gains.is_empty() || g.gains.len() > order {
                 return Err(ScenarioError::new(
                     "controller.gains",
                     format!(
-                        "is empty: order {order} takes 1 to {order} gains (missing ones are 0)"
+                        "has {} gains: order {order} takes 1 to {order} (missing ones are 0)",
+                        g.gains.len()
                     ),
                 ));
             }
@@ -507,9 +584,22 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
 }
 
 /// `[[graph.schedule]]`: every phase a valid digraph of the same followers, switching
-/// times increasing within (0, horizon]. A phase without a spanning tree is allowed (the
-/// loader warns, [`super::Scenario::warnings`]).
+/// times increasing within (0, horizon], at most [`MAX_PHASES`] phases and
+/// [`MAX_PHASE_ENTRIES`] matrix entries in all. A phase without a spanning tree is allowed
+/// (the loader warns, [`super::Scenario::warnings`]).
 fn check_schedule(s: &ScenarioSpec) -> Check {
+    let phases = s.graph.schedule.len();
+    let entries = phases.saturating_mul(s.graph.nodes.saturating_mul(s.graph.nodes));
+    if phases > MAX_PHASES || entries > MAX_PHASE_ENTRIES {
+        return Err(ScenarioError::new(
+            "graph.schedule",
+            format!(
+                "has {phases} phases of {} nodes; at most {MAX_PHASES} phases, and phases x \
+                 nodes^2 at most {MAX_PHASE_ENTRIES:.0e} (each phase keeps its weight matrix)",
+                s.graph.nodes
+            ),
+        ));
+    }
     let mut last = 0.0;
     for (k, phase) in s.graph.schedule.iter().enumerate() {
         let field = format!("graph.schedule[{k}]");
@@ -581,6 +671,12 @@ fn check_netem(s: &ScenarioSpec) -> Check {
                 ),
             ));
         }
+        buffered(
+            &format!("netem (link {id})"),
+            "the link's worst delay (delay_ms plus the jitter's span)",
+            worst,
+            s.time.control_dt_s,
+        )?;
     }
     for (i, sw) in cfg.switches.iter().enumerate() {
         if sw.at_s > s.time.duration_s {
@@ -594,4 +690,41 @@ fn check_netem(s: &ScenarioSpec) -> Check {
         }
     }
     Ok(())
+}
+
+/// A buffer of `span_s` seconds of `dt_s` periods is within [`MAX_BUFFERED_PERIODS`].
+fn buffered(field: &str, what: &str, span_s: f64, dt_s: f64) -> Check {
+    let periods = span_s / dt_s;
+    if periods > MAX_BUFFERED_PERIODS {
+        return Err(ScenarioError::new(
+            field,
+            format!(
+                "{what} is {span_s} s, {periods:.3e} periods of time.control_dt_s = {dt_s} s \
+                 to hold; at most {MAX_BUFFERED_PERIODS:.0e} are supported (a shorter time or \
+                 a longer period)"
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// `robustness.processing_delay`: each follower keeps its own samples over the longest of
+/// its links' worst delays, `robustness.link_timeout_s` and [`OWN_HISTORY_S`] (as
+/// `node::inbox` sizes the history), within [`MAX_BUFFERED_PERIODS`].
+fn check_own_history(s: &ScenarioSpec) -> Check {
+    if !s.robustness.processing_delay {
+        return Ok(());
+    }
+    let worst = s.netem.as_ref().map_or(0.0, |cfg| {
+        let rules = cfg.edges.iter().map(|r| worst_delay_s(&r.config));
+        rules.fold(worst_delay_s(&cfg.default), f64::max)
+    });
+    let span = worst.max(s.robustness.link_timeout_s.unwrap_or(OWN_HISTORY_S));
+    buffered(
+        "robustness.processing_delay",
+        "the own-state history it keeps (the longest of the links' worst delays, \
+         robustness.link_timeout_s and 1 s)",
+        span,
+        s.time.control_dt_s,
+    )
 }
