@@ -18,6 +18,7 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
+use common::wire::NodeState;
 use runtime::process::live::{EdgeGauges, StepGauge};
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
@@ -94,13 +95,17 @@ pub fn run(
                 RxFate::Accepted(s) => (s.stamp_ns.max(0) as u64, s.seq),
                 RxFate::Rejected { .. } => (log_ns, 0),
             };
+            // A payload longer than any NodeState (refused as malformed) is recorded cut
+            // to that length, so that a flood of large puts cannot fill memory through
+            // the recorder's queue; its full size is in the RxEvent below.
+            let kept = ev.payload.len().min(NodeState::MAX_ENCODED_LEN);
             rec.message(
                 Direction::Rx,
                 ev.key,
                 MessageSchema::NODE_STATE,
                 log_ns,
                 publish_ns,
-                ev.payload.to_vec(),
+                ev.payload[..kept].to_vec(),
             );
             if let RxFate::Rejected { reason, detail } = ev.fate {
                 let report = RxReport {
@@ -349,6 +354,7 @@ pub fn run(
                 .map(|r| (r.name().to_string(), e.rejected(*r)))
                 .collect(),
             missed: e.missed(),
+            out_of_order: e.out_of_order(),
             left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
             fates: outcome
                 .fates

@@ -60,6 +60,19 @@ proptest! {
         prop_assert_eq!(StartAnnouncement::decode(&a.encode()), Ok(a));
     }
 
+    /// The CDR decoder stops at the message's end: bytes after it make the payload one no
+    /// sender wrote, refused as malformed.
+    #[test]
+    fn a_state_with_bytes_after_it_is_malformed(
+        s in sample(), tail in proptest::collection::vec(any::<u8>(), 1..64),
+    ) {
+        let mut bytes = NodeState::from_sample(&s).encode();
+        bytes.extend_from_slice(&tail);
+        let shape = (s.dim as usize, s.orders as usize);
+        let got = check_state(&bytes, s.node, shape).map_err(|(reason, _)| reason);
+        prop_assert_eq!(got, Err(StateReject::Malformed));
+    }
+
     #[test]
     fn any_bytes_get_an_answer_never_a_panic(bytes in proptest::collection::vec(any::<u8>(), 0..200)) {
         let _ = check_state(&bytes, 3, (2, 3));

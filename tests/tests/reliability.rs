@@ -539,7 +539,12 @@ fn hostile_payloads() -> Vec<HostilePut> {
     let whole = msg(&good);
     vec![
         ("malformed", whole[..whole.len() / 2].to_vec(), att(&good)),
-        ("bad_shape", oversized.encode(), att(&good)),
+        ("malformed", oversized.encode(), att(&good)),
+        (
+            "malformed",
+            [whole.as_slice(), &[0; 8]].concat(),
+            att(&good),
+        ),
         ("bad_shape", msg(&wide), att(&wide)),
         ("non_finite", msg(&nan), att(&nan)),
         ("node_id_mismatch", msg(&other), att(&other)),
@@ -556,10 +561,10 @@ const HOSTILE_BOUND: &str = "robustness.max_abs_state=100";
 
 /// A hostile publisher on the run's Zenoh network (a raw session of the test) sends node
 /// 3's in-neighbours (agents 1 and 5) every kind of bad state: truncated CDR, oversized
-/// arrays, the wrong dimensions, NaN, another node's id, another wire version, no
-/// attachment, a sequence number far beyond the run's clock, a state beyond the run's
-/// bound on plausible states; then replays a genuine sample it captured earlier (its sequence number
-/// goes backwards); then floods node 3's key at 100x the nominal rate (100 000
+/// arrays, a genuine state with bytes after it, the wrong dimensions, NaN, another node's
+/// id, another wire version, no attachment, a sequence number far beyond the run's clock,
+/// a state beyond the run's bound on plausible states; then replays a genuine sample it
+/// captured earlier (its sequence number goes backwards: counted out of order); then floods node 3's key at 100x the nominal rate (100 000
 /// puts/s for 1 s). Every bad one is refused with its reason, counted and recorded; the
 /// replays pass the transport (they are genuine) and the inbox drops them as stale; the
 /// run completes with the arms tracking as without the attack, and the attacked agents'
@@ -736,6 +741,10 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
             e.fates.stale >= 1,
             "agent {i}: the replays are stale: {:?}",
             e.fates
+        );
+        assert!(
+            e.out_of_order >= 1,
+            "agent {i}: the replays came after newer samples: {e:?}"
         );
         // Node 3's genuine samples kept reaching the steps through it all: 7403 and 7386
         // of 8051 accepted were used in a run (a loop that wakes late finds two and uses

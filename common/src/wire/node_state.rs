@@ -61,11 +61,43 @@ impl NodeState {
         encode(self)
     }
 
+    /// Length in bytes of the CDR form of a `NodeState` carrying `values` values of `x`:
+    /// the 4-byte encapsulation header, 56 bytes of fixed fields with their alignment
+    /// padding, then 8 per value. Every genuine payload has exactly this length.
+    pub const fn encoded_len(values: usize) -> usize {
+        60 + 8 * values
+    }
+
+    /// Longest genuine payload, bytes: [`MAX_DIM`] x [`MAX_ORDER`] values.
+    pub const MAX_ENCODED_LEN: usize = Self::encoded_len(MAX_DIM * MAX_ORDER);
+
     /// Decodes and validates a payload into a [`Sample`]: wrong version, impossible shape
     /// or non-finite values are errors, never panics.
     pub fn decode_sample(bytes: &[u8]) -> Result<Sample, WireError> {
         const WHAT: &str = "NodeState";
+        let malformed = |reason: String| WireError::Malformed {
+            what: WHAT,
+            len: bytes.len(),
+            reason,
+        };
+        // Before decoding: a payload longer than any genuine one would be decoded (and
+        // allocated) whole first.
+        if bytes.len() > Self::MAX_ENCODED_LEN {
+            return Err(malformed(format!(
+                "longer than any NodeState ({} bytes)",
+                Self::MAX_ENCODED_LEN
+            )));
+        }
         let m: NodeState = decode(WHAT, bytes)?;
+        // The CDR decoder ignores bytes after the message: a payload with a tail is not
+        // one a sender encoded.
+        if bytes.len() != Self::encoded_len(m.x.len()) {
+            return Err(malformed(format!(
+                "a NodeState of {} values is {} bytes",
+                m.x.len(),
+                Self::encoded_len(m.x.len())
+            )));
+        }
         if m.version != WIRE_VERSION {
             return Err(WireError::Version {
                 what: WHAT,
@@ -114,6 +146,36 @@ mod tests {
         s.x[1] = [1.0, -2.0, 0.0, 0.0, 0.0, 0.0];
         s.x[2] = [3.5, 4.5, 0.0, 0.0, 0.0, 0.0];
         s
+    }
+
+    /// `encoded_len` is the length of what `encode` writes, for every count of values;
+    /// one byte more or less is malformed, and so is anything longer than the largest.
+    #[test]
+    fn every_genuine_payload_has_the_encoded_length_and_no_other_does() {
+        for values in 0..=MAX_DIM * MAX_ORDER + 2 {
+            let mut m = NodeState::from_sample(&sample());
+            m.x = vec![0.5; values];
+            let bytes = m.encode();
+            assert_eq!(
+                bytes.len(),
+                NodeState::encoded_len(values),
+                "{values} values"
+            );
+        }
+        let bytes = NodeState::from_sample(&sample()).encode();
+        assert!(NodeState::decode_sample(&bytes).is_ok());
+        let mut tail = bytes.clone();
+        tail.extend_from_slice(&[0; 8]);
+        let err = NodeState::decode_sample(&tail).unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("a NodeState of 6 values is 108 bytes"),
+            "{err}"
+        );
+        let huge = vec![0u8; NodeState::MAX_ENCODED_LEN + 1];
+        let err = NodeState::decode_sample(&huge).unwrap_err();
+        assert!(matches!(err, WireError::Malformed { .. }), "{err}");
+        assert!(NodeState::decode_sample(&bytes[..bytes.len() - 1]).is_err());
     }
 
     #[test]

@@ -30,6 +30,12 @@ pub struct EdgeReport {
     /// loss).
     #[serde(default)]
     pub missed: u64,
+    /// Accepted samples that arrived after one with a higher sequence number (reordered
+    /// on the way, or behind a forged number from ahead). A skipped number that turns up
+    /// later is counted in `missed` and here too, so `missed - out_of_order` is a lower
+    /// bound of the samples that never arrived.
+    #[serde(default)]
+    pub out_of_order: u64,
     /// Times the sender's liveliness token was deleted (it crashed, was stopped, or lost
     /// the network).
     pub left: u64,
