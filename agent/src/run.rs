@@ -13,7 +13,7 @@
 //! (`LoopInput`: its start period, each sample it takes from the queue, each liveliness
 //! change of a sender), so that `coop replay` runs it again on exactly them.
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
@@ -141,7 +141,7 @@ pub fn run(
     let waited = wait_unless_stopped(stop, timeout, |t| roster.wait_for(&peers, t))?;
     let announcement = match waited {
         Some(()) => wait_unless_stopped(stop, timeout, |t| {
-            start::wait_for_start(session, key_scn, t)
+            start::wait_for_start(session, key_scn, scenario.spec.time.duration_s, t)
         })?,
         None => None,
     };
@@ -162,13 +162,6 @@ pub fn run(
     let start_ns = announcement.start.as_ns();
     // Whoever knows the start serves it, so that a restarted leader finds it again.
     let _serve_start = start::serve_start(session, key_scn, start_ns, announcement.duration_s)?;
-    if (announcement.duration_s - scenario.spec.time.duration_s).abs() > 1e-9 {
-        bail!(
-            "the leader runs {} s but this scenario says {} s: give every process the same --set overrides",
-            announcement.duration_s,
-            scenario.spec.time.duration_s
-        );
-    }
 
     let dt = scenario.spec.time.control_dt_s;
     // A run under way (this agent was restarted): enter at the current period, the

@@ -89,18 +89,14 @@ fn run(
     }
 
     // A run under way (this leader was restarted): its followers serve the start.
-    let resumed = start::query_start(session, key_scn, Duration::from_millis(500))?;
+    let resumed = start::query_start(
+        session,
+        key_scn,
+        scenario.spec.time.duration_s,
+        Duration::from_millis(500),
+    )?;
     let start_ns = match &resumed {
-        Some(a) => {
-            if (a.duration_s - scenario.spec.time.duration_s).abs() > 1e-9 {
-                anyhow::bail!(
-                    "the run under way lasts {} s but this scenario says {} s: give every process the same --set overrides",
-                    a.duration_s,
-                    scenario.spec.time.duration_s
-                );
-            }
-            a.start.as_ns()
-        }
+        Some(a) => a.start.as_ns(),
         None => wall_clock_ns() + (args.start_delay_ms as i64) * 1_000_000,
     };
     let _serve_start =

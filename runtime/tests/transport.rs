@@ -405,7 +405,7 @@ fn agents_learn_the_start_instant_from_the_leader() {
     let start_ns = wall_clock_ns() + 60_000_000_000;
     let beacon =
         StartBeacon::spawn(&s0, &scenario, start_ns, 12.5, Duration::from_millis(20)).unwrap();
-    let a = start::wait_for_start(&s1, &scenario, PATIENCE).unwrap();
+    let a = start::wait_for_start(&s1, &scenario, 12.5, PATIENCE).unwrap();
     assert_eq!(a.start.as_ns(), start_ns);
     assert_eq!(a.scenario, "start");
     assert_eq!(a.duration_s, 12.5);
@@ -423,12 +423,14 @@ fn agents_learn_the_start_instant_from_the_leader() {
     assert!(e.to_string().contains("duration_s"), "{e}");
 }
 
+/// Garbage and announcements of another run (scenario, duration), of a start two days
+/// ahead or of a run long over are ignored and counted; the wait times out saying so, and
+/// with the noise still flowing the leader's announcement gets through.
 #[test]
 fn waiting_for_start_ignores_bad_announcements_and_says_so() {
     let scenario = Scenario::new("nostart").unwrap();
     let (s0, ep) = leader();
     let s1 = agent(&ep);
-    // A stream of unusable announcements: garbage and another scenario's.
     let stop = Arc::new(AtomicBool::new(false));
     let puts = Arc::new(AtomicU64::new(0));
     let noise = {
@@ -439,23 +441,40 @@ fn waiting_for_start_ignores_bad_announcements_and_says_so() {
             keys::start(&scenario),
         );
         std::thread::spawn(move || {
-            let other = StartAnnouncement::new(0, 1, "other", 1.0).encode();
+            let now = wall_clock_ns();
+            let day_ns = 86_400_000_000_000;
+            let unusable = [
+                b"garbage".to_vec(),
+                StartAnnouncement::new(now, now, "other", 1.0).encode(),
+                StartAnnouncement::new(now, now, "nostart", 2.0).encode(),
+                StartAnnouncement::new(now, now + 2 * day_ns, "nostart", 1.0).encode(),
+                StartAnnouncement::new(now, 1, "nostart", 1.0).encode(),
+            ];
             while !stop.load(Ordering::Acquire) {
-                s0.put(&key, b"garbage".to_vec()).wait().unwrap();
-                s0.put(&key, other.clone()).wait().unwrap();
-                puts.fetch_add(2, Ordering::Relaxed);
+                for bytes in &unusable {
+                    s0.put(&key, bytes.clone()).wait().unwrap();
+                }
+                puts.fetch_add(unusable.len() as u64, Ordering::Relaxed);
                 std::thread::sleep(Duration::from_millis(5));
             }
         })
     };
-    let e = start::wait_for_start(&s1, &scenario, Duration::from_secs(5)).unwrap_err();
-    stop.store(true, Ordering::Release);
-    noise.join().unwrap();
+    let e = start::wait_for_start(&s1, &scenario, 1.0, Duration::from_secs(3)).unwrap_err();
     match &e {
-        TransportError::NoStart { ignored, .. } => assert!(*ignored > 0, "{e}"),
+        TransportError::NoStart { ignored, .. } => assert!(*ignored >= 5, "{e}"),
         other => panic!("expected NoStart, got {other}"),
     }
     assert!(e.to_string().contains("nostart"), "{e}");
+    // The genuine announcement, among the noise.
+    let start_ns = wall_clock_ns() + 60_000_000_000;
+    let beacon =
+        StartBeacon::spawn(&s0, &scenario, start_ns, 1.0, Duration::from_millis(20)).unwrap();
+    let a = start::wait_for_start(&s1, &scenario, 1.0, PATIENCE).unwrap();
+    assert_eq!((a.start.as_ns(), a.duration_s), (start_ns, 1.0));
+    beacon.stop();
+    stop.store(true, Ordering::Release);
+    noise.join().unwrap();
+    assert!(puts.load(Ordering::Relaxed) > 0);
 }
 
 #[test]

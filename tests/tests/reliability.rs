@@ -154,7 +154,7 @@ fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
 
     let dir = RunDir::new("sigterm-before-t0");
     let launch = coop_launch(SCENARIO, 20.0, &dir, &[]);
-    let start = announced_start(leader_endpoint(&dir));
+    let start = announced_start(leader_endpoint(&dir), 20.0);
     let before_ns = start.start.as_ns() - runtime::transport::wall_clock_ns();
     send_signal(launch.pid(), libc::SIGTERM);
     let out = launch.wait(Duration::from_secs(60));
@@ -164,15 +164,16 @@ fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
     assert_ended_by_a_signal_at_t0(&dir);
 }
 
-/// The start the leader listening on `endpoint` announces, seen from a session of our own.
-fn announced_start(endpoint: String) -> common::wire::StartAnnouncement {
+/// The start the leader listening on `endpoint` announces for a run of `duration_s`
+/// seconds, seen from a session of our own.
+fn announced_start(endpoint: String, duration_s: f64) -> common::wire::StartAnnouncement {
     let watcher = session::open(&TransportConfig::Embedded {
         listen: vec![],
         connect: vec![endpoint],
     })
     .expect("open a watching session");
     let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
-    runtime::transport::start::wait_for_start(&watcher, &key, Duration::from_secs(30))
+    runtime::transport::start::wait_for_start(&watcher, &key, duration_s, Duration::from_secs(30))
         .expect("the leader announces the start")
 }
 
@@ -207,7 +208,7 @@ fn sigterm_while_waiting_for_a_distant_start_ends_every_process_at_once() {
         args.insert(1, endpoint.clone().into());
         args
     });
-    announced_start(endpoint);
+    announced_start(endpoint, 5.0);
     // Every agent has its start once the roster is complete; give them a moment to be in
     // their loops' wait.
     std::thread::sleep(Duration::from_secs(2));

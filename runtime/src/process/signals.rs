@@ -39,8 +39,9 @@ impl StopFlag {
 }
 
 /// Runs a bounded transport wait in slices of at most 200 ms until it succeeds, `timeout`
-/// has passed (the last error is returned, naming the whole timeout) or a stop was asked
-/// for (`Ok(None)`), so that a process still waiting for its neighbours or its start ends
+/// has passed (the last error is returned, naming the whole timeout and, for a start that
+/// never came, the unusable announcements ignored in every slice) or a stop was asked for
+/// (`Ok(None)`), so that a process still waiting for its neighbours or its start ends
 /// promptly on SIGINT/SIGTERM.
 pub fn wait_unless_stopped<T>(
     stop: &StopFlag,
@@ -49,20 +50,61 @@ pub fn wait_unless_stopped<T>(
 ) -> Result<Option<T>, TransportError> {
     let slice = std::time::Duration::from_millis(200);
     let deadline = std::time::Instant::now() + timeout;
+    let mut ignored_before = 0;
     loop {
         let left = deadline.saturating_duration_since(std::time::Instant::now());
         match attempt(left.min(slice)) {
             Ok(v) => return Ok(Some(v)),
             Err(_) if stop.raised() => return Ok(None),
-            Err(mut e) if left <= slice => {
-                if let TransportError::MissingNodes { timeout: t, .. }
-                | TransportError::NoStart { timeout: t, .. } = &mut e
-                {
-                    *t = timeout;
+            Err(mut e) => {
+                if let TransportError::NoStart { ignored, .. } = &mut e {
+                    *ignored += ignored_before;
+                    ignored_before = *ignored;
                 }
-                return Err(e);
+                if left <= slice {
+                    if let TransportError::MissingNodes { timeout: t, .. }
+                    | TransportError::NoStart { timeout: t, .. } = &mut e
+                    {
+                        *t = timeout;
+                    }
+                    return Err(e);
+                }
             }
-            Err(_) => {}
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::Duration;
+
+    /// A start that never comes: the error names the whole timeout and every unusable
+    /// announcement of every slice, not only the last slice's.
+    #[test]
+    fn a_wait_in_slices_reports_what_every_slice_ignored() {
+        let stop = StopFlag(Arc::new(AtomicBool::new(false)));
+        let mut attempts = 0u64;
+        let timeout = Duration::from_millis(500);
+        let e = wait_unless_stopped(&stop, timeout, |slice| -> Result<(), _> {
+            attempts += 1;
+            std::thread::sleep(slice);
+            Err(TransportError::NoStart {
+                scenario: "s".into(),
+                timeout: slice,
+                ignored: 2,
+                last: String::new(),
+            })
+        })
+        .unwrap_err();
+        assert!(attempts >= 2, "{attempts} slices");
+        match e {
+            TransportError::NoStart {
+                ignored,
+                timeout: t,
+                ..
+            } => assert_eq!((ignored, t), (2 * attempts, timeout)),
+            other => panic!("{other}"),
         }
     }
 }

@@ -4,7 +4,7 @@
 //! whose subscription arrives after the first put still learns the start in time.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::{mpsc, Arc};
+use std::sync::{mpsc, Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -14,9 +14,86 @@ use zenoh::{Session, Wait};
 use super::keys::{self, Scenario};
 use super::{wall_clock_ns, worth_logging, TransportError};
 
-/// Announcements buffered between the Zenoh callback and [`wait_for_start`]; any one valid
-/// announcement suffices, so extra ones are discarded when the buffer is full.
+/// Valid announcements buffered between the Zenoh callback and [`wait_for_start`] (the
+/// callback judges them, so garbage never takes a place); any one suffices, so extra
+/// ones are discarded when the buffer is full.
 const WAIT_BUFFER: usize = 16;
+
+/// Latest start an announcement may give, s after the receiver's wall clock: the leader's
+/// `--start-delay-ms` limit (a day) plus a minute for clocks that disagree. A later one
+/// (forged, or from a clock years off) is ignored rather than waited for.
+pub const MAX_START_LEAD_S: f64 = 86_460.0;
+
+/// How long after its end a run's announcement is still taken, s (clocks that disagree).
+const ENDED_SLACK_S: f64 = 1.0;
+
+/// Whether announcement `a` starts the run this process belongs to, judged at wall clock
+/// `now_ns`: the scenario's name, its `duration_s` (s), a start at most
+/// [`MAX_START_LEAD_S`] ahead, and a run not over. `Err` says why not.
+fn fits(
+    a: &StartAnnouncement,
+    scenario: &Scenario,
+    duration_s: f64,
+    now_ns: i64,
+) -> Result<(), String> {
+    if a.scenario != scenario.as_str() {
+        return Err(format!("announcement names scenario {:?}", a.scenario));
+    }
+    if (a.duration_s - duration_s).abs() > 1e-9 {
+        return Err(format!(
+            "announcement of a {} s run, but this scenario says {duration_s} s: give every \
+             process the same --set overrides",
+            a.duration_s
+        ));
+    }
+    let ahead_s = a.start.as_ns().saturating_sub(now_ns) as f64 * 1e-9;
+    if ahead_s > MAX_START_LEAD_S {
+        return Err(format!(
+            "announcement of a start {ahead_s:.0} s ahead (at most {MAX_START_LEAD_S} s)"
+        ));
+    }
+    if -ahead_s > duration_s + ENDED_SLACK_S {
+        return Err(format!(
+            "announcement of a run that ended {:.0} s ago",
+            -ahead_s - duration_s
+        ));
+    }
+    Ok(())
+}
+
+/// Announcements a wait or a query refused: how many, and the last reason.
+#[derive(Default)]
+struct Ignored {
+    count: u64,
+    last: String,
+}
+
+impl Ignored {
+    fn note(&mut self, reason: String) {
+        self.count += 1;
+        self.last = reason;
+    }
+
+    /// A warning when any was refused (the caller found a valid one: the others were
+    /// noise, but not silent).
+    fn warn(&self, what: &str) {
+        if self.count > 0 {
+            tracing::warn!(
+                ignored = self.count,
+                "{what}: ignored {} unusable start announcement(s); the last: {}",
+                self.count,
+                self.last
+            );
+        }
+    }
+}
+
+/// `bytes` as an announcement of this process's run ([`fits`]), or why not.
+fn judge(bytes: &[u8], scenario: &Scenario, duration_s: f64) -> Result<StartAnnouncement, String> {
+    let a = StartAnnouncement::decode(bytes).map_err(|e| e.to_string())?;
+    fits(&a, scenario, duration_s, wall_clock_ns())?;
+    Ok(a)
+}
 
 /// The leader's thread repeating the start announcement.
 pub struct StartBeacon {
@@ -134,48 +211,57 @@ impl Drop for StartBeacon {
     }
 }
 
-/// Blocks until a valid start announcement for `scenario` arrives, or `timeout` passes.
-/// Announcements that are malformed, of another wire version or of another scenario are
-/// ignored (and counted in the timeout error, with the last reason).
+/// Blocks until a start announcement of this run arrives (scenario `scenario`, lasting
+/// `duration_s` seconds: [`fits`]), or `timeout` passes. The others (malformed, of
+/// another wire version, scenario or duration, a start beyond [`MAX_START_LEAD_S`], a run
+/// over) are ignored in the subscriber's callback, so that a flood of them cannot crowd
+/// out the leader's, and counted: in the timeout error with the last reason, in a warning
+/// when a valid one came.
 pub fn wait_for_start(
     session: &Session,
     scenario: &Scenario,
+    duration_s: f64,
     timeout: Duration,
 ) -> Result<StartAnnouncement, TransportError> {
     let deadline = Instant::now() + timeout;
-    let (tx, rx) = mpsc::sync_channel::<Vec<u8>>(WAIT_BUFFER);
+    let (tx, rx) = mpsc::sync_channel::<StartAnnouncement>(WAIT_BUFFER);
+    let ignored = Arc::new(Mutex::new(Ignored::default()));
     let key = keys::start(scenario);
+    let (name, tally) = (scenario.clone(), Arc::clone(&ignored));
     let _sub = session
         .declare_subscriber(key.clone())
-        .callback(move |s| {
-            // A full buffer means announcements are already waiting to be read.
-            let _ = tx.try_send(s.payload().to_bytes().into_owned());
-        })
+        .callback(
+            move |s| match judge(&s.payload().to_bytes(), &name, duration_s) {
+                // A full buffer means valid announcements are already waiting.
+                Ok(a) => {
+                    let _ = tx.try_send(a);
+                }
+                Err(reason) => tally
+                    .lock()
+                    .unwrap_or_else(PoisonError::into_inner)
+                    .note(reason),
+            },
+        )
         .wait()
         .map_err(|e| TransportError::zenoh(format!("declare subscriber on {key}"), e))?;
-    let mut ignored = 0u64;
-    let mut last = String::new();
-    loop {
-        let left = deadline.saturating_duration_since(Instant::now());
-        let Ok(bytes) = rx.recv_timeout(left) else {
-            return Err(TransportError::NoStart {
-                scenario: scenario.to_string(),
-                timeout,
-                ignored,
-                last,
-            });
-        };
-        match StartAnnouncement::decode(&bytes) {
-            Ok(a) if a.scenario == scenario.as_str() => return Ok(a),
-            Ok(a) => {
-                ignored += 1;
-                last = format!(": announcement names scenario {:?}", a.scenario);
-            }
-            Err(e) => {
-                ignored += 1;
-                last = format!(": {e}");
-            }
+    let got = rx.recv_timeout(deadline.saturating_duration_since(Instant::now()));
+    drop(_sub);
+    let ignored = std::mem::take(&mut *ignored.lock().unwrap_or_else(PoisonError::into_inner));
+    match got {
+        Ok(a) => {
+            ignored.warn("waiting for the start");
+            Ok(a)
         }
+        Err(_) => Err(TransportError::NoStart {
+            scenario: scenario.to_string(),
+            timeout,
+            ignored: ignored.count,
+            last: if ignored.last.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", ignored.last)
+            },
+        }),
     }
 }
 
@@ -204,13 +290,15 @@ pub fn serve_start(
         .map_err(|e| TransportError::zenoh(format!("declare queryable on {key}"), e))
 }
 
-/// Asks the processes of a run under way for its start ([`serve_start`]): the first valid
-/// announcement for `scenario` among the replies, or `None` when no process answers within
-/// `timeout` (a run that has not started: nobody serves it yet, and the query returns as
-/// soon as the network says so).
+/// Asks the processes of a run under way for its start ([`serve_start`]): the first
+/// announcement of this run (scenario `scenario`, lasting `duration_s` s: [`fits`]) among
+/// the replies, or `None` when no process answers within `timeout` (a run that has not
+/// started: nobody serves it yet, and the query returns as soon as the network says
+/// so). Error replies and unusable announcements are ignored, counted and warned about.
 pub fn query_start(
     session: &Session,
     scenario: &Scenario,
+    duration_s: f64,
     timeout: Duration,
 ) -> Result<Option<StartAnnouncement>, TransportError> {
     let key = keys::start(scenario);
@@ -219,16 +307,23 @@ pub fn query_start(
         .timeout(timeout)
         .wait()
         .map_err(|e| TransportError::zenoh(format!("query {key}"), e))?;
+    let mut ignored = Ignored::default();
+    let mut found = None;
     while let Ok(reply) = replies.recv() {
-        let Ok(sample) = reply.result() else {
-            continue;
+        let judged = match reply.result() {
+            Ok(sample) => judge(&sample.payload().to_bytes(), scenario, duration_s),
+            Err(e) => Err(format!("error reply: {:?}", e.payload().to_bytes())),
         };
-        match StartAnnouncement::decode(&sample.payload().to_bytes()) {
-            Ok(a) if a.scenario == scenario.as_str() => return Ok(Some(a)),
-            Ok(_) | Err(_) => continue,
+        match judged {
+            Ok(a) => {
+                found = Some(a);
+                break;
+            }
+            Err(reason) => ignored.note(reason),
         }
     }
-    Ok(None)
+    ignored.warn("asking for the start of a run under way");
+    Ok(found)
 }
 
 /// The control period a process entering the run now joins at, for a run of `steps`
