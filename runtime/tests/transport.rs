@@ -370,6 +370,14 @@ fn waiting_for_nodes_names_the_missing_ones() {
     }
     let msg = e.to_string();
     assert!(msg.contains("[2, 7]") && msg.contains("alive"), "{msg}");
+
+    // Tokens whose key names no node (not a canonical decimal id) are counted, never a node.
+    let _forged: Vec<_> = ["coop/alive/01/alive", "coop/alive/x/alive"]
+        .into_iter()
+        .map(|k| s1.liveliness().declare_token(k).wait().unwrap())
+        .collect();
+    assert!(eventually(|| roster.ignored() == 2), "{}", roster.ignored());
+    assert_eq!(roster.alive().into_iter().collect::<Vec<_>>(), [0, 1]);
 }
 
 #[test]

@@ -14,7 +14,7 @@ use zenoh::sample::SampleKind;
 use zenoh::{Session, Wait};
 
 use super::keys::{self, Scenario};
-use super::TransportError;
+use super::{worth_logging, TransportError};
 
 /// Declares node `node`'s liveliness token; keep it for the life of the process (dropping it
 /// announces the node gone).
@@ -38,6 +38,7 @@ pub fn announce(
 pub struct Roster {
     scenario: Scenario,
     alive: Arc<(Mutex<BTreeSet<u32>>, Condvar)>,
+    ignored: Arc<AtomicU64>,
     _subscriber: Subscriber<()>,
 }
 
@@ -48,12 +49,23 @@ impl Roster {
         let alive = Arc::new((Mutex::new(BTreeSet::new()), Condvar::new()));
         let key = keys::alive_any(scenario);
         let (table, scn) = (Arc::clone(&alive), scenario.clone());
+        let ignored = Arc::new(AtomicU64::new(0));
+        let ignored_cb = Arc::clone(&ignored);
         let subscriber = session
             .liveliness()
             .declare_subscriber(key.clone())
             .history(true)
             .callback(move |s| {
+                // `coop/<s>/01/alive` or `coop/<s>/x/alive`: no node's token (a node's key
+                // is its id in canonical decimal), counted and said, never a node.
                 let Some(node) = keys::node_of_alive(&scn, s.key_expr().as_str()) else {
+                    let n = ignored_cb.fetch_add(1, Ordering::Relaxed) + 1;
+                    if worth_logging(n) {
+                        tracing::warn!(
+                            key = s.key_expr().as_str(),
+                            "a liveliness token whose key names no node ignored ({n} so far)"
+                        );
+                    }
                     return;
                 };
                 let (set, changed) = &*table;
@@ -69,6 +81,7 @@ impl Roster {
         Ok(Roster {
             scenario: scenario.clone(),
             alive,
+            ignored,
             _subscriber: subscriber,
         })
     }
@@ -80,6 +93,12 @@ impl Roster {
             .lock()
             .unwrap_or_else(PoisonError::into_inner)
             .clone()
+    }
+
+    /// Liveliness tokens seen under the run's `alive` keys whose key names no node (not
+    /// the canonical decimal id), each ignored.
+    pub fn ignored(&self) -> u64 {
+        self.ignored.load(Ordering::Relaxed)
     }
 
     /// Blocks until every node in `nodes` holds its token, or `timeout` passes; the error

@@ -135,11 +135,7 @@ impl RxStage for QueueStage {
             // Said as it happens (on Zenoh's thread, never the loop's): at the first
             // refusal and at every tenfold count after it.
             let refused = self.queue.dropped();
-            if refused
-                .checked_ilog10()
-                .is_some_and(|e| 10u64.pow(e) == refused)
-                && !self.queue.is_closed()
-            {
+            if super::worth_logging(refused) && !self.queue.is_closed() {
                 tracing::warn!(
                     node = self.node,
                     source = sample.node,
