@@ -61,7 +61,7 @@ pub struct LaunchArgs {
     verbose: bool,
     /// Serve the run live to the Foxglove app over its WebSocket protocol, on ADDR:PORT
     /// (default 127.0.0.1:8765): states, control steps and loop statistics, named and typed
-    /// as in the MCAP files (README, "Watching a run").
+    /// as in the MCAP files (README, "Foxglove live").
     #[arg(long, value_name = "ADDR:PORT", num_args = 0..=1,
           default_missing_value = crate::foxglove::DEFAULT_ADDR)]
     foxglove: Option<String>,

@@ -17,7 +17,7 @@
 #   node-<i>.json5           `leader`/`agent --zenoh-config`: a client of that router
 #
 # The access control list (default deny) lets every node subscribe to, query and receive
-# anything under `coop/**`; node i may put (state, report) and declare its liveliness
+# anything under `coop/**`; node i may put (state, live stats, control steps) and declare its liveliness
 # token only under `coop/*/<i>/**`; every node may answer a query for the start of the run
 # under way (a restarted process asks), and only the leader (node 0) may announce it (put
 # on `coop/*/start`). Every node is a Zenoh *client*: all

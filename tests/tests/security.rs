@@ -61,8 +61,8 @@ fn edited_config(
 /// signed, and one with no certificate, are refused at connection; the run completes with
 /// every sample delivered. A rogue that holds node 2's genuine certificate puts garbage on
 /// node 3's state key (refused by the router's access-control list: agents 1 and 5, which
-/// hear node 3, record nothing of it) and on its own key (allowed: agent 3, which hears
-/// node 2, refuses it as malformed, which shows the rogue's puts do get through where the
+/// hear node 3, record nothing of it) and on its own key (allowed: agents 3 and 4, which
+/// hear node 2, refuse it as malformed, which shows the rogue's puts do get through where the
 /// list allows). Measured (2 cores, test build): 5 944 to 5 956 samples accepted per edge
 /// of 5 945 to 5 957 published in 6 s; of the rogue's 452 puts on each key, none at agents
 /// 1 and 5 and 452 refused at agents 3 and 4 (with the list disabled, 415 reach agent 1
@@ -203,7 +203,7 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
             }
         }
     }
-    // The agents that hear the victim, and the one that hears the rogue's own key.
+    // Agents that hear the victim, and one that hears the rogue's own key.
     let hears = |i: u32, source: u32| {
         read_report(dir.path(), ProcessRole::Agent, i)
             .edges

@@ -40,7 +40,8 @@ pub struct ProcessArgs {
     /// Run directory: the MCAP log and the end-of-run report are written here.
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
-    /// How the loop waits for each deadline: `sleep`, `sleep_then_spin:<ns>`, `spin`.
+    /// How the loop waits for each deadline: `sleep`, `sleep_then_spin:<ns>`, `spin`,
+    /// `naive` (sleep one period after each step, drifting: a benchmark baseline).
     #[arg(long, default_value = "sleep_then_spin:50000")]
     pub sleep: SleepPolicy,
     /// SCHED_FIFO priority of the loop thread, 1 to 99 (0: do not ask). Refusal is

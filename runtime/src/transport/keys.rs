@@ -10,7 +10,7 @@
 //! | `coop/<scenario>/<node>/state`  | CDR `NodeState` + 16-byte [attachment]   | [`state`]    |
 //! | `coop/<scenario>/start`         | CDR `StartAnnouncement`                  | [`start`]    |
 //! | `coop/<scenario>/<node>/alive`  | liveliness token (no payload)            | [`alive`]    |
-//! | `coop/<scenario>/<node>/report` | UTF-8 JSON end-of-run summary            | [`report`]   |
+//! | `coop/<scenario>/<node>/control` | CDR `ControlStep`, an agent's latest step, 20 Hz | [`control`] |
 //! | `coop/<scenario>/<node>/stats`  | UTF-8 JSON live statistics, once a second | [`stats`]   |
 //!
 //! [attachment]: super::attachment
@@ -130,13 +130,6 @@ pub fn node_of(s: &Scenario, key: &str, leaf: &str) -> Option<u32> {
     (node.to_string() == id).then_some(node)
 }
 
-/// `coop/<scenario>/<node>/report`: node `node`'s end-of-run summary, one put as the run
-/// ends, payload UTF-8 JSON (encoding `application/json`). JSON, not CDR, because it is read
-/// by people and scripts rather than by a loop, and its fields grow with the runtime.
-pub fn report(s: &Scenario, node: u32) -> String {
-    format!("{ROOT}/{}/{node}/report", s.0)
-}
-
 /// `coop/<scenario>/<node>/stats`: node `node`'s live statistics
 /// ([`LiveStats`](crate::process::live::LiveStats)), one put per second while its loop
 /// runs, JSON like the report: for `coop launch`'s status line and other observers.
@@ -160,7 +153,6 @@ mod tests {
         assert_eq!(start(&s), "coop/ch5-formation_2/start");
         assert_eq!(alive(&s, 0), "coop/ch5-formation_2/0/alive");
         assert_eq!(alive_any(&s), "coop/ch5-formation_2/*/alive");
-        assert_eq!(report(&s, 12), "coop/ch5-formation_2/12/report");
         assert_eq!(stats(&s, 2), "coop/ch5-formation_2/2/stats");
         assert_eq!(stats_any(&s), "coop/ch5-formation_2/*/stats");
         for k in [
@@ -168,7 +160,7 @@ mod tests {
             start(&s),
             alive(&s, 0),
             alive_any(&s),
-            report(&s, 1),
+            control(&s, 1),
             stats(&s, 1),
             stats_any(&s),
         ] {
