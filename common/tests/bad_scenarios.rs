@@ -198,6 +198,27 @@ fn an_error_in_the_file_names_its_line() {
         assert_eq!((e.field.as_str(), e.line), (field, Some(line)), "{e}");
         assert!(e.message.starts_with(message), "{e}");
     }
+    // So is one inside a table chosen by its `kind` (serde reads it whole).
+    for (from, to, field, message) in [
+        (
+            "nominal = { m1 = 1.0,",
+            "nominal = { m1 = \"a\",",
+            "model.nominal.m1",
+            "invalid type: string \"a\"",
+        ),
+        (
+            "kind = \"gaussian\"",
+            "kind = \"gauss\"",
+            "disturbance.kind",
+            "unknown variant `gauss`",
+        ),
+    ] {
+        let broken = text.replacen(from, to, 1);
+        let line = broken.lines().position(|l| l.contains(to)).unwrap() + 1;
+        let e = Scenario::from_str(&broken, "ch5.toml", &[]).unwrap_err();
+        assert_eq!((e.field.as_str(), e.line), (field, Some(line)), "{e}");
+        assert!(e.message.starts_with(message), "{e}");
+    }
 }
 
 /// Times loading takes but warns about: a horizon that is not a whole number of periods

@@ -58,6 +58,87 @@ pub fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError
     }
 }
 
+/// `err` at a table chosen by its `kind` (`model`, `leader`, `disturbance`,
+/// `agents[1].model`: serde reads such a table whole and loses the path inside it) made
+/// precise when exactly one setting inside the table is what the message describes: the
+/// value of an "invalid type", "invalid value" or "unknown variant" (`model.nominal.m1`
+/// for `invalid type: string "a"`), the key of an "unknown field". Any other error, or one
+/// that more than one setting (or none) could be, is `err` unchanged.
+pub fn inside_tagged(root: &toml::Table, err: ScenarioError) -> ScenarioError {
+    let table = resolve(root, &err.field)
+        .and_then(toml::Value::as_table)
+        .filter(|t| t.contains_key("kind"));
+    let Some(table) = table else {
+        return err;
+    };
+    let mut found = Vec::new();
+    for (key, value) in table {
+        search(&format!(".{key}"), key, value, &err.message, &mut found);
+    }
+    match found.as_slice() {
+        [inner] => ScenarioError::new(format!("{}{inner}", err.field), err.message),
+        _ => err,
+    }
+}
+
+/// The value at `field` (a dotted path as [`line_of_field`] takes it) in `root`.
+fn resolve<'a>(root: &'a toml::Table, field: &str) -> Option<&'a toml::Value> {
+    let mut steps = steps(field).into_iter();
+    let Some(Step::Key(first)) = steps.next() else {
+        return None;
+    };
+    steps.try_fold(root.get(first)?, |v, step| match step {
+        Step::Key(k) => v.get(k),
+        Step::Index(i) => v.get(i),
+    })
+}
+
+/// Pushes onto `found` every path under `path` (`key` = `value`, the path's last key)
+/// that serde's `message` describes: `key` for an unknown field, `value` (or one inside
+/// it) for an invalid type or value or an unknown variant.
+fn search(path: &str, key: &str, value: &toml::Value, message: &str, found: &mut Vec<String>) {
+    let describes = |d: &str| {
+        ["invalid type: ", "invalid value: "].iter().any(|p| {
+            message
+                .strip_prefix(p)
+                .is_some_and(|m| m.starts_with(&format!("{d},")))
+        })
+    };
+    let hit = message.starts_with(&format!("unknown field `{key}`,"))
+        || match value {
+            toml::Value::String(v) => {
+                describes(&format!("string {v:?}"))
+                    || message.starts_with(&format!("unknown variant `{v}`,"))
+            }
+            toml::Value::Integer(v) => describes(&format!("integer `{v}`")),
+            // serde writes a float with a decimal point: `1.0`, not `1`.
+            toml::Value::Float(v) if v.fract() == 0.0 => {
+                describes(&format!("floating point `{v}.0`"))
+            }
+            toml::Value::Float(v) => describes(&format!("floating point `{v}`")),
+            toml::Value::Boolean(v) => describes(&format!("boolean `{v}`")),
+            toml::Value::Array(_) => describes("sequence"),
+            toml::Value::Table(_) => describes("map"),
+            toml::Value::Datetime(_) => false,
+        };
+    if hit {
+        found.push(path.to_owned());
+    }
+    match value {
+        toml::Value::Array(items) => {
+            for (i, v) in items.iter().enumerate() {
+                search(&format!("{path}[{i}]"), "", v, message, found);
+            }
+        }
+        toml::Value::Table(t) => {
+            for (k, v) in t {
+                search(&format!("{path}.{k}"), k, v, message, found);
+            }
+        }
+        _ => {}
+    }
+}
+
 /// One step of a field path.
 enum Step<'a> {
     Key(&'a str),
@@ -88,6 +169,54 @@ fn steps(field: &str) -> Vec<Step<'_>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// serde's message for `field` of `text`, made precise by [`inside_tagged`].
+    fn inside(text: &str, field: &str, message: &str) -> String {
+        let root: toml::Table = text.parse().unwrap();
+        inside_tagged(&root, ScenarioError::new(field, message)).field
+    }
+
+    #[test]
+    fn an_error_in_a_kind_table_names_the_setting_it_describes() {
+        let text = "[model]\nkind = \"two_link\"\nnominal = { m1 = \"a\", m2 = 1.0, d1 = 2 }\ninitial = [1.0, 1.5, true]\n\n[[agents]]\nnode = 2\nmodel = { kind = \"pendulum\", nominal = { m = 1.0, mm = 1.0 } }\n";
+        let at = |field, message| inside(text, field, message);
+        assert_eq!(
+            at("model", "invalid type: string \"a\", expected f64"),
+            "model.nominal.m1"
+        );
+        assert_eq!(
+            at("model", "invalid type: integer `2`, expected f64"),
+            "model.nominal.d1"
+        );
+        assert_eq!(
+            at("model", "invalid type: floating point `1.5`, expected u8"),
+            "model.initial[1]"
+        );
+        assert_eq!(
+            at("model", "invalid type: boolean `true`, expected f64"),
+            "model.initial[2]"
+        );
+        assert_eq!(
+            at("model", "unknown variant `two_link`, expected `x`"),
+            "model.kind"
+        );
+        assert_eq!(
+            at("agents[0].model", "unknown field `mm`, expected `m`"),
+            "agents[0].model.nominal.mm"
+        );
+        // Two settings of value 1.0, a missing field, a table without a kind: unchanged.
+        assert_eq!(
+            at("model", "invalid type: floating point `1.0`, expected u8"),
+            "model"
+        );
+        assert_eq!(at("model", "missing field `uncertainty`"), "model");
+        assert_eq!(
+            at("agents[0]", "unknown field `mm`, expected `m`"),
+            "agents[0]"
+        );
+        assert_eq!(line_of_field(text, "model.initial[1]"), Some(4));
+        assert_eq!(line_of_field(text, "agents[0].model.nominal.mm"), Some(8));
+    }
 
     const TEXT: &str = "name = \"x\"\n\n[time]\nduration_s = -4.0\n\n[[agents]]\nnode = 1\n\n[[agents]]\nnode = 9\n\n[graph]\nedges = [\n  { from = 1, to = 2 },\n  { from = 2, to = 7 },\n]\n";
 

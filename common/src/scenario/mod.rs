@@ -122,7 +122,10 @@ impl Scenario {
                 let field = e.path().to_string();
                 let field = if field == "." { String::new() } else { field };
                 let err = ScenarioError::new(field, e.into_inner().message().to_owned());
-                fail(location::inside_edge_rule(&value, err))
+                fail(location::inside_tagged(
+                    &value,
+                    location::inside_edge_rule(&value, err),
+                ))
             })?;
         validate::check(&spec).map_err(fail)?;
         Ok(Scenario {
