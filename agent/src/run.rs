@@ -31,8 +31,9 @@ use runtime::rt::sample_age::AgeStats;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::stage::{Arrival, QueueStage, RxStage};
+use runtime::transport::start::{self, StartWait};
 use runtime::transport::subscriber::{Edge, Fate as RxFate, Inbox, Observer};
-use runtime::transport::{keys, start, wall_clock_ns};
+use runtime::transport::{keys, wall_clock_ns};
 use std::sync::{Arc, Mutex};
 
 /// Samples per incoming edge the arrival queue holds between two ticks before it drops
@@ -96,9 +97,11 @@ pub fn run(
                 RxFate::Rejected { .. } => (log_ns, 0),
             };
             // A payload longer than any NodeState (refused as malformed) is recorded cut
-            // to that length, so that a flood of large puts cannot fill memory through
-            // the recorder's queue; its full size is in the RxEvent below.
-            let kept = ev.payload.len().min(NodeState::MAX_ENCODED_LEN);
+            // to one byte more than that, so that a flood of large puts cannot fill memory
+            // through the recorder's queue, and what is kept still decodes as refused
+            // (a cut to the longest length could be a valid state); its full size is in
+            // the RxEvent below.
+            let kept = ev.payload.len().min(NodeState::MAX_ENCODED_LEN + 1);
             rec.message(
                 Direction::Rx,
                 ev.key,
@@ -140,9 +143,10 @@ pub fn run(
     let roster = liveliness::Roster::declare(session, key_scn)?;
     let waited = wait_unless_stopped(stop, timeout, |t| roster.wait_for(&peers, t))?;
     let announcement = match waited {
-        Some(()) => wait_unless_stopped(stop, timeout, |t| {
-            start::wait_for_start(session, key_scn, scenario.spec.time.duration_s, t)
-        })?,
+        Some(()) => {
+            let start = StartWait::declare(session, key_scn, scenario.spec.time.duration_s)?;
+            wait_unless_stopped(stop, timeout, |t| start.wait(t))?
+        }
         None => None,
     };
     let Some(announcement) = announcement else {

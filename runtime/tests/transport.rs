@@ -19,7 +19,7 @@ use runtime::transport::liveliness::{self, NeighbourWatch};
 use runtime::transport::publisher::{PublishOptions, StatePublisher};
 use runtime::transport::session::{self, TransportConfig};
 use runtime::transport::stage::SlotStage;
-use runtime::transport::start::{self, StartBeacon};
+use runtime::transport::start::{self, StartBeacon, StartWait};
 use runtime::transport::subscriber::{Edge, Fate, Inbox, Observer, Reject};
 use runtime::transport::{wall_clock_ns, TransportError};
 use zenoh::{Session, Wait};
@@ -413,7 +413,10 @@ fn agents_learn_the_start_instant_from_the_leader() {
     let start_ns = wall_clock_ns() + 60_000_000_000;
     let beacon =
         StartBeacon::spawn(&s0, &scenario, start_ns, 12.5, Duration::from_millis(20)).unwrap();
-    let a = start::wait_for_start(&s1, &scenario, 12.5, PATIENCE).unwrap();
+    let a = StartWait::declare(&s1, &scenario, 12.5)
+        .unwrap()
+        .wait(PATIENCE)
+        .unwrap();
     assert_eq!(a.start.as_ns(), start_ns);
     assert_eq!(a.scenario, "start");
     assert_eq!(a.duration_s, 12.5);
@@ -467,22 +470,56 @@ fn waiting_for_start_ignores_bad_announcements_and_says_so() {
             }
         })
     };
-    let e = start::wait_for_start(&s1, &scenario, 1.0, Duration::from_secs(3)).unwrap_err();
-    match &e {
-        TransportError::NoStart { ignored, .. } => assert!(*ignored >= 5, "{e}"),
+    // One wait in slices (as a process waits, to notice signals): each slice's error
+    // counts what every slice before it ignored too.
+    let wait = StartWait::declare(&s1, &scenario, 1.0).unwrap();
+    let ignored = |e: TransportError| match e {
+        TransportError::NoStart { ignored, .. } => ignored,
         other => panic!("expected NoStart, got {other}"),
-    }
+    };
+    let first = ignored(wait.wait(Duration::from_millis(1500)).unwrap_err());
+    let e = wait.wait(Duration::from_millis(1500)).unwrap_err();
     assert!(e.to_string().contains("nostart"), "{e}");
+    let second = ignored(e);
+    assert!(first >= 5 && second > first, "{first}, then {second}");
     // The genuine announcement, among the noise.
     let start_ns = wall_clock_ns() + 60_000_000_000;
     let beacon =
         StartBeacon::spawn(&s0, &scenario, start_ns, 1.0, Duration::from_millis(20)).unwrap();
-    let a = start::wait_for_start(&s1, &scenario, 1.0, PATIENCE).unwrap();
+    let a = wait.wait(PATIENCE).unwrap();
     assert_eq!((a.start.as_ns(), a.duration_s), (start_ns, 1.0));
     beacon.stop();
     stop.store(true, Ordering::Release);
     noise.join().unwrap();
     assert!(puts.load(Ordering::Relaxed) > 0);
+}
+
+/// A restarted leader asks the run's processes for its start: it gets the run's t = 0;
+/// nothing when none serves it; and an error naming both durations when the run under way
+/// lasts another time (processes set up with other overrides), rather than a second run.
+#[test]
+fn a_restarted_leader_learns_the_start_and_refuses_a_run_of_another_duration() {
+    let scenario = Scenario::new("query").unwrap();
+    let (s0, ep) = leader();
+    let s1 = agent(&ep);
+    let quick = Duration::from_millis(500);
+    assert!(start::query_start(&s0, &scenario, 10.0, quick)
+        .unwrap()
+        .is_none());
+    let start_ns = wall_clock_ns() + 5_000_000_000;
+    let _serve = start::serve_start(&s1, &scenario, start_ns, 10.0).unwrap();
+    let mut found = None;
+    assert!(eventually(|| {
+        found = start::query_start(&s0, &scenario, 10.0, quick).unwrap();
+        found.is_some()
+    }));
+    assert_eq!(found.unwrap().start.as_ns(), start_ns);
+    let e = start::query_start(&s0, &scenario, 40.0, quick).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("duration_s") && msg.contains("lasting 10 s"),
+        "{msg}"
+    );
 }
 
 #[test]

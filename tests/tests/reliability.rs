@@ -173,7 +173,8 @@ fn announced_start(endpoint: String, duration_s: f64) -> common::wire::StartAnno
     })
     .expect("open a watching session");
     let key = runtime::transport::keys::Scenario::new(NAME).expect("key");
-    runtime::transport::start::wait_for_start(&watcher, &key, duration_s, Duration::from_secs(30))
+    runtime::transport::start::StartWait::declare(&watcher, &key, duration_s)
+        .and_then(|w| w.wait(Duration::from_secs(30)))
         .expect("the leader announces the start")
 }
 

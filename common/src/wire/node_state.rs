@@ -80,6 +80,18 @@ impl NodeState {
             len: bytes.len(),
             reason,
         };
+        // The version first, read where every version writes it (after the CDR_LE header
+        // coop writes), so that a sender of another version is told apart from garbage
+        // however its layout differs.
+        if let [0, 1, 0, 0, v0, v1, ..] = *bytes {
+            let version = u16::from_le_bytes([v0, v1]);
+            if version != WIRE_VERSION {
+                return Err(WireError::Version {
+                    what: WHAT,
+                    got: version,
+                });
+            }
+        }
         // Before decoding: a payload longer than any genuine one would be decoded (and
         // allocated) whole first.
         if bytes.len() > Self::MAX_ENCODED_LEN {
@@ -97,12 +109,6 @@ impl NodeState {
                 m.x.len(),
                 Self::encoded_len(m.x.len())
             )));
-        }
-        if m.version != WIRE_VERSION {
-            return Err(WireError::Version {
-                what: WHAT,
-                got: m.version,
-            });
         }
         let invalid = |reason: String| WireError::Invalid { what: WHAT, reason };
         let dim = m.dim as usize;
@@ -176,6 +182,16 @@ mod tests {
         let err = NodeState::decode_sample(&huge).unwrap_err();
         assert!(matches!(err, WireError::Malformed { .. }), "{err}");
         assert!(NodeState::decode_sample(&bytes[..bytes.len() - 1]).is_err());
+        // Another version is told so whatever its length (its layout may differ).
+        let mut other = NodeState::from_sample(&sample());
+        other.version = WIRE_VERSION + 1;
+        let mut bytes = other.encode();
+        bytes.extend_from_slice(&[0; 8]);
+        let err = NodeState::decode_sample(&bytes).unwrap_err();
+        assert!(
+            matches!(err, WireError::Version { got, .. } if got == WIRE_VERSION + 1),
+            "{err}"
+        );
     }
 
     #[test]

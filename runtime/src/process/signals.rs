@@ -39,9 +39,8 @@ impl StopFlag {
 }
 
 /// Runs a bounded transport wait in slices of at most 200 ms until it succeeds, `timeout`
-/// has passed (the last error is returned, naming the whole timeout and, for a start that
-/// never came, the unusable announcements ignored in every slice) or a stop was asked for
-/// (`Ok(None)`), so that a process still waiting for its neighbours or its start ends
+/// has passed (the last error is returned, naming the whole timeout) or a stop was asked
+/// for (`Ok(None)`), so that a process still waiting for its neighbours or its start ends
 /// promptly on SIGINT/SIGTERM.
 pub fn wait_unless_stopped<T>(
     stop: &StopFlag,
@@ -50,26 +49,20 @@ pub fn wait_unless_stopped<T>(
 ) -> Result<Option<T>, TransportError> {
     let slice = std::time::Duration::from_millis(200);
     let deadline = std::time::Instant::now() + timeout;
-    let mut ignored_before = 0;
     loop {
         let left = deadline.saturating_duration_since(std::time::Instant::now());
         match attempt(left.min(slice)) {
             Ok(v) => return Ok(Some(v)),
             Err(_) if stop.raised() => return Ok(None),
-            Err(mut e) => {
-                if let TransportError::NoStart { ignored, .. } = &mut e {
-                    *ignored += ignored_before;
-                    ignored_before = *ignored;
+            Err(mut e) if left <= slice => {
+                if let TransportError::MissingNodes { timeout: t, .. }
+                | TransportError::NoStart { timeout: t, .. } = &mut e
+                {
+                    *t = timeout;
                 }
-                if left <= slice {
-                    if let TransportError::MissingNodes { timeout: t, .. }
-                    | TransportError::NoStart { timeout: t, .. } = &mut e
-                    {
-                        *t = timeout;
-                    }
-                    return Err(e);
-                }
+                return Err(e);
             }
+            Err(_) => {}
         }
     }
 }
@@ -79,10 +72,9 @@ mod tests {
     use super::*;
     use std::time::Duration;
 
-    /// A start that never comes: the error names the whole timeout and every unusable
-    /// announcement of every slice, not only the last slice's.
+    /// A start that never comes: the last slice's error, naming the whole timeout.
     #[test]
-    fn a_wait_in_slices_reports_what_every_slice_ignored() {
+    fn a_wait_in_slices_names_the_whole_timeout() {
         let stop = StopFlag(Arc::new(AtomicBool::new(false)));
         let mut attempts = 0u64;
         let timeout = Duration::from_millis(500);
@@ -103,7 +95,7 @@ mod tests {
                 ignored,
                 timeout: t,
                 ..
-            } => assert_eq!((ignored, t), (2 * attempts, timeout)),
+            } => assert_eq!((ignored, t), (2, timeout)),
             other => panic!("{other}"),
         }
     }

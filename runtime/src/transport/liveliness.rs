@@ -59,6 +59,9 @@ impl Roster {
                 // `coop/<s>/01/alive` or `coop/<s>/x/alive`: no node's token (a node's key
                 // is its id in canonical decimal), counted and said, never a node.
                 let Some(node) = keys::node_of_alive(&scn, s.key_expr().as_str()) else {
+                    if s.kind() == SampleKind::Delete {
+                        return;
+                    }
                     let n = ignored_cb.fetch_add(1, Ordering::Relaxed) + 1;
                     if worth_logging(n) {
                         tracing::warn!(
@@ -95,8 +98,8 @@ impl Roster {
             .clone()
     }
 
-    /// Liveliness tokens seen under the run's `alive` keys whose key names no node (not
-    /// the canonical decimal id), each ignored.
+    /// Liveliness tokens that appeared under the run's `alive` keys with a key that names
+    /// no node (not the canonical decimal id), each ignored (their removal is not counted).
     pub fn ignored(&self) -> u64 {
         self.ignored.load(Ordering::Relaxed)
     }

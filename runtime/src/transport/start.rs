@@ -6,7 +6,7 @@
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{mpsc, Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use common::wire::StartAnnouncement;
 use zenoh::{Session, Wait};
@@ -14,7 +14,7 @@ use zenoh::{Session, Wait};
 use super::keys::{self, Scenario};
 use super::{wall_clock_ns, worth_logging, TransportError};
 
-/// Valid announcements buffered between the Zenoh callback and [`wait_for_start`] (the
+/// Valid announcements buffered between the Zenoh callback and [`StartWait::wait`] (the
 /// callback judges them, so garbage never takes a place); any one suffices, so extra
 /// ones are discarded when the buffer is full.
 const WAIT_BUFFER: usize = 16;
@@ -35,30 +35,64 @@ fn fits(
     scenario: &Scenario,
     duration_s: f64,
     now_ns: i64,
-) -> Result<(), String> {
+) -> Result<(), Misfit> {
     if a.scenario != scenario.as_str() {
-        return Err(format!("announcement names scenario {:?}", a.scenario));
-    }
-    if (a.duration_s - duration_s).abs() > 1e-9 {
-        return Err(format!(
-            "announcement of a {} s run, but this scenario says {duration_s} s: give every \
-             process the same --set overrides",
-            a.duration_s
-        ));
+        return Err(Misfit::other(format!(
+            "announcement names scenario {}",
+            shown(a.scenario.as_bytes())
+        )));
     }
     let ahead_s = a.start.as_ns().saturating_sub(now_ns) as f64 * 1e-9;
     if ahead_s > MAX_START_LEAD_S {
-        return Err(format!(
+        return Err(Misfit::other(format!(
             "announcement of a start {ahead_s:.0} s ahead (at most {MAX_START_LEAD_S} s)"
-        ));
+        )));
     }
-    if -ahead_s > duration_s + ENDED_SLACK_S {
-        return Err(format!(
+    if -ahead_s > a.duration_s + ENDED_SLACK_S {
+        return Err(Misfit::other(format!(
             "announcement of a run that ended {:.0} s ago",
-            -ahead_s - duration_s
-        ));
+            -ahead_s - a.duration_s
+        )));
+    }
+    if (a.duration_s - duration_s).abs() > 1e-9 {
+        return Err(Misfit {
+            reason: format!(
+                "announcement of a {} s run of this scenario, but this process's says \
+                 {duration_s} s: give every process the same --set overrides",
+                a.duration_s
+            ),
+            other_duration: Some(a.duration_s),
+        });
     }
     Ok(())
+}
+
+/// Why an announcement is not this process's run.
+struct Misfit {
+    reason: String,
+    /// The announced duration (s) when the announcement is of this scenario, in time,
+    /// and differs only in its duration: a run set up with other overrides.
+    other_duration: Option<f64>,
+}
+
+impl Misfit {
+    fn other(reason: String) -> Misfit {
+        Misfit {
+            reason,
+            other_duration: None,
+        }
+    }
+}
+
+/// Bytes from the network for a log line: lossy UTF-8, at most 120 characters, quoted.
+fn shown(bytes: &[u8]) -> String {
+    let text = String::from_utf8_lossy(bytes);
+    let cut: String = text.chars().take(120).collect();
+    if cut.len() < text.len() {
+        format!("{cut:?}...")
+    } else {
+        format!("{cut:?}")
+    }
 }
 
 /// Announcements a wait or a query refused: how many, and the last reason.
@@ -89,8 +123,8 @@ impl Ignored {
 }
 
 /// `bytes` as an announcement of this process's run ([`fits`]), or why not.
-fn judge(bytes: &[u8], scenario: &Scenario, duration_s: f64) -> Result<StartAnnouncement, String> {
-    let a = StartAnnouncement::decode(bytes).map_err(|e| e.to_string())?;
+fn judge(bytes: &[u8], scenario: &Scenario, duration_s: f64) -> Result<StartAnnouncement, Misfit> {
+    let a = StartAnnouncement::decode(bytes).map_err(|e| Misfit::other(e.to_string()))?;
     fits(&a, scenario, duration_s, wall_clock_ns())?;
     Ok(a)
 }
@@ -211,57 +245,77 @@ impl Drop for StartBeacon {
     }
 }
 
-/// Blocks until a start announcement of this run arrives (scenario `scenario`, lasting
-/// `duration_s` seconds: [`fits`]), or `timeout` passes. The others (malformed, of
-/// another wire version, scenario or duration, a start beyond [`MAX_START_LEAD_S`], a run
-/// over) are ignored in the subscriber's callback, so that a flood of them cannot crowd
-/// out the leader's, and counted: in the timeout error with the last reason, in a warning
-/// when a valid one came.
-pub fn wait_for_start(
-    session: &Session,
-    scenario: &Scenario,
-    duration_s: f64,
-    timeout: Duration,
-) -> Result<StartAnnouncement, TransportError> {
-    let deadline = Instant::now() + timeout;
-    let (tx, rx) = mpsc::sync_channel::<StartAnnouncement>(WAIT_BUFFER);
-    let ignored = Arc::new(Mutex::new(Ignored::default()));
-    let key = keys::start(scenario);
-    let (name, tally) = (scenario.clone(), Arc::clone(&ignored));
-    let _sub = session
-        .declare_subscriber(key.clone())
-        .callback(
-            move |s| match judge(&s.payload().to_bytes(), &name, duration_s) {
-                // A full buffer means valid announcements are already waiting.
-                Ok(a) => {
-                    let _ = tx.try_send(a);
-                }
-                Err(reason) => tally
-                    .lock()
-                    .unwrap_or_else(PoisonError::into_inner)
-                    .note(reason),
-            },
-        )
-        .wait()
-        .map_err(|e| TransportError::zenoh(format!("declare subscriber on {key}"), e))?;
-    let got = rx.recv_timeout(deadline.saturating_duration_since(Instant::now()));
-    drop(_sub);
-    let ignored = std::mem::take(&mut *ignored.lock().unwrap_or_else(PoisonError::into_inner));
-    match got {
-        Ok(a) => {
-            ignored.warn("waiting for the start");
-            Ok(a)
+/// A wait for the start announcement of this run (scenario `scenario`, lasting
+/// `duration_s` seconds: [`fits`]) from one subscription that a process declares once and
+/// keeps while it waits (a wait is cut into slices to notice signals, like
+/// [`Roster`](super::liveliness::Roster)). The others (malformed, of another wire
+/// version, scenario or duration, a start beyond [`MAX_START_LEAD_S`], a run over) are
+/// ignored in the subscriber's callback, so that a flood of them cannot crowd out the
+/// leader's, and counted over the whole wait: in the timeout error with the last reason,
+/// in a warning when a valid one came.
+pub struct StartWait {
+    scenario: Scenario,
+    valid: mpsc::Receiver<StartAnnouncement>,
+    ignored: Arc<Mutex<Ignored>>,
+    _subscriber: zenoh::pubsub::Subscriber<()>,
+}
+
+impl StartWait {
+    /// Subscribes to the start key of `scenario`.
+    pub fn declare(
+        session: &Session,
+        scenario: &Scenario,
+        duration_s: f64,
+    ) -> Result<StartWait, TransportError> {
+        let (tx, valid) = mpsc::sync_channel::<StartAnnouncement>(WAIT_BUFFER);
+        let ignored = Arc::new(Mutex::new(Ignored::default()));
+        let key = keys::start(scenario);
+        let (name, tally) = (scenario.clone(), Arc::clone(&ignored));
+        let subscriber = session
+            .declare_subscriber(key.clone())
+            .callback(
+                move |s| match judge(&s.payload().to_bytes(), &name, duration_s) {
+                    // A full buffer means valid announcements are already waiting.
+                    Ok(a) => {
+                        let _ = tx.try_send(a);
+                    }
+                    Err(misfit) => tally
+                        .lock()
+                        .unwrap_or_else(PoisonError::into_inner)
+                        .note(misfit.reason),
+                },
+            )
+            .wait()
+            .map_err(|e| TransportError::zenoh(format!("declare subscriber on {key}"), e))?;
+        Ok(StartWait {
+            scenario: scenario.clone(),
+            valid,
+            ignored,
+            _subscriber: subscriber,
+        })
+    }
+
+    /// Blocks until a start announcement of this run has arrived, or `timeout` passes: the
+    /// error then counts every announcement ignored since [`StartWait::declare`].
+    pub fn wait(&self, timeout: Duration) -> Result<StartAnnouncement, TransportError> {
+        let got = self.valid.recv_timeout(timeout);
+        let ignored = self.ignored.lock().unwrap_or_else(PoisonError::into_inner);
+        match got {
+            Ok(a) => {
+                ignored.warn("waiting for the start");
+                Ok(a)
+            }
+            Err(_) => Err(TransportError::NoStart {
+                scenario: self.scenario.to_string(),
+                timeout,
+                ignored: ignored.count,
+                last: if ignored.last.is_empty() {
+                    String::new()
+                } else {
+                    format!(": {}", ignored.last)
+                },
+            }),
         }
-        Err(_) => Err(TransportError::NoStart {
-            scenario: scenario.to_string(),
-            timeout,
-            ignored: ignored.count,
-            last: if ignored.last.is_empty() {
-                String::new()
-            } else {
-                format!(": {}", ignored.last)
-            },
-        }),
     }
 }
 
@@ -294,7 +348,10 @@ pub fn serve_start(
 /// announcement of this run (scenario `scenario`, lasting `duration_s` s: [`fits`]) among
 /// the replies, or `None` when no process answers within `timeout` (a run that has not
 /// started: nobody serves it yet, and the query returns as soon as the network says
-/// so). Error replies and unusable announcements are ignored, counted and warned about.
+/// so). Error replies and unusable announcements are ignored, counted and warned about;
+/// but when no reply fits and one is of this scenario's run under way with another
+/// duration (processes set up with other `--set`s), that is an error: starting a second
+/// run beside it would mix two runs on one network.
 pub fn query_start(
     session: &Session,
     scenario: &Scenario,
@@ -308,19 +365,36 @@ pub fn query_start(
         .wait()
         .map_err(|e| TransportError::zenoh(format!("query {key}"), e))?;
     let mut ignored = Ignored::default();
+    let mut other_duration = None;
     let mut found = None;
     while let Ok(reply) = replies.recv() {
         let judged = match reply.result() {
             Ok(sample) => judge(&sample.payload().to_bytes(), scenario, duration_s),
-            Err(e) => Err(format!("error reply: {:?}", e.payload().to_bytes())),
+            Err(e) => Err(Misfit::other(format!(
+                "error reply: {}",
+                shown(&e.payload().to_bytes())
+            ))),
         };
         match judged {
             Ok(a) => {
                 found = Some(a);
                 break;
             }
-            Err(reason) => ignored.note(reason),
+            Err(misfit) => {
+                other_duration = misfit.other_duration.or(other_duration);
+                ignored.note(misfit.reason);
+            }
         }
+    }
+    if let (None, Some(theirs)) = (&found, other_duration) {
+        return Err(TransportError::Config {
+            field: "time.duration_s",
+            value: duration_s.to_string(),
+            reason: format!(
+                "a run of this scenario lasting {theirs} s is under way (its processes \
+                 answered the start query): give every process the same --set overrides"
+            ),
+        });
     }
     ignored.warn("asking for the start of a run under way");
     Ok(found)
