@@ -171,6 +171,12 @@ fn an_error_in_the_file_names_its_line() {
     let cons = std::fs::read_to_string(scenario_path(CONS)).unwrap();
     let e = Scenario::from_str(&cons, "c.toml", &["agents.0.node=-3".into()]).unwrap_err();
     assert_eq!((e.field.as_str(), e.line), ("agents[0].node", None), "{e}");
+    let rule = format!(
+        "{text}\n[[netem.edges]]\nfrom = 1\nto = 2\nloss = {{ model = \"bernoulli\", p = 0.1 }}\n"
+    );
+    let e =
+        Scenario::from_str(&rule, "ch5.toml", &["netem.edges.0.loss.p=2.0".into()]).unwrap_err();
+    assert!(e.field.ends_with(".loss.p") && e.line.is_none(), "{e}");
     // A missing top-level field is named alone.
     let e = Scenario::from_str(&text.replace("seed = 1\n", ""), "ch5.toml", &[]).unwrap_err();
     assert_eq!(e.to_string(), "ch5.toml: missing field `seed`");
@@ -198,7 +204,8 @@ fn an_error_in_the_file_names_its_line() {
         assert_eq!((e.field.as_str(), e.line), (field, Some(line)), "{e}");
         assert!(e.message.starts_with(message), "{e}");
     }
-    // So is one inside a table chosen by its `kind` (serde reads it whole).
+    // So is one inside a table chosen by its `kind` (serde reads it whole; the
+    // controller's table is parsed by its own code).
     for (from, to, field, message) in [
         (
             "nominal = { m1 = 1.0,",
@@ -212,6 +219,12 @@ fn an_error_in_the_file_names_its_line() {
             "disturbance.kind",
             "unknown variant `gauss`",
         ),
+        (
+            "neurons = 6",
+            "neurons = \"x\"",
+            "controller.nn.neurons",
+            "invalid type: string \"x\", expected usize",
+        ),
     ] {
         let broken = text.replacen(from, to, 1);
         let line = broken.lines().position(|l| l.contains(to)).unwrap() + 1;
@@ -219,6 +232,32 @@ fn an_error_in_the_file_names_its_line() {
         assert_eq!((e.field.as_str(), e.line), (field, Some(line)), "{e}");
         assert!(e.message.starts_with(message), "{e}");
     }
+}
+
+/// The links of a run together hold at most 1e6 periods (the simulator builds them all):
+/// 132 links of 12 nodes, each within its own bound at 10 s of 1 ms periods, are refused.
+#[test]
+fn the_links_of_a_run_hold_a_bounded_number_of_periods_together() {
+    let edges: Vec<String> = (1..=12)
+        .flat_map(|i| {
+            (1..=12)
+                .filter(move |&j| j != i)
+                .map(move |j| format!("{{from={j},to={i}}}"))
+        })
+        .collect();
+    let graph = format!(
+        "graph={{nodes=12,edges=[{}],pins=[{{node=1}}]}}",
+        edges.join(",")
+    );
+    let delayed = |ms: u32| load(CH5, &[&graph, &format!("netem.default={{delay_ms={ms}}}")]);
+    assert!(delayed(1000).is_ok());
+    let e = delayed(10_000).unwrap_err();
+    assert_eq!(e.field, "netem", "{e}");
+    assert!(
+        e.message
+            .contains("133 links' worst delays hold 1.330e6 periods"),
+        "{e}"
+    );
 }
 
 /// Times loading takes but warns about: a horizon that is not a whole number of periods

@@ -108,6 +108,27 @@ pub fn switched_control(u_c: f64, u_r: f64, indicator: f64, s: f64, gamma: f64) 
     }
 }
 
+/// Eqs. (3.24-3.27) from the estimates `f_hat`, `g_hat`, the auxiliary `nu` and the
+/// sliding error `r`: `(u, u_c, u_r, I)`. The certainty-equivalence control `u_c` divides
+/// by `g_hat`, which the tuning may bring to 0 (tanh features take both signs): then
+/// `u_c` is infinite and `u` is the limit of (3.27) as `|u_c|` grows, `u_r` written
+/// without the division (`|g_hat| |u_c| = |nu - f_hat|`), instead of NaN.
+fn control(gains: &BcfGains, f_hat: f64, g_hat: f64, nu: f64, r: f64) -> (f64, f64, f64, f64) {
+    let u_c = (-f_hat + nu) / g_hat;
+    let indicator = if g_hat >= gains.g_lower && u_c.abs() <= gains.s {
+        1.0
+    } else {
+        0.0
+    };
+    if !u_c.is_finite() {
+        let u_r = gains.mu * ((-f_hat + nu).abs() / gains.g_lower) * sgn(r);
+        return (u_r, u_c, u_r, indicator);
+    }
+    let u_r = gains.mu * (g_hat.abs() / gains.g_lower) * u_c.abs() * sgn(r);
+    let u = switched_control(u_c, u_r, indicator, gains.s, gains.gamma);
+    (u, u_c, u_r, indicator)
+}
+
 /// One control step of node i of order `M`, then one explicit-Euler step of the tuning
 /// laws (3.31-3.32) over `dt` (s). `tuning` carries `p_i` and `d_i + b_i` of the graph.
 pub fn step<const M: usize>(
@@ -147,14 +168,7 @@ pub fn step<const M: usize>(
     );
     let f_hat = ad.w_f.dot(&phi_f);
     let g_hat = ad.w_g.dot(&phi_g);
-    let u_c = (-f_hat + nu) / g_hat;
-    let indicator = if g_hat >= gains.g_lower && u_c.abs() <= gains.s {
-        1.0
-    } else {
-        0.0
-    };
-    let u_r = gains.mu * (g_hat.abs() / gains.g_lower) * u_c.abs() * sgn(r);
-    let u = switched_control(u_c, u_r, indicator, gains.s, gains.gamma);
+    let (u, u_c, u_r, indicator) = control(gains, f_hat, g_hat, nu, r);
 
     let tuning = BcfTuning {
         d_plus_b,
@@ -195,5 +209,28 @@ mod tests {
         // Far inside the region the NN control dominates.
         let u = switched_control(10.0, 100.0, 1.0, s, gamma);
         assert!((u - 10.0).abs() < 0.5 * 90.0 * (-19.0f64).exp() + 1e-12);
+    }
+
+    /// An estimate `g^` of exactly 0 gives the robust control, finite, and near 0 the same
+    /// to rounding.
+    #[test]
+    fn a_zero_input_gain_estimate_gives_the_robust_control() {
+        let gains = BcfGains {
+            lambda: vec![1.0],
+            c: 1.0,
+            gamma: 0.05,
+            g_lower: 0.5,
+            s: 400.0,
+            mu: 2.0,
+            kappa: 0.0,
+            f_gain: 1.0,
+            g_gain: 1.0,
+        };
+        let (f_hat, nu, r) = (1.0, 4.0, -0.5);
+        let (u, u_c, u_r, indicator) = control(&gains, f_hat, 0.0, nu, r);
+        assert!(u_c.is_infinite() && indicator == 0.0);
+        assert_eq!((u, u_r), (-12.0, -12.0), "mu |nu - f^| / g_lower sgn(r)");
+        let (near, ..) = control(&gains, f_hat, 1e-12, nu, r);
+        assert!((near - u).abs() < 1e-9, "{near}");
     }
 }

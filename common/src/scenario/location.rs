@@ -58,6 +58,25 @@ pub fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError
     }
 }
 
+/// `err` whose message starts with the path inside its field where it is (`nn.neurons:
+/// invalid type: ...` at `controller`, as the controller table's own parser writes it)
+/// with that path moved into the field (`controller.nn.neurons`). serde's own messages
+/// never start with a bare path and a colon.
+pub fn path_in_message(err: ScenarioError) -> ScenarioError {
+    let inner = err.message.split_once(": ").filter(|(path, _)| {
+        !path.is_empty()
+            && path
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || matches!(c, '_' | '.' | '[' | ']'))
+    });
+    match inner {
+        Some((path, message)) if !err.field.is_empty() => {
+            ScenarioError::new(format!("{}.{path}", err.field), message)
+        }
+        _ => err,
+    }
+}
+
 /// `err` at a table chosen by its `kind` (`model`, `leader`, `disturbance`,
 /// `agents[1].model`: serde reads such a table whole and loses the path inside it) made
 /// precise when exactly one setting inside the table is what the message describes: the
@@ -139,7 +158,15 @@ fn search(path: &str, key: &str, value: &toml::Value, message: &str, found: &mut
     }
 }
 
+/// Whether `field` (as an error names it: `agents[0].node`, `netem.edges[0] (1->2).loss.p`)
+/// is `key` (as an override writes it: `agents.0.node`) or inside it, compared step by step.
+pub fn is_within(field: &str, key: &str) -> bool {
+    let (field, key) = (steps(field), steps(key));
+    !key.is_empty() && field.starts_with(&key)
+}
+
 /// One step of a field path.
+#[derive(PartialEq)]
 enum Step<'a> {
     Key(&'a str),
     Index(usize),
@@ -230,5 +257,44 @@ mod tests {
         // A missing leaf: the line of the deepest part that exists.
         assert_eq!(line_of_field(TEXT, "time.control_dt_s"), Some(3));
         assert_eq!(line_of_field(TEXT, "controller.c"), None);
+    }
+
+    #[test]
+    fn a_path_at_the_start_of_a_message_moves_into_the_field() {
+        let moved = |field, message| {
+            let e = path_in_message(ScenarioError::new(field, message));
+            (e.field, e.message)
+        };
+        assert_eq!(
+            moved(
+                "controller",
+                "nn.neurons: invalid type: string \"x\", expected usize"
+            ),
+            (
+                "controller.nn.neurons".to_owned(),
+                "invalid type: string \"x\", expected usize".to_owned()
+            )
+        );
+        let serde = "invalid type: string \"x\", expected usize";
+        assert_eq!(moved("time", serde), ("time".to_owned(), serde.to_owned()));
+        let missing = "missing field `kp`";
+        assert_eq!(
+            moved("controller", missing),
+            ("controller".to_owned(), missing.to_owned())
+        );
+    }
+
+    #[test]
+    fn a_field_is_within_the_key_that_set_it_however_each_writes_it() {
+        assert!(is_within("agents[0].node", "agents.0.node"));
+        assert!(is_within("agents[0].node", "agents"));
+        assert!(is_within(
+            "netem.edges[0] (1->2).loss.p",
+            "netem.edges.0.loss"
+        ));
+        assert!(!is_within("netem.edges[1] (2->3).loss.p", "netem.edges.0"));
+        assert!(!is_within("agents_extra", "agents"));
+        assert!(!is_within("time", "time.duration_s"));
+        assert!(!is_within("time", ""));
     }
 }

@@ -81,17 +81,11 @@ impl Scenario {
         source: &str,
         overrides: &[String],
     ) -> Result<Scenario, ScenarioError> {
-        // A field an override set has no line in the file. Errors write indices as
-        // `agents[0]` or `agents.0`, overrides as `agents.0`: compared segment by segment.
+        // A field an override set has no line in the file.
         let overridden = |field: &str| {
-            let field = field.replace('[', ".").replace(']', "");
-            overrides.iter().any(|o| {
-                let key = o.split('=').next().unwrap_or("").trim();
-                !key.is_empty()
-                    && field
-                        .strip_prefix(key)
-                        .is_some_and(|rest| rest.is_empty() || rest.starts_with(['.', ' ']))
-            })
+            overrides
+                .iter()
+                .any(|o| location::is_within(field, o.split('=').next().unwrap_or("").trim()))
         };
         let fail = |mut e: ScenarioError| {
             if e.line.is_none() && !overridden(&e.field) {
@@ -122,10 +116,8 @@ impl Scenario {
                 let field = e.path().to_string();
                 let field = if field == "." { String::new() } else { field };
                 let err = ScenarioError::new(field, e.into_inner().message().to_owned());
-                fail(location::inside_tagged(
-                    &value,
-                    location::inside_edge_rule(&value, err),
-                ))
+                let err = location::path_in_message(location::inside_edge_rule(&value, err));
+                fail(location::inside_tagged(&value, err))
             })?;
         validate::check(&spec).map_err(fail)?;
         Ok(Scenario {

@@ -394,14 +394,28 @@ impl TryFrom<toml::Table> for ControllerSpec {
             ),
         };
         let nn = t.remove("nn");
+        // Errors inside the table start with the path they are at (`nn.neurons: ...`),
+        // which the loader moves into the error's field (`controller.nn.neurons`).
+        fn parse<T: serde::de::DeserializeOwned>(
+            v: toml::Value,
+            prefix: &str,
+        ) -> Result<T, String> {
+            serde_path_to_error::deserialize(v).map_err(|e| {
+                let path = e.path().to_string();
+                let message = e.inner().message();
+                match (prefix, path.as_str()) {
+                    ("", ".") => message.to_owned(),
+                    (_, ".") => format!("{prefix}: {message}"),
+                    ("", _) => format!("{path}: {message}"),
+                    _ => format!("{prefix}.{path}: {message}"),
+                }
+            })
+        }
         let parse_nn = |nn: Option<toml::Value>| -> Result<NnSpec, String> {
-            let v = nn.ok_or("missing table `nn`")?;
-            serde_path_to_error::deserialize(v)
-                .map_err(|e| format!("nn.{}: {}", e.path(), e.inner().to_string().trim_end()))
+            parse(nn.ok_or("missing table `nn`")?, "nn")
         };
         fn gains<T: serde::de::DeserializeOwned>(t: toml::Table) -> Result<T, String> {
-            serde_path_to_error::deserialize(toml::Value::Table(t))
-                .map_err(|e| format!("{}: {}", e.path(), e.inner().to_string().trim_end()))
+            parse(toml::Value::Table(t), "")
         }
         let no_nn = |nn: &Option<toml::Value>| {
             if nn.is_some() {

@@ -91,6 +91,10 @@ pub const MAX_PLANT_STEPS: f64 = 1e9;
 /// period, twice for a link (duplicates): 100 s at 1 kHz.
 pub const MAX_BUFFERED_PERIODS: f64 = 100_000.0;
 
+/// Most control periods all the links of a run may hold together (the simulator builds
+/// them all in one process): about 400 MB.
+pub const MAX_BUFFERED_PERIODS_TOTAL: f64 = 1_000_000.0;
+
 /// Most phases of `[[graph.schedule]]`.
 pub const MAX_PHASES: usize = 10_000;
 
@@ -658,6 +662,7 @@ fn check_netem(s: &ScenarioSpec) -> Check {
     })?;
     // A link is sized for the messages its worst delay holds: one that delays beyond the
     // run delivers nothing in it (and would be sized for periods the run does not have).
+    let mut total = 0.0;
     for id in &topology {
         let worst = worst_delay_s(cfg.edge_config(*id));
         if worst > s.time.duration_s {
@@ -677,6 +682,19 @@ fn check_netem(s: &ScenarioSpec) -> Check {
             worst,
             s.time.control_dt_s,
         )?;
+        total += worst / s.time.control_dt_s;
+    }
+    if total > MAX_BUFFERED_PERIODS_TOTAL {
+        return Err(ScenarioError::new(
+            "netem",
+            format!(
+                "the {} links' worst delays hold {total:.3e} periods of time.control_dt_s = \
+                 {} s together; at most {MAX_BUFFERED_PERIODS_TOTAL:.0e} are supported \
+                 (shorter delays, fewer links or a longer period)",
+                topology.len(),
+                s.time.control_dt_s
+            ),
+        ));
     }
     for (i, sw) in cfg.switches.iter().enumerate() {
         if sw.at_s > s.time.duration_s {
