@@ -234,8 +234,9 @@ fn an_error_in_the_file_names_its_line() {
     }
 }
 
-/// The links of a run together hold at most 1e6 periods (the simulator builds them all):
-/// 132 links of 12 nodes, each within its own bound at 10 s of 1 ms periods, are refused.
+/// The links of a run together hold at most 1e6 periods (the simulator builds them all;
+/// each link alone may hold 1e5, and a 30-node complete digraph has 870): 132 links of 12
+/// nodes, each within its own bound at 10 s of 1 ms periods, are refused.
 #[test]
 fn the_links_of_a_run_hold_a_bounded_number_of_periods_together() {
     let edges: Vec<String> = (1..=12)

@@ -33,7 +33,8 @@ pub fn bcf_f_rate(
 }
 
 /// Eq. (3.32): `W_g' = -I_i [G phi_g u_c r p_i (d_i + b_i) + kappa G W_g]` with `G = g_gain I`.
-/// `indicator` is `I_i` (1 or 0): tuning stops while the robustifying term is in charge.
+/// `indicator` is `I_i` (1 or 0): tuning stops while the robustifying term is in charge,
+/// whatever `u_c` is then (infinite when `g^ = 0`: the rate is 0, not `0 x inf`).
 pub fn bcf_g_rate(
     c: &BcfTuning,
     w: &DVector<f64>,
@@ -41,6 +42,10 @@ pub fn bcf_g_rate(
     (u_c, r, indicator): (f64, f64, f64),
     out: &mut DVector<f64>,
 ) {
+    if indicator == 0.0 {
+        out.fill(0.0);
+        return;
+    }
     let a = c.g_gain * u_c * r * c.p_i * c.d_plus_b;
     for k in 0..w.len() {
         out[k] = -indicator * (a * phi[k] + c.kappa * c.g_gain * w[k]);
@@ -110,6 +115,8 @@ mod tests {
         };
         bcf_g_rate(&c, &w, &phi.as_view(), (3.0, 1.0, 0.0), &mut out);
         assert!(out.iter().all(|v| *v == 0.0));
+        bcf_g_rate(&c, &w, &phi.as_view(), (f64::INFINITY, 1.0, 0.0), &mut out);
+        assert!(out.iter().all(|v| *v == 0.0), "{out}");
         bcf_g_rate(&c, &w, &phi.as_view(), (3.0, 1.0, 1.0), &mut out);
         assert!(out.iter().all(|v| (*v + (3.0 + 0.001)).abs() < 1e-12));
     }

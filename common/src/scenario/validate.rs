@@ -92,7 +92,9 @@ pub const MAX_PLANT_STEPS: f64 = 1e9;
 pub const MAX_BUFFERED_PERIODS: f64 = 100_000.0;
 
 /// Most control periods all the links of a run may hold together (the simulator builds
-/// them all in one process): about 400 MB.
+/// them all in one process, about 300 MB at this bound; each link alone may hold
+/// [`MAX_BUFFERED_PERIODS`], and a 30-node complete digraph has 870 links). Checked for
+/// every binary, as every check is, though an agent holds only its own in-links.
 pub const MAX_BUFFERED_PERIODS_TOTAL: f64 = 1_000_000.0;
 
 /// Most phases of `[[graph.schedule]]`.
