@@ -201,3 +201,53 @@ fn followers_learn_their_leader_path_and_p_i_on_the_live_links() {
         assert!((s.q - 1.0).abs() < 1e-12, "node {}: q {}", s.node, s.q);
     }
 }
+
+/// README ("Network impairment in the scenario", what the simulator found): extrapolating
+/// over the age of a constant delay on every edge of example 5.6 diverges at 10 ms within
+/// 0.3 s (0.215 s measured) and at 5 ms with processing delay as well (0.148 s); at 5 ms
+/// alone the 40 s run to the end but do not track (tail RMS 7.1 to 16.2 rad), where
+/// `hold` tracks at 20 ms (tail RMS 0.078 to 0.130). Bounds: the published figures within
+/// 2x.
+#[test]
+fn extrapolation_and_a_constant_delay_do_not_mix_on_example_5_6() {
+    let run = |sets: &[&str]| {
+        run_report(
+            &load("ch5_manipulators.toml", sets).unwrap(),
+            &mut common::sim::NoObserver,
+        )
+    };
+    let extrapolate = "robustness.stale=\"extrapolate\"";
+    for sets in [
+        &["netem.default={delay_ms=10}", extrapolate][..],
+        &[
+            "netem.default={delay_ms=5}",
+            extrapolate,
+            "robustness.processing_delay=true",
+        ],
+    ] {
+        match run(sets) {
+            Err(SimError::Diverged(d)) => assert!(d.t < 0.3, "{sets:?}: {d}"),
+            other => panic!("{sets:?} should diverge: {other:?}"),
+        }
+    }
+    let tails = |sets: &[&str]| -> Vec<f64> {
+        let r = run(sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+        r.summary
+            .agents
+            .iter()
+            .map(|a| a.tracking_error_rms_tail)
+            .collect()
+    };
+    let extrapolated = tails(&["netem.default={delay_ms=5}", extrapolate]);
+    assert!(
+        extrapolated
+            .iter()
+            .all(|&t| t > 7.1 / 2.0 && t < 2.0 * 16.2),
+        "{extrapolated:?}"
+    );
+    let held = tails(&["netem.default={delay_ms=20}"]);
+    assert!(
+        held.iter().all(|&t| t > 0.078 / 2.0 && t < 2.0 * 0.130),
+        "{held:?}"
+    );
+}
