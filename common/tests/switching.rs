@@ -49,6 +49,8 @@ fn each_switch_changes_the_graph_the_laws_use() {
     assert!(warnings[0].contains("from 5 s"), "{warnings:?}");
     let topology = s.topology();
     assert_eq!(topology.phases().len(), 3);
+    // Built once per scenario and kept (every follower reads the same), not per call.
+    assert!(std::ptr::eq(topology, s.topology()) && std::ptr::eq(s.graph(), s.graph()));
 
     let mut obs = Node1::default();
     let report = run_report(&s, &mut obs).unwrap();

@@ -133,23 +133,24 @@ fn perturbed<T: Serialize + DeserializeOwned>(nominal: &T, uncertainty: &T) -> T
 impl Scenario {
     /// The communication digraph (validated at load); with a switching schedule, the one
     /// in force from t = 0 until the first switch.
-    pub fn graph(&self) -> Digraph {
-        let g = &self.spec.graph;
-        Digraph::new(g.nodes, &g.edges, &g.pins).expect("validated at load")
+    pub fn graph(&self) -> &Digraph {
+        &self.topology().phases()[0].graph
     }
 
-    /// The graph and its switching schedule (`[[graph.schedule]]`).
-    pub fn topology(&self) -> Topology {
-        let g = &self.spec.graph;
-        let switches = g
-            .schedule
-            .iter()
-            .map(|p| {
-                let graph = Digraph::new(g.nodes, &p.edges, &p.pins).expect("validated at load");
-                (p.at_s, graph)
-            })
-            .collect();
-        Topology::new(self.graph(), switches)
+    /// The graph and its switching schedule (`[[graph.schedule]]`), built on the first
+    /// call from `spec.graph` (which must not change after it) and kept.
+    pub fn topology(&self) -> &Topology {
+        self.topology.get_or_init(|| {
+            let g = &self.spec.graph;
+            let graph =
+                |edges, pins| Digraph::new(g.nodes, edges, pins).expect("validated at load");
+            let switches = g
+                .schedule
+                .iter()
+                .map(|p| (p.at_s, graph(&p.edges, &p.pins)))
+                .collect();
+            Topology::new(graph(&g.edges, &g.pins), switches)
+        })
     }
 
     /// What loading found worth a warning but not a refusal: phases of the switching

@@ -63,6 +63,10 @@ pub struct Scenario {
     pub text: String,
     /// Where it came from.
     pub source: String,
+    /// The digraph and its switching schedule, built from `spec.graph` on first use
+    /// ([`Scenario::topology`]): once per scenario, not once per follower (a schedule of
+    /// 150 phases of 254 nodes took 20 s to build 254 times).
+    topology: std::sync::OnceLock<crate::topology::Topology>,
 }
 
 impl Scenario {
@@ -124,6 +128,7 @@ impl Scenario {
             spec,
             text,
             source: source.to_owned(),
+            topology: std::sync::OnceLock::new(),
         })
     }
 }
