@@ -7,8 +7,16 @@
 
 use crate::support::load;
 use common::sample::Sample;
-use common::sim::{run_report, SimError, SimObserver};
+use common::sim::{run_report, SimError, SimObserver, SimReport};
 use common::telemetry::StepTelemetry;
+
+/// `ch5_manipulators.toml` with `sets`, run to its report.
+fn run(sets: &[&str]) -> Result<SimReport, SimError> {
+    run_report(
+        &load("ch5_manipulators.toml", sets).unwrap(),
+        &mut common::sim::NoObserver,
+    )
+}
 
 #[test]
 fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
@@ -47,12 +55,6 @@ fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
 /// bound changes nothing where no state reaches it: bit-identical on perfect links.
 #[test]
 fn a_state_bound_refuses_what_corruption_makes_implausible() {
-    let run = |sets: &[&str]| {
-        run_report(
-            &load("ch5_manipulators.toml", sets).unwrap(),
-            &mut common::sim::NoObserver,
-        )
-    };
     let corrupt = "netem.edges=[{from=2,to=3,corrupt=0.3}]";
     let bound = "robustness.max_abs_state=100";
     match run(&[corrupt, "time.duration_s=5"]) {
@@ -210,12 +212,6 @@ fn followers_learn_their_leader_path_and_p_i_on_the_live_links() {
 /// 2x.
 #[test]
 fn extrapolation_and_a_constant_delay_do_not_mix_on_example_5_6() {
-    let run = |sets: &[&str]| {
-        run_report(
-            &load("ch5_manipulators.toml", sets).unwrap(),
-            &mut common::sim::NoObserver,
-        )
-    };
     let extrapolate = "robustness.stale=\"extrapolate\"";
     for sets in [
         &["netem.default={delay_ms=10}", extrapolate][..],
