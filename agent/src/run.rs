@@ -96,19 +96,15 @@ pub fn run(
                 RxFate::Accepted(s) => (s.stamp_ns.max(0) as u64, s.seq),
                 RxFate::Rejected { .. } => (log_ns, 0),
             };
-            // A payload longer than any NodeState (refused as malformed) is recorded cut
-            // to one byte more than that, so that a flood of large puts cannot fill memory
-            // through the recorder's queue, and what is kept still decodes as refused
-            // (a cut to the longest length could be a valid state); its full size is in
-            // the RxEvent below.
-            let kept = ev.payload.len().min(NodeState::MAX_ENCODED_LEN + 1);
+            // A payload longer than any NodeState is recorded cut (its full size is in the
+            // RxEvent below).
             rec.message(
                 Direction::Rx,
                 ev.key,
                 MessageSchema::NODE_STATE,
                 log_ns,
                 publish_ns,
-                ev.payload[..kept].to_vec(),
+                NodeState::recordable(ev.payload).to_vec(),
             );
             if let RxFate::Rejected { reason, detail } = ev.fate {
                 let report = RxReport {

@@ -476,17 +476,6 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
     failure
 }
 
-/// Agent `node`'s end-of-run report in the run directory `out`.
-pub fn agent_report(out: &Path, node: u32) -> anyhow::Result<ProcessReport> {
-    let path = out.join(ProcessReport::file_name(
-        runtime::record::ProcessRole::Agent,
-        node,
-    ));
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("agent {node} wrote no report ({})", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("cannot read {}", path.display()))
-}
-
 /// The run summary from the agents' reports.
 fn collect_summary(
     scenario: &Scenario,
@@ -496,7 +485,7 @@ fn collect_summary(
     let mut agents = Vec::new();
     for i in 1..=scenario.spec.graph.nodes as u32 {
         agents.push(
-            agent_report(out, i)?
+            ProcessReport::read(out, runtime::record::ProcessRole::Agent, i)?
                 .summary
                 .with_context(|| format!("agent {i}'s report has no summary"))?,
         );

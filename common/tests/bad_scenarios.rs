@@ -85,7 +85,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH5, "controller.nn.kappa=-1.0", "controller.nn.kappa", ">= 0"),
     (CH3, "controller.nn.w_f0=inf", "controller.nn.w_f0", "finite"),
     (CH3, "controller.nn.w_g0=inf", "controller.nn.w_g0", "finite"),
-    (CH3, "controller.nn.w_g0=0.0", "controller.nn.w_g0", "must be positive (got 0)"),
+    (CH3, "controller.nn.w_g0=0.0", "controller.nn.w_g0", "must be a positive finite number (got 0): the law divides"),
     // check_pch_shaping() and check_pch()
     (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
     (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),

@@ -24,7 +24,8 @@ struct LeaderArgs {
     common: ProcessArgs,
     /// Time between "everyone is alive" and scenario t = 0, ms (at most a day): long
     /// enough for the announcement and the initial states to reach every process.
-    #[arg(long, default_value_t = 1000, value_parser = clap::value_parser!(u64).range(0..=86_400_000))]
+    #[arg(long, default_value_t = 1000,
+          value_parser = clap::value_parser!(u64).range(0..=start::MAX_START_DELAY_MS))]
     start_delay_ms: u64,
 }
 

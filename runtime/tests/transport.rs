@@ -517,7 +517,7 @@ fn a_restarted_leader_learns_the_start_and_refuses_a_run_of_another_duration() {
     let e = start::query_start(&s0, &scenario, 40.0, quick).unwrap_err();
     let msg = e.to_string();
     assert!(
-        msg.contains("duration_s") && msg.contains("lasting 10 s"),
+        msg.contains("duration_s") && msg.contains("a 10 s run"),
         "{msg}"
     );
 }

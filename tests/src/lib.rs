@@ -436,10 +436,7 @@ pub fn wait_for_scenario_time(
 
 /// The end-of-run report `<dir>/<role>-<node>.report.json`.
 pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
-    let path = dir.join(ProcessReport::file_name(role, node));
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read {}: {e}", path.display()));
-    serde_json::from_str(&text).unwrap_or_else(|e| panic!("cannot parse {}: {e}", path.display()))
+    ProcessReport::read(dir, role, node).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
 /// The final `LoopStats` record of node `node` in `rec` (scenario `scenario`).

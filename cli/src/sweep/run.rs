@@ -8,7 +8,8 @@ use anyhow::Context;
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
 use common::sim::{self, NoObserver, SimError};
-use runtime::process::report::Ended;
+use runtime::process::report::{Ended, ProcessReport};
+use runtime::record::ProcessRole;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -122,7 +123,7 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
     // An agent that diverged stopped at its last finite state, so its figures can look
     // settled: its report says how it ended, and the run is diverged as in the simulator.
     for a in &summary.agents {
-        let report = crate::launch::agent_report(&dir, a.node)?;
+        let report = ProcessReport::read(&dir, ProcessRole::Agent, a.node)?;
         if report.ended == Ended::Diverged {
             return Ok(Outcome::Diverged {
                 node: a.node,

@@ -110,11 +110,11 @@ pub fn switched_control(u_c: f64, u_r: f64, indicator: f64, s: f64, gamma: f64) 
 
 /// Eqs. (3.24-3.27) from the estimates `f_hat`, `g_hat`, the auxiliary `nu` and the
 /// sliding error `r`: `(u, u_c, u_r, I)`. The certainty-equivalence control `u_c` divides
-/// by `g_hat`, which the tuning may bring to exactly 0 (tanh features take both signs):
-/// then `u_c` is not finite, `I = 0` (no tuning of `W_g`, [`bcf_g_rate`]) and `u` is the
-/// limit of (3.27) as `|u_c|` grows, `u_r` written without the division (`|g_hat| |u_c| =
-/// |nu - f_hat|`), instead of NaN. A NaN `g_hat` (NaN weights) stays NaN, and the node's
-/// divergence is reported.
+/// by `g_hat`, which the tuning may bring to 0 or so near it that `u_c` overflows (tanh
+/// features take both signs): then `u_c` is not finite, `I = 0` (no tuning of `W_g`,
+/// [`bcf_g_rate`]) and `u` is the limit of (3.27) as `|u_c|` grows, `u_r` written without
+/// the division (`|g_hat| |u_c| = |nu - f_hat|`), instead of NaN. A NaN `g_hat` (NaN
+/// weights) stays NaN, and the node's divergence is reported.
 fn control(gains: &BcfGains, f_hat: f64, g_hat: f64, nu: f64, r: f64) -> (f64, f64, f64, f64) {
     let u_c = (-f_hat + nu) / g_hat;
     let indicator = if g_hat >= gains.g_lower && u_c.abs() <= gains.s {
@@ -122,7 +122,7 @@ fn control(gains: &BcfGains, f_hat: f64, g_hat: f64, nu: f64, r: f64) -> (f64, f
     } else {
         0.0
     };
-    if g_hat == 0.0 {
+    if g_hat == 0.0 || u_c.is_infinite() {
         let u_r = gains.mu * ((-f_hat + nu).abs() / gains.g_lower) * sgn(r);
         return (u_r, u_c, u_r, indicator);
     }
@@ -234,6 +234,8 @@ mod tests {
         assert_eq!((u, u_r), (-12.0, -12.0), "mu |nu - f^| / g_lower sgn(r)");
         let (near, ..) = control(&gains, f_hat, 1e-12, nu, r);
         assert!((near - u).abs() < 1e-9, "{near}");
+        // So near 0 that u_c overflows: the same limit.
+        assert_eq!(control(&gains, f_hat, 1e-310, nu, r).0, u);
         assert_eq!(
             control(&gains, nu, 0.0, nu, r).0,
             0.0,

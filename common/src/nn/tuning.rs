@@ -48,7 +48,7 @@ pub fn bcf_g_rate(
     }
     let a = c.g_gain * u_c * r * c.p_i * c.d_plus_b;
     for k in 0..w.len() {
-        out[k] = -indicator * (a * phi[k] + c.kappa * c.g_gain * w[k]);
+        out[k] = -(a * phi[k] + c.kappa * c.g_gain * w[k]);
     }
 }
 

@@ -116,30 +116,27 @@ fn resolve<'a>(root: &'a toml::Table, field: &str) -> Option<&'a toml::Value> {
 /// that serde's `message` describes: `key` for an unknown field, `value` (or one inside
 /// it) for an invalid type or value or an unknown variant.
 fn search(path: &str, key: &str, value: &toml::Value, message: &str, found: &mut Vec<String>) {
-    let describes = |d: &str| {
-        ["invalid type: ", "invalid value: "].iter().any(|p| {
-            message
-                .strip_prefix(p)
-                .is_some_and(|m| m.starts_with(&format!("{d},")))
-        })
+    use serde::de::Unexpected;
+    // The value as serde describes what it did not expect (its own Display).
+    let unexpected = match value {
+        toml::Value::String(v) => Some(Unexpected::Str(v)),
+        toml::Value::Integer(v) => Some(Unexpected::Signed(*v)),
+        toml::Value::Float(v) => Some(Unexpected::Float(*v)),
+        toml::Value::Boolean(v) => Some(Unexpected::Bool(*v)),
+        toml::Value::Array(_) => Some(Unexpected::Seq),
+        toml::Value::Table(_) => Some(Unexpected::Map),
+        toml::Value::Datetime(_) => None,
     };
-    let hit = message.starts_with(&format!("unknown field `{key}`,"))
-        || match value {
-            toml::Value::String(v) => {
-                describes(&format!("string {v:?}"))
-                    || message.starts_with(&format!("unknown variant `{v}`,"))
-            }
-            toml::Value::Integer(v) => describes(&format!("integer `{v}`")),
-            // serde writes a float with a decimal point: `1.0`, not `1`.
-            toml::Value::Float(v) if v.fract() == 0.0 => {
-                describes(&format!("floating point `{v}.0`"))
-            }
-            toml::Value::Float(v) => describes(&format!("floating point `{v}`")),
-            toml::Value::Boolean(v) => describes(&format!("boolean `{v}`")),
-            toml::Value::Array(_) => describes("sequence"),
-            toml::Value::Table(_) => describes("map"),
-            toml::Value::Datetime(_) => false,
-        };
+    let described = unexpected.is_some_and(|u| {
+        ["invalid type: ", "invalid value: "]
+            .iter()
+            .any(|p| message.starts_with(&format!("{p}{u},")))
+    });
+    let hit = described
+        || message.starts_with(&format!("unknown field `{key}`,"))
+        || value
+            .as_str()
+            .is_some_and(|v| message.starts_with(&format!("unknown variant `{v}`,")));
     if hit {
         found.push(path.to_owned());
     }

@@ -549,17 +549,11 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
             non_negative("controller.g_gain", gains.g_gain)?;
             check_nn(nn)?;
             // The law divides by g^ = W_g^T phi(x) (3.27), which starts at w_g0 sum(phi).
-            if nn.w_g0 <= 0.0 {
-                return Err(ScenarioError::new(
-                    "controller.nn.w_g0",
-                    format!(
-                        "must be positive (got {}): the law divides by the estimate of g, \
-                         W_g^T phi(x), which starts at w_g0 times the sum of the features",
-                        nn.w_g0
-                    ),
-                ));
-            }
-            Ok(())
+            positive("controller.nn.w_g0", nn.w_g0).map_err(|mut e| {
+                e.message += ": the law divides by the estimate of g, W_g^T phi(x), which \
+                              starts at w_g0 times the sum of the features";
+                e
+            })
         }
         ControllerSpec::PchNeuroAdaptive { gains, nn } => {
             check_pch(gains, family)?;

@@ -71,6 +71,14 @@ impl NodeState {
     /// Longest genuine payload, bytes: [`MAX_DIM`] x [`MAX_ORDER`] values.
     pub const MAX_ENCODED_LEN: usize = Self::encoded_len(MAX_DIM * MAX_ORDER);
 
+    /// What of a received payload `bytes` a record keeps: all of it, or for one longer than
+    /// any NodeState, its first [`NodeState::MAX_ENCODED_LEN`] + 1 bytes, so that a flood
+    /// of large puts cannot fill memory through a recorder and what is kept still decodes
+    /// as refused (a cut to the longest length could be a valid state).
+    pub fn recordable(bytes: &[u8]) -> &[u8] {
+        &bytes[..bytes.len().min(Self::MAX_ENCODED_LEN + 1)]
+    }
+
     /// Decodes and validates a payload into a [`Sample`]: wrong version, impossible shape
     /// or non-finite values are errors, never panics.
     pub fn decode_sample(bytes: &[u8]) -> Result<Sample, WireError> {
@@ -80,9 +88,9 @@ impl NodeState {
             len: bytes.len(),
             reason,
         };
-        // The version first, read where every version writes it (after the CDR_LE header
+        // The version first where it can be read before decoding (after the CDR_LE header
         // coop writes), so that a sender of another version is told apart from garbage
-        // however its layout differs.
+        // however its layout differs; in another byte order, after decoding.
         if let [0, 1, 0, 0, v0, v1, ..] = *bytes {
             let version = u16::from_le_bytes([v0, v1]);
             if version != WIRE_VERSION {
@@ -109,6 +117,12 @@ impl NodeState {
                 m.x.len(),
                 Self::encoded_len(m.x.len())
             )));
+        }
+        if m.version != WIRE_VERSION {
+            return Err(WireError::Version {
+                what: WHAT,
+                got: m.version,
+            });
         }
         let invalid = |reason: String| WireError::Invalid { what: WHAT, reason };
         let dim = m.dim as usize;
@@ -188,6 +202,13 @@ mod tests {
         let mut bytes = other.encode();
         bytes.extend_from_slice(&[0; 8]);
         let err = NodeState::decode_sample(&bytes).unwrap_err();
+        assert!(
+            matches!(err, WireError::Version { got, .. } if got == WIRE_VERSION + 1),
+            "{err}"
+        );
+        // In the other byte order it is told so after decoding.
+        let be = cdr::serialize::<_, _, cdr::CdrBe>(&other, cdr::Infinite).unwrap();
+        let err = NodeState::decode_sample(&be).unwrap_err();
         assert!(
             matches!(err, WireError::Version { got, .. } if got == WIRE_VERSION + 1),
             "{err}"

@@ -78,7 +78,7 @@ pub struct ProcessArgs {
 }
 
 /// The scenario at `path` with `overrides`, as a process of this runtime (or the launcher
-/// of them) loads it: [`Scenario::load`], then [`check_runnable`].
+/// of them) loads it: [`Scenario::load`], then what a process can run (`check_runnable`).
 pub fn load_runnable(
     path: &std::path::Path,
     overrides: &[String],
@@ -97,7 +97,7 @@ pub const MIN_PERIOD_S: f64 = 1e-6;
 /// the leader if pinned) than an agent keeps per-source figures for (its sample-age
 /// histograms and the per-edge counts of its final `LoopStats`). Every binary checks it at
 /// load, so such a run fails before any process starts rather than once it has.
-pub fn check_runnable(scenario: &Scenario) -> Result<(), ScenarioError> {
+fn check_runnable(scenario: &Scenario) -> Result<(), ScenarioError> {
     let bad = |field: &str, message: String| ScenarioError {
         file: scenario.source.clone(),
         line: None,

@@ -125,6 +125,20 @@ impl ProcessReport {
 }
 
 impl ProcessReport {
+    /// Reads the report node `node` of `role` wrote into the run directory `dir`.
+    pub fn read(dir: &std::path::Path, role: ProcessRole, node: u32) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let path = dir.join(ProcessReport::file_name(role, node));
+        let text = std::fs::read_to_string(&path).with_context(|| {
+            format!(
+                "{} {node} wrote no report ({})",
+                role.name(),
+                path.display()
+            )
+        })?;
+        serde_json::from_str(&text).with_context(|| format!("cannot read {}", path.display()))
+    }
+
     /// Writes the report into the run directory `dir`, if any.
     pub fn write(&self, dir: Option<&std::path::Path>) -> anyhow::Result<()> {
         use anyhow::Context;

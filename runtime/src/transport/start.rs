@@ -19,10 +19,14 @@ use super::{wall_clock_ns, worth_logging, TransportError};
 /// ones are discarded when the buffer is full.
 const WAIT_BUFFER: usize = 16;
 
+/// Longest time a leader may put between "every follower is alive" and t = 0 (its
+/// `--start-delay-ms`), ms: a day.
+pub const MAX_START_DELAY_MS: u64 = 86_400_000;
+
 /// Latest start an announcement may give, s after the receiver's wall clock: the leader's
-/// `--start-delay-ms` limit (a day) plus a minute for clocks that disagree. A later one
-/// (forged, or from a clock years off) is ignored rather than waited for.
-pub const MAX_START_LEAD_S: f64 = 86_460.0;
+/// [`MAX_START_DELAY_MS`] plus a minute for clocks that disagree. A later one (forged, or
+/// from a clock years off) is ignored rather than waited for.
+const MAX_START_LEAD_S: f64 = MAX_START_DELAY_MS as f64 / 1000.0 + 60.0;
 
 /// How long after its end a run's announcement is still taken, s (clocks that disagree).
 const ENDED_SLACK_S: f64 = 1.0;
@@ -39,7 +43,7 @@ fn fits(
     if a.scenario != scenario.as_str() {
         return Err(Misfit::other(format!(
             "announcement names scenario {}",
-            shown(a.scenario.as_bytes())
+            shown(&a.scenario)
         )));
     }
     let ahead_s = a.start.as_ns().saturating_sub(now_ns) as f64 * 1e-9;
@@ -61,7 +65,7 @@ fn fits(
                  {duration_s} s: give every process the same --set overrides",
                 a.duration_s
             ),
-            other_duration: Some(a.duration_s),
+            other_duration: true,
         });
     }
     Ok(())
@@ -70,23 +74,22 @@ fn fits(
 /// Why an announcement is not this process's run.
 struct Misfit {
     reason: String,
-    /// The announced duration (s) when the announcement is of this scenario, in time,
-    /// and differs only in its duration: a run set up with other overrides.
-    other_duration: Option<f64>,
+    /// The announcement is of this scenario, in time, and differs only in its duration:
+    /// a run set up with other overrides.
+    other_duration: bool,
 }
 
 impl Misfit {
     fn other(reason: String) -> Misfit {
         Misfit {
             reason,
-            other_duration: None,
+            other_duration: false,
         }
     }
 }
 
-/// Bytes from the network for a log line: lossy UTF-8, at most 120 characters, quoted.
-fn shown(bytes: &[u8]) -> String {
-    let text = String::from_utf8_lossy(bytes);
+/// Text from the network for a log line: at most 120 characters, quoted.
+fn shown(text: &str) -> String {
     let cut: String = text.chars().take(120).collect();
     if cut.len() < text.len() {
         format!("{cut:?}...")
@@ -365,14 +368,14 @@ pub fn query_start(
         .wait()
         .map_err(|e| TransportError::zenoh(format!("query {key}"), e))?;
     let mut ignored = Ignored::default();
-    let mut other_duration = None;
+    let mut conflict = None;
     let mut found = None;
     while let Ok(reply) = replies.recv() {
         let judged = match reply.result() {
             Ok(sample) => judge(&sample.payload().to_bytes(), scenario, duration_s),
             Err(e) => Err(Misfit::other(format!(
                 "error reply: {}",
-                shown(&e.payload().to_bytes())
+                shown(&String::from_utf8_lossy(&e.payload().to_bytes()))
             ))),
         };
         match judged {
@@ -381,18 +384,19 @@ pub fn query_start(
                 break;
             }
             Err(misfit) => {
-                other_duration = misfit.other_duration.or(other_duration);
+                if misfit.other_duration {
+                    conflict = Some(misfit.reason.clone());
+                }
                 ignored.note(misfit.reason);
             }
         }
     }
-    if let (None, Some(theirs)) = (&found, other_duration) {
+    if let (None, Some(reason)) = (&found, conflict) {
         return Err(TransportError::Config {
             field: "time.duration_s",
             value: duration_s.to_string(),
             reason: format!(
-                "a run of this scenario lasting {theirs} s is under way (its processes \
-                 answered the start query): give every process the same --set overrides"
+                "a run is under way (its processes answered the start query): {reason}"
             ),
         });
     }
