@@ -139,19 +139,37 @@ fn launch_tracks_like_the_simulator() {
     );
     // Issue 11: a console people can read. Not a terminal here, so no colour codes; the
     // processes' dependencies (Zenoh) log at warn only, and the lines before the summary
-    // table (the launcher's and the processes', `[label]`-prefixed) stay few.
+    // table (the launcher's and the processes', `[label]`-prefixed) stay few. What a
+    // stalling host adds (overruns, samples a full queue dropped) is throttled rather than
+    // bounded in total, since a loaded machine stalls more: at most one overrun warning
+    // per process in a run shorter than the 30 s between them, and a gap warning per
+    // source only at the 1st, 10th, 100th and 1000th gap.
     let text = ran.out.text();
     assert!(!text.contains('\x1b'), "escape codes:\n{text}");
-    let status: Vec<&str> = text
-        .lines()
-        .filter(|l| l.starts_with("coop launch: t = "))
-        .collect();
-    let chatter = text
-        .lines()
-        .filter(|l| l.starts_with('[') || l.starts_with("coop launch"))
-        .count()
-        - status.len();
+    let mut status = Vec::new();
+    let mut throttled: HashMap<String, usize> = HashMap::new();
+    let mut chatter = 0;
+    for l in text.lines() {
+        let label = l.split(']').next().unwrap_or_default();
+        if l.starts_with("coop launch: t = ") {
+            status.push(l);
+        } else if l.contains("overrun(s) since the last report") {
+            *throttled.entry(format!("{label}] overruns")).or_default() += 1;
+        } else if l.contains("state samples missing") {
+            let source = l.split(" source=").nth(1).unwrap_or_default();
+            let source = source.split(' ').next().unwrap_or_default();
+            *throttled
+                .entry(format!("{label}] gaps from {source}"))
+                .or_default() += 1;
+        } else if l.starts_with('[') || l.starts_with("coop launch") {
+            chatter += 1;
+        }
+    }
     assert!(chatter <= 20, "{chatter} lines of chatter:\n{text}");
+    for (what, n) in &throttled {
+        let most = if what.ends_with("overruns") { 1 } else { 4 };
+        assert!(*n <= most, "{n} lines of {what} (at most {most}):\n{text}");
+    }
     // The status line, once a second here: every process reporting, a tracking error.
     assert!(
         status.len() >= 2
