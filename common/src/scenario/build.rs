@@ -137,20 +137,10 @@ impl Scenario {
         &self.topology().phases()[0].graph
     }
 
-    /// The graph and its switching schedule (`[[graph.schedule]]`), built on the first
-    /// call from `spec.graph` (which must not change after it) and kept.
+    /// The graph and its switching schedule (`[[graph.schedule]]`), as loading built and
+    /// checked them from `spec.graph`.
     pub fn topology(&self) -> &Topology {
-        self.topology.get_or_init(|| {
-            let g = &self.spec.graph;
-            let graph =
-                |edges, pins| Digraph::new(g.nodes, edges, pins).expect("validated at load");
-            let switches = g
-                .schedule
-                .iter()
-                .map(|p| (p.at_s, graph(&p.edges, &p.pins)))
-                .collect();
-            Topology::new(graph(&g.edges, &g.pins), switches)
-        })
+        &self.topology
     }
 
     /// What loading found worth a warning but not a refusal: phases of the switching

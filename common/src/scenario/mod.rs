@@ -57,16 +57,16 @@ impl ScenarioError {
 /// A loaded, validated scenario and the text it came from.
 #[derive(Clone, Debug)]
 pub struct Scenario {
-    /// The typed content.
+    /// The typed content, as validated (its graph is also held built, in
+    /// [`Scenario::topology`]: a changed `spec.graph` needs a new load).
     pub spec: ScenarioSpec,
     /// The TOML text after overrides (what a log records as the configuration).
     pub text: String,
     /// Where it came from.
     pub source: String,
-    /// The digraph and its switching schedule, built from `spec.graph` on first use
-    /// ([`Scenario::topology`]): once per scenario, not once per follower (a schedule of
-    /// 150 phases of 254 nodes took 20 s to build 254 times).
-    topology: std::sync::OnceLock<crate::topology::Topology>,
+    /// The digraph and its switching schedule, as validation built them from
+    /// `spec.graph` ([`Scenario::topology`]).
+    topology: crate::topology::Topology,
 }
 
 impl Scenario {
@@ -123,12 +123,12 @@ impl Scenario {
                 let err = location::path_in_message(location::inside_edge_rule(&value, err));
                 fail(location::inside_tagged(&value, err))
             })?;
-        validate::check(&spec).map_err(fail)?;
+        let topology = validate::check(&spec).map_err(fail)?;
         Ok(Scenario {
             spec,
             text,
             source: source.to_owned(),
-            topology: std::sync::OnceLock::new(),
+            topology,
         })
     }
 }

@@ -7,6 +7,7 @@ use crate::disturbance::DisturbanceSpec;
 use crate::graph::Digraph;
 use crate::node::inbox::{worst_delay_s, OWN_HISTORY_S};
 use crate::scenario::NnSpec;
+use crate::topology::Topology;
 
 type Check = Result<(), ScenarioError>;
 
@@ -111,8 +112,10 @@ const AUV_PITCH: usize = 4;
 /// at +-pi/2 (`cos theta = 0`).
 pub const MAX_PITCH_RAD: f64 = std::f64::consts::FRAC_PI_2 - 1e-3;
 
-/// Every check that needs more than the types.
-pub fn check(s: &ScenarioSpec) -> Check {
+/// Every check that needs more than the types; gives the digraph and its switching
+/// schedule it built on the way, which the scenario keeps (built once, not once per
+/// follower: a schedule of 150 phases of 254 nodes took 20 s to build 254 times).
+pub fn check(s: &ScenarioSpec) -> Result<Topology, ScenarioError> {
     if s.name.is_empty()
         || s.name.len() > MAX_NAME_LEN
         || !s
@@ -177,7 +180,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
     g.lyapunov_q()
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
-    check_schedule(s)?;
+    let switches = check_schedule(s)?;
 
     let family = check_model("model", &s.model)?;
     let mut seen = std::collections::BTreeSet::new();
@@ -227,8 +230,7 @@ pub fn check(s: &ScenarioSpec) -> Check {
             None => {}
         }
         if let Some(init) = &a.initial {
-            check_initial(&format!("{field}.initial"), init, f)?;
-            check_pitch(&format!("{field}.initial"), model, init)?;
+            check_initial(&format!("{field}.initial"), init, model)?;
         }
         if let Some(offset) = &a.offset {
             check_offset(&format!("{field}.offset"), offset, family)?;
@@ -255,10 +257,11 @@ pub fn check(s: &ScenarioSpec) -> Check {
         positive("robustness.max_abs_state", bound)?;
     }
     match s.disturbance {
-        DisturbanceSpec::None => Ok(()),
-        DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std),
-        DisturbanceSpec::Uniform { amplitude } => non_negative("disturbance.amplitude", amplitude),
+        DisturbanceSpec::None => {}
+        DisturbanceSpec::Gaussian { std } => non_negative("disturbance.std", std)?,
+        DisturbanceSpec::Uniform { amplitude } => non_negative("disturbance.amplitude", amplitude)?,
     }
+    Ok(Topology::new(g, switches))
 }
 
 /// What a sample of `family` carries, in words.
@@ -287,7 +290,11 @@ fn check_offset(field: &str, offset: &[f64], family: Family) -> Check {
     Ok(())
 }
 
-fn check_initial(field: &str, init: &[f64], family: Family) -> Check {
+/// An initial state of model `m`: empty (zeros) or one finite value per state, and a
+/// 6-DOF vehicle's pitch inside (-pi/2, pi/2), where the Euler-angle transformation
+/// `J(eta)` (thesis 4.7, `models::auv`) is regular.
+fn check_initial(field: &str, init: &[f64], m: &ModelSpec) -> Check {
+    let family = Family::of(m);
     let want = family.state_len();
     if !init.is_empty() && init.len() != want {
         return Err(ScenarioError::new(
@@ -295,7 +302,20 @@ fn check_initial(field: &str, init: &[f64], family: Family) -> Check {
             format!("has {} values; a {family} has {want} states", init.len()),
         ));
     }
-    init.iter().try_for_each(|v| finite(field, *v))
+    init.iter().try_for_each(|v| finite(field, *v))?;
+    if let (ModelSpec::Auv { .. }, Some(&pitch)) = (m, init.get(AUV_PITCH)) {
+        if pitch.abs() > MAX_PITCH_RAD {
+            return Err(ScenarioError::new(
+                field,
+                format!(
+                    "pitch (value {AUV_PITCH}) is {pitch} rad; |pitch| must be below pi/2 \
+                     (at most {MAX_PITCH_RAD:.4}), where the Euler-angle transformation \
+                     J(eta) is singular"
+                ),
+            ));
+        }
+    }
+    Ok(())
 }
 
 fn check_params<T: serde::Serialize>(
@@ -390,27 +410,8 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
             ..
         } => check_params(field, nominal, uncertainty, &["damping", "stiffness"])?,
     }
-    check_initial(&format!("{field}.initial"), m.initial(), family)?;
-    check_pitch(&format!("{field}.initial"), m, m.initial())?;
+    check_initial(&format!("{field}.initial"), m.initial(), m)?;
     Ok(family)
-}
-
-/// A 6-DOF vehicle's initial pitch is inside (-pi/2, pi/2), where the Euler-angle
-/// transformation `J(eta)` (thesis 4.7, `models::auv`) is regular.
-fn check_pitch(field: &str, m: &ModelSpec, initial: &[f64]) -> Check {
-    if let (ModelSpec::Auv { .. }, Some(&pitch)) = (m, initial.get(AUV_PITCH)) {
-        if pitch.abs() > MAX_PITCH_RAD {
-            return Err(ScenarioError::new(
-                field,
-                format!(
-                    "pitch (value {AUV_PITCH}) is {pitch} rad; |pitch| must be below pi/2 \
-                     (at most {MAX_PITCH_RAD:.4}), where the Euler-angle transformation \
-                     J(eta) is singular"
-                ),
-            ));
-        }
-    }
-    Ok(())
 }
 
 fn check_leader(l: &LeaderSpec, family: Family) -> Check {
@@ -586,8 +587,9 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
 /// `[[graph.schedule]]`: every phase a valid digraph of the same followers, switching
 /// times increasing within (0, horizon], at most [`MAX_PHASES`] phases and
 /// [`MAX_PHASE_ENTRIES`] matrix entries in all. A phase without a spanning tree is allowed
-/// (the loader warns, [`super::Scenario::warnings`]).
-fn check_schedule(s: &ScenarioSpec) -> Check {
+/// (the loader warns, [`super::Scenario::warnings`]). Gives each phase's switching time
+/// and digraph.
+fn check_schedule(s: &ScenarioSpec) -> Result<Vec<(f64, Digraph)>, ScenarioError> {
     let phases = s.graph.schedule.len();
     let entries = phases.saturating_mul(s.graph.nodes.saturating_mul(s.graph.nodes));
     if phases > MAX_PHASES || entries > MAX_PHASE_ENTRIES {
@@ -601,6 +603,7 @@ fn check_schedule(s: &ScenarioSpec) -> Check {
         ));
     }
     let mut last = 0.0;
+    let mut switches = Vec::with_capacity(phases);
     for (k, phase) in s.graph.schedule.iter().enumerate() {
         let field = format!("graph.schedule[{k}]");
         if !(phase.at_s > last && phase.at_s <= s.time.duration_s) {
@@ -614,10 +617,11 @@ fn check_schedule(s: &ScenarioSpec) -> Check {
             ));
         }
         last = phase.at_s;
-        Digraph::new(s.graph.nodes, &phase.edges, &phase.pins)
+        let graph = Digraph::new(s.graph.nodes, &phase.edges, &phase.pins)
             .map_err(|e| ScenarioError::new(field, e.to_string()))?;
+        switches.push((phase.at_s, graph));
     }
-    Ok(())
+    Ok(switches)
 }
 
 /// The `[netem]` section: netem's own checks (ranges, one rule per edge), every rule and
