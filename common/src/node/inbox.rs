@@ -389,10 +389,18 @@ impl InEdge {
 /// counted).
 pub const LINK_SLACK_PERIODS: usize = 64;
 
-/// How far back the own-state history of [`RxPolicy::processing_delay`] reaches beyond
-/// the worst link delay when there is no link timeout, s. Older requests get the oldest
-/// sample held and are counted ([`Inbox::own_history_short`]).
+/// How far back the own-state history of [`RxPolicy::processing_delay`] reaches at least
+/// when there is no link timeout, s ([`own_history_span_s`]). Older requests get the
+/// oldest sample held and are counted ([`Inbox::own_history_short`]).
 pub const OWN_HISTORY_S: f64 = 1.0;
+
+/// How far back the own-state history of [`RxPolicy::processing_delay`] reaches, s: the
+/// longest of the in-links' worst delay `worst_link_s` and the link timeout
+/// ([`OWN_HISTORY_S`] without one), so that the own sample as old as any neighbour's a
+/// live link can hand over is held. The scenario checks bound it by this same span.
+pub fn own_history_span_s(worst_link_s: f64, link_timeout_s: Option<f64>) -> f64 {
+    worst_link_s.max(link_timeout_s.unwrap_or(OWN_HISTORY_S))
+}
 
 /// Ring of the node's own published samples, for [`RxPolicy::processing_delay`].
 struct OwnHistory {
@@ -544,7 +552,7 @@ impl Inbox {
             })
             .unwrap_or_default();
         switches.sort_by(|a, b| a.at_s.total_cmp(&b.at_s));
-        let horizon_s = worst_s.max(policy.link_timeout_s.unwrap_or(OWN_HISTORY_S));
+        let horizon_s = own_history_span_s(worst_s, policy.link_timeout_s);
         let own = policy
             .processing_delay
             .then(|| OwnHistory::new((horizon_s / period_s).ceil() as usize + 4));

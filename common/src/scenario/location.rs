@@ -26,11 +26,19 @@ pub fn line_of_field(text: &str, field: &str) -> Option<usize> {
     span.map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1)
 }
 
+/// serde's error `err` (at the path serde gave) made as precise as the scenario's tree
+/// `root` shows, by each of the three places where serde loses the path:
+/// inside a `[[netem.edges]]` rule ([`inside_edge_rule`]), inside the controller table
+/// ([`path_in_message`]) and inside a table chosen by its `kind` ([`inside_tagged`]).
+pub fn precise(root: &toml::Table, err: ScenarioError) -> ScenarioError {
+    inside_tagged(root, path_in_message(inside_edge_rule(root, err)))
+}
+
 /// `err` at a `[[netem.edges]]` rule as a whole (`netem.edges[2]`: serde loses the path
 /// inside the rule's flattened edge settings) made precise when the settings alone show
 /// it: `netem.edges[2].delay_ms`, with serde's message for that field. Any other error,
 /// or one the settings alone do not reproduce (in `from` or `to`), is `err` unchanged.
-pub fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError {
+fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError {
     let Some(k) = err
         .field
         .strip_prefix("netem.edges[")
@@ -62,7 +70,7 @@ pub fn inside_edge_rule(root: &toml::Table, err: ScenarioError) -> ScenarioError
 /// invalid type: ...` at `controller`, as the controller table's own parser writes it)
 /// with that path moved into the field (`controller.nn.neurons`). serde's own messages
 /// never start with a bare path and a colon.
-pub fn path_in_message(err: ScenarioError) -> ScenarioError {
+fn path_in_message(err: ScenarioError) -> ScenarioError {
     let inner = err.message.split_once(": ").filter(|(path, _)| {
         !path.is_empty()
             && path
@@ -83,7 +91,7 @@ pub fn path_in_message(err: ScenarioError) -> ScenarioError {
 /// value of an "invalid type", "invalid value" or "unknown variant" (`model.nominal.m1`
 /// for `invalid type: string "a"`), the key of an "unknown field". Any other error, or one
 /// that more than one setting (or none) could be, is `err` unchanged.
-pub fn inside_tagged(root: &toml::Table, err: ScenarioError) -> ScenarioError {
+fn inside_tagged(root: &toml::Table, err: ScenarioError) -> ScenarioError {
     let table = resolve(root, &err.field)
         .and_then(toml::Value::as_table)
         .filter(|t| t.contains_key("kind"));

@@ -120,8 +120,7 @@ impl Scenario {
                 let field = e.path().to_string();
                 let field = if field == "." { String::new() } else { field };
                 let err = ScenarioError::new(field, e.into_inner().message().to_owned());
-                let err = location::path_in_message(location::inside_edge_rule(&value, err));
-                fail(location::inside_tagged(&value, err))
+                fail(location::precise(&value, err))
             })?;
         let topology = validate::check(&spec).map_err(fail)?;
         Ok(Scenario {

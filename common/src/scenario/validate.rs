@@ -5,7 +5,7 @@ use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, Scenar
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::Digraph;
-use crate::node::inbox::{worst_delay_s, OWN_HISTORY_S};
+use crate::node::inbox::{own_history_span_s, worst_delay_s, OWN_HISTORY_S};
 use crate::scenario::NnSpec;
 use crate::topology::Topology;
 
@@ -726,9 +726,9 @@ fn buffered(field: &str, what: &str, span_s: f64, dt_s: f64) -> Check {
     Ok(())
 }
 
-/// `robustness.processing_delay`: each follower keeps its own samples over the longest of
-/// its links' worst delays, `robustness.link_timeout_s` and [`OWN_HISTORY_S`] (as
-/// `node::inbox` sizes the history), within [`MAX_BUFFERED_PERIODS`].
+/// `robustness.processing_delay`: each follower keeps its own samples over
+/// [`own_history_span_s`] of its links' worst delays (bounded here by the worst of all
+/// links), within [`MAX_BUFFERED_PERIODS`].
 fn check_own_history(s: &ScenarioSpec) -> Check {
     if !s.robustness.processing_delay {
         return Ok(());
@@ -737,12 +737,13 @@ fn check_own_history(s: &ScenarioSpec) -> Check {
         let rules = cfg.edges.iter().map(|r| worst_delay_s(&r.config));
         rules.fold(worst_delay_s(&cfg.default), f64::max)
     });
-    let span = worst.max(s.robustness.link_timeout_s.unwrap_or(OWN_HISTORY_S));
     buffered(
         "robustness.processing_delay",
-        "the own-state history it keeps (the longest of the links' worst delays, \
-         robustness.link_timeout_s and 1 s)",
-        span,
+        &format!(
+            "the own-state history it keeps (the longest of the links' worst delays and \
+             robustness.link_timeout_s, or {OWN_HISTORY_S} s without a timeout)"
+        ),
+        own_history_span_s(worst, s.robustness.link_timeout_s),
         s.time.control_dt_s,
     )
 }
