@@ -368,11 +368,12 @@ pub fn run(
         published,
         publish_dropped,
         rx_queue_dropped: stage.dropped(),
+        record_dropped: 0,
         edges,
         leader_path: Some(outcome.leader_path),
         host,
     };
-    process.close(args, &report, (&stats, outcome.age))?;
+    let report = process.close(args, report, (&stats, outcome.age))?;
     Ok(Some(report))
 }
 

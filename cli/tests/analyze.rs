@@ -703,6 +703,47 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(cells[..4], ["2", "-", "-", "0.500000"], "{stdout}");
 }
 
+/// Nothing lost silently: a file whose real-time recorder dropped records (its 2-slot
+/// queue flooded with 20 000 steps at once) is analysed, and its line in the files table
+/// says how many records the file lost.
+#[test]
+fn a_file_that_lost_records_says_how_many() {
+    let dir = tmp("lossy");
+    let run = dir.join("run");
+    std::fs::create_dir_all(&run).unwrap();
+    let s = Scenario::load(&ch5(), &["time.duration_s=20".into()]).unwrap();
+    let config = RecorderConfig {
+        queue_capacity: 2,
+        ..RecorderConfig::real_time()
+    };
+    let agent = Recorder::create(
+        run.join("agent-2.mcap"),
+        meta(&s, ProcessRole::Agent, 2),
+        config,
+    )
+    .unwrap();
+    let sink = agent.step_sink();
+    for k in 0..20_000u64 {
+        let mut tel = StepTelemetry::new(2, 2, 4);
+        tel.t = k as f64 * 1e-3;
+        sink.push(BASE_NS + k * DT_NS, &tel);
+    }
+    let lost = sink.dropped();
+    assert_eq!(agent.close().unwrap().loop_records_dropped, lost);
+    assert!(lost > 0, "the flood must overflow a 2-slot queue");
+    let stdout = ok(coop()
+        .arg("analyze")
+        .arg(&run)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap());
+    assert!(
+        stdout.contains(&format!("RECORD LOST loop_records={lost} messages=0")),
+        "{stdout}"
+    );
+}
+
 /// Issue 9, bad input: a recording cut anywhere, or with bytes flipped all along it, gives
 /// either a clear error (exit 2, the file named) or a partial result that says the file is
 /// incomplete and why reading stopped, with the horizon it covers; never a panic.

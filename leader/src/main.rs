@@ -174,11 +174,12 @@ fn run(
         published,
         publish_dropped,
         rx_queue_dropped: 0,
+        record_dropped: 0,
         edges: Vec::new(),
         leader_path: None,
         host,
     };
     // The leader receives nothing: no neighbour ages.
-    process.close(common, &report, (&stats, HistogramSummary::default()))?;
+    let report = process.close(common, report, (&stats, HistogramSummary::default()))?;
     Ok(Some(report))
 }

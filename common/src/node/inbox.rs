@@ -429,19 +429,31 @@ impl OwnHistory {
     }
 
     /// Index of the newest sample with `t <= at_s` (up to rounding of the time grid), or
-    /// of the oldest held (counted as short) if none is that old.
+    /// of the oldest held (counted as short) if none is that old. By bisection over the
+    /// entries' ages: they were pushed in time order, and the ring may hold 1e5 of them
+    /// (a long link timeout), too many to scan on every step.
     fn at(&mut self, at_s: f64) -> Option<usize> {
         let n = self.ring.len();
-        let mut oldest = None;
-        for k in 0..self.len {
-            let i = (self.head + n - k) % n;
-            if self.ring[i].t <= at_s + 1e-9 {
-                return Some(i);
+        let index = |age: usize| (self.head + n - age) % n;
+        let old_enough = |age: usize| self.ring[index(age)].t <= at_s + 1e-9;
+        // Entries younger than `lo` are too new; from `hi` on they are old enough.
+        let (mut lo, mut hi) = (0, self.len);
+        while lo < hi {
+            let mid = lo + (hi - lo) / 2;
+            if old_enough(mid) {
+                hi = mid;
+            } else {
+                lo = mid + 1;
             }
-            oldest = Some(i);
         }
-        self.short += u64::from(oldest.is_some());
-        oldest
+        match self.len {
+            0 => None,
+            len if lo < len => Some(index(lo)),
+            len => {
+                self.short += 1;
+                Some(index(len - 1))
+            }
+        }
     }
 }
 
@@ -1214,5 +1226,41 @@ mod tests {
             }
         });
         assert_eq!(ib.own_history_short(), 0);
+    }
+
+    /// The own-state history finds, by bisection, the sample a scan from the newest would:
+    /// the newest at or before the asked time (ties and skipped periods included), the
+    /// oldest held (counted short) for a time before it, across the ring's wrap.
+    #[test]
+    fn the_own_history_finds_the_newest_sample_at_or_before_a_time() {
+        let mut h = OwnHistory::new(20);
+        assert_eq!(h.at(1.0), None);
+        // Periods of 10 ms with two skipped (0.25 follows 0.22) and one repeated time.
+        let times: Vec<f64> = (0..50)
+            .map(|k| match k {
+                0..=22 => k as f64 * 0.01,
+                23 => 0.22,
+                k => (k + 2) as f64 * 0.01,
+            })
+            .collect();
+        for (pushed, &t) in times.iter().enumerate() {
+            let mut s = Sample::zeros(1, 1, 1);
+            (s.t, s.seq) = (t, pushed as u64);
+            h.push(s);
+            let held = &times[(pushed + 1).saturating_sub(20)..=pushed];
+            for q in 0..60 {
+                let at_s = q as f64 * 0.01 - 0.005;
+                let short = h.short;
+                let got = h.at(at_s).map(|i| h.ring[i].seq);
+                let scan = held.iter().rposition(|&t| t <= at_s + 1e-9);
+                let first = (pushed + 1).saturating_sub(20) as u64;
+                assert_eq!(
+                    got,
+                    Some(scan.map_or(first, |k| first + k as u64)),
+                    "at {at_s}"
+                );
+                assert_eq!(h.short - short, u64::from(scan.is_none()), "at {at_s}");
+            }
+        }
     }
 }

@@ -27,8 +27,9 @@ pub enum StateReject {
     Ahead,
     /// Well-formed and finite, but not a sample a sender can have published: a carried
     /// state value larger in magnitude than the scenario's `robustness.max_abs_state`
-    /// ([`check_magnitude`]: outside any state the plant reaches), or a time `t` its
-    /// sequence number and the receiver's clock rule out ([`check_time`]). What a flipped
+    /// ([`check_magnitude`]: outside any state the plant reaches), a time `t` its
+    /// sequence number and the receiver's clock rule out ([`check_time`]), or a negative
+    /// `q` of Lemma 3.1 ([`check_state`]). What a flipped
     /// exponent bit decodes to, or a broken sender: used, it would drive the law as if
     /// the neighbour were there, or extrapolate over an age it never had.
     Implausible,
@@ -164,6 +165,19 @@ pub fn check_state(
             ),
         ));
     }
+    // Lemma 3.1's q = (L+B)^-1 1 is positive, and a node without a path publishes 0. A
+    // negative q_j could cancel the 1 of the receiver's Jacobi step (1 + a_ij q_j ~ 0)
+    // and make its p_i = 1/q_i, which scales the tuning laws (3.31-3.32), unbounded;
+    // with every q_j >= 0, p_i <= d_i + b_i.
+    if sample.q < 0.0 {
+        return Err((
+            StateReject::Implausible,
+            format!(
+                "q = {} is negative; Lemma 3.1's q is positive (0: no path)",
+                sample.q
+            ),
+        ));
+    }
     Ok(sample)
 }
 
@@ -207,6 +221,25 @@ mod tests {
         // Values outside the carried shape are not the state.
         s.x[3][0] = 1e300;
         assert_eq!(check_magnitude(&s, 120.0), Ok(()));
+    }
+
+    /// A negative `q` would let a sender cancel the 1 of the receiver's Jacobi step of
+    /// Lemma 3.1 and blow up its `p_i`: refused, where 0 (no path) and any positive
+    /// value pass.
+    #[test]
+    fn a_negative_lyapunov_q_is_implausible() {
+        let mut s = Sample::zeros(2, 2, 3);
+        let check = |s: &Sample| {
+            check_state(&NodeState::from_sample(s).encode(), 2, (2, 3)).map_err(|(r, _)| r)
+        };
+        for q in [0.0, 1e-300, 2.5, 1e300] {
+            s.q = q;
+            assert_eq!(check(&s), Ok(s), "q = {q}");
+        }
+        for q in [-0.25, -1e-300] {
+            s.q = q;
+            assert_eq!(check(&s), Err(StateReject::Implausible), "q = {q}");
+        }
     }
 
     #[test]

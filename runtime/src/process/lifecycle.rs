@@ -130,20 +130,21 @@ impl Process {
 
     /// The end of the run: the final loop statistics on the record (with the receive
     /// totals and per-edge counts of `report`'s edges, and the neighbour ages of an
-    /// agent), the recorder closed, `report` written into `--out`.
+    /// agent), the recorder closed (what it lost, if anything, warned about and put in
+    /// the report), `report` written into `--out` and given back.
     pub fn close(
         self,
         args: &ProcessArgs,
-        report: &ProcessReport,
+        mut report: ProcessReport,
         (stats, neighbour_age): (&crate::rt::LoopStats, HistogramSummary),
-    ) -> anyhow::Result<()> {
+    ) -> anyhow::Result<ProcessReport> {
         if let Some(rec) = &self.record {
             let mut ls = LoopStats::from_loop(
                 self.node,
                 report.t_end_s,
                 true,
                 stats,
-                &rx_totals(report),
+                &rx_totals(&report),
                 &report.host.steal,
             );
             ls.neighbour_age_ns = neighbour_age;
@@ -159,9 +160,21 @@ impl Process {
             }
         }
         if let Some(r) = self.recorder {
-            r.close().context("closing the MCAP log")?;
+            let path = r.path().to_owned();
+            let kept = r.close().context("closing the MCAP log")?;
+            report.record_dropped = kept.loop_records_dropped + kept.messages_dropped;
+            if report.record_dropped > 0 {
+                tracing::warn!(
+                    "{} lost {} loop records and {} messages to full queues (counted in its \
+                     coop.recorder_stats): what it shows of the run is short by them",
+                    path.display(),
+                    kept.loop_records_dropped,
+                    kept.messages_dropped
+                );
+            }
         }
-        report.write(args.out.as_deref())
+        report.write(args.out.as_deref())?;
+        Ok(report)
     }
 }
 

@@ -92,6 +92,12 @@ pub struct ProcessReport {
     /// Accepted samples lost between the receive callbacks and the loop (arrival queue
     /// full, or arrived after the last step); each is recorded as `dropped_queue`.
     pub rx_queue_dropped: u64,
+    /// Records the MCAP log lost (`--record`): loop records and messages its full queues
+    /// refused, or that came after its writer failed. Counted in the file's
+    /// `coop.recorder_stats` too; what `coop analyze` counts from the file is short by
+    /// them. 0 without a record.
+    #[serde(default)]
+    pub record_dropped: u64,
     /// Incoming edges (agents only).
     pub edges: Vec<EdgeReport>,
     /// The "no live path to the leader" warning, counted (agents only): steps without a
