@@ -703,6 +703,44 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert_eq!(cells[..4], ["2", "-", "-", "0.500000"], "{stdout}");
 }
 
+/// A diverged run's recording (control inputs up to 8e307 before the NaN) is analysed and
+/// plotted in finite time: an axis over such values had made plotters loop for ever on
+/// `control.png` (under `timeout`, so that a regression fails instead of hanging).
+#[test]
+fn a_diverged_run_is_analysed_and_plotted() {
+    let dir = tmp("diverged");
+    let rec = dir.join("rec");
+    let sim = coop()
+        .arg("sim")
+        .arg(scenario("consensus_integrators.toml"))
+        .args([
+            "--set",
+            "controller.gains=[101.0]",
+            "--set",
+            "time.duration_s=60",
+        ])
+        .arg("--record")
+        .arg(&rec)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&sim.stderr);
+    assert!(
+        !sim.status.success() && stderr.contains("diverged"),
+        "{stderr}"
+    );
+    let plots = dir.join("out");
+    ok(std::process::Command::new("timeout")
+        .arg("120")
+        .arg(env!("CARGO_BIN_EXE_coop"))
+        .arg("analyze")
+        .arg(&rec)
+        .arg("--out")
+        .arg(&plots)
+        .output()
+        .unwrap());
+    assert!(plots.join("control.png").exists());
+}
+
 /// Nothing lost silently: a file whose real-time recorder dropped records (its 2-slot
 /// queue flooded with 20 000 steps at once) is analysed, and its line in the files table
 /// says how many records the file lost.

@@ -33,6 +33,10 @@ pub const TITLE_HEIGHT: u32 = 40;
 const TIME_DESC: &str = "t [s]";
 /// Most points drawn per line: longer series are thinned to every n-th step.
 const MAX_POINTS: usize = 4000;
+/// Largest magnitude of a coordinate drawn. What a diverging run reaches beyond it (up
+/// to f64::MAX) is left out like a non-finite value: an axis over such values spans more
+/// than an f64 holds, and plotters then never finishes laying out its ticks.
+const MAX_DRAWN: f64 = 1e300;
 /// Font family name the embedded font is registered under.
 const FONT: &str = "sans-serif";
 
@@ -165,7 +169,7 @@ fn thinned(points: &[(f64, f64)], log_y: bool) -> Vec<(f64, f64)> {
         .iter()
         .step_by(stride)
         .copied()
-        .filter(|&(x, y)| x.is_finite() && y.is_finite() && (!log_y || y > 0.0))
+        .filter(|&(x, y)| x.abs() <= MAX_DRAWN && y.abs() <= MAX_DRAWN && (!log_y || y > 0.0))
         .collect()
 }
 
@@ -185,7 +189,8 @@ fn range(values: impl Iterator<Item = f64>, log: bool) -> Option<(f64, f64)> {
     } else if hi - lo < 1e-12 * (1.0 + lo.abs()) {
         (lo - 1.0, hi + 1.0)
     } else {
-        let pad = 0.05 * (hi - lo);
+        // Each half padded on its own, so that the width of a wide range never overflows.
+        let pad = 0.05 * hi - 0.05 * lo;
         (lo - pad, hi + pad)
     })
 }
@@ -681,4 +686,26 @@ pub fn write_compare(a: &Analysis, b: &Analysis, out: &Path) -> anyhow::Result<(
         &format!("tracking errors: A vs B ({})", a.summary.run.scenario),
         &panels,
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A diverging run's values as large as an f64 holds give a finite axis: those beyond
+    /// [`MAX_DRAWN`] are not drawn, and the padding of what is left does not overflow.
+    #[test]
+    fn the_axes_of_a_diverging_run_stay_finite() {
+        let points: Vec<(f64, f64)> = [-f64::MAX, -1e300, 0.5, 1e300, 8e307, f64::INFINITY]
+            .iter()
+            .enumerate()
+            .map(|(k, &y)| (k as f64, y))
+            .collect();
+        let drawn = thinned(&points, false);
+        assert_eq!(drawn, [(1.0, -1e300), (2.0, 0.5), (3.0, 1e300)]);
+        let (y0, y1) = range(drawn.iter().map(|p| p.1), false).unwrap();
+        assert!(y0.is_finite() && y1.is_finite() && y0 < -1e300 && y1 > 1e300);
+        let (y0, y1) = range(drawn.iter().map(|p| p.1).filter(|&y| y > 0.0), true).unwrap();
+        assert!(y0.is_finite() && y1.is_finite() && y0 <= 0.5 && y1 >= 1e300);
+    }
 }
