@@ -62,7 +62,7 @@ pub fn run(args: ReplayArgs) -> ExitCode {
         );
         return ExitCode::from(EXIT_BAD_INPUT);
     }
-    let (mut differ, mut unusable) = (0, 0);
+    let (mut differ, mut unusable, mut replayed) = (0, 0, 0);
     for (_, path) in &files {
         let name = path.display();
         let began = Instant::now();
@@ -74,9 +74,16 @@ pub fn run(args: ReplayArgs) -> ExitCode {
                 continue;
             }
         };
-        if args.node.is_some_and(|n| n != inputs.node) {
+        if let Some(n) = args.node.filter(|&n| n != inputs.node) {
+            // Only a file named on the command line gets here (a directory's files are
+            // chosen by their names).
+            eprintln!(
+                "coop replay: {name}: skipped, it records node {}, not --node {n}",
+                inputs.node
+            );
             continue;
         }
+        replayed += 1;
         let read_s = began.elapsed().as_secs_f64();
         let began = Instant::now();
         let outcome = match replay(&inputs) {
@@ -89,6 +96,12 @@ pub fn run(args: ReplayArgs) -> ExitCode {
         };
         let secs = began.elapsed().as_secs_f64();
         let dt = inputs.scenario.spec.time.control_dt_s;
+        if let Some(why) = &inputs.truncated {
+            println!(
+                "{name}: INCOMPLETE (not closed: {why}): replaying the {} control steps it holds",
+                inputs.ticks.len()
+            );
+        }
         match outcome.difference {
             None => println!(
                 "{name}: node {}: {} control steps replayed, every one equal to the recording \
@@ -112,7 +125,10 @@ pub fn run(args: ReplayArgs) -> ExitCode {
             }
         }
     }
-    if unusable > 0 {
+    if unusable > 0 || replayed == 0 {
+        if replayed == 0 && unusable == 0 {
+            eprintln!("coop replay: nothing replayed: no file records the node asked for");
+        }
         ExitCode::from(EXIT_BAD_INPUT)
     } else if differ > 0 {
         ExitCode::FAILURE

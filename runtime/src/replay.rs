@@ -17,8 +17,8 @@
 //! leader's, or one from a coop version before replay).
 
 use crate::record::{
-    topics, ControlStep, Decoded, InputKind, LoopInput, ProcessRole, RecordError, RecorderStats,
-    Recording, PROCESS_METADATA, SCENARIO_ATTACHMENT, STATS_METADATA,
+    topics, ControlStep, Decoded, FileEnd, InputKind, LoopInput, ProcessRole, RecordError,
+    RecorderStats, Recording, PROCESS_METADATA, SCENARIO_ATTACHMENT, STATS_METADATA,
 };
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::sample::Sample;
@@ -90,8 +90,11 @@ pub struct ReplayInputs {
     pub start_ns: i64,
     /// The period the loop started at (0, or the one a restarted agent joined at).
     pub start_period: u64,
-    /// The executed ticks, in order.
+    /// The executed ticks, in order (at least one).
     pub ticks: Vec<ReplayTick>,
+    /// Why reading stopped early, for a file that was not closed (a killed process): the
+    /// ticks are those it holds. `None` for a complete file.
+    pub truncated: Option<String>,
 }
 
 /// The first control step a replay computed differently from the recording.
@@ -228,6 +231,11 @@ impl ReplayInputs {
         // Inputs of a tick without a control step: only the last tick may have them (the
         // loop stopped there before stepping); before it, a step record is missing.
         let last = steps.keys().next_back().copied();
+        if steps.is_empty() {
+            return Err(unusable(format!(
+                "no control step on {control}: nothing to replay"
+            )));
+        }
         if let Some(k) = entered
             .keys()
             .find(|k| !steps.contains_key(k) && Some(**k) < last)
@@ -253,6 +261,10 @@ impl ReplayInputs {
             })
             .collect();
         Ok(ReplayInputs {
+            truncated: match &rec.end {
+                FileEnd::Truncated { reason } => Some(reason.clone()),
+                FileEnd::Complete { .. } => None,
+            },
             path: path.to_path_buf(),
             scenario,
             node,

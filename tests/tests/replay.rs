@@ -56,6 +56,31 @@ pub(crate) fn replays_bit_for_bit_and_detects_a_changed_input(
     );
     assert_eq!(outcome.steps, k + 1);
 
+    // A file (named otherwise than its node's) given with another node's --node is not
+    // passed over in silence, and a run in which nothing was replayed is not a success.
+    let bytes = std::fs::read(dir.join("agent-1.mcap")).expect("read agent-1.mcap");
+    let cut = dir.join("renamed.mcap");
+    std::fs::write(&cut, &bytes).expect("write the copy");
+    let (status, _, err) = coop_replay(&cut, &["--node", "2"]);
+    assert_eq!(status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("skipped, it records node 1, not --node 2"),
+        "{err}"
+    );
+    // A file cut in half (its process killed) is replayed over the steps it holds and
+    // said to be incomplete; one cut before its first step checks nothing and is refused.
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).expect("write the cut file");
+    let (status, out, err) = coop_replay(&cut, &[]);
+    assert!(status.success(), "{out}{err}");
+    assert!(
+        out.contains("INCOMPLETE (not closed") && out.contains("bit for bit"),
+        "{out}"
+    );
+    std::fs::write(&cut, &bytes[..bytes.len().min(4096)]).expect("write the cut file");
+    let (status, out, err) = coop_replay(&cut, &[]);
+    assert_eq!(status.code(), Some(2), "{out}{err}");
+    std::fs::remove_file(&cut).expect("remove the cut file");
+
     // A simulator's file has no loop inputs: refused, saying why.
     let (status, _, err) = coop_replay(sim_file, &[]);
     assert_eq!(status.code(), Some(2), "{err}");

@@ -65,7 +65,8 @@ pub struct EdgeFigures {
     /// leaves no gap, and a sample refused on arrival, or come out of order, is a gap
     /// too. `None` without that record (a simulated run has none).
     pub missed: Option<u64>,
-    /// Receive rate over the span of the receptions, Hz.
+    /// Receive rate over the span of the receptions of samples with `t > 0`, Hz (the
+    /// initial state, published ahead of the start, is left out).
     pub rate_hz: f64,
     /// Receiver's log time minus the sender's stamp, ms (includes clock offset between
     /// hosts).
@@ -179,15 +180,15 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         .get(&to)
         .and_then(|l| l.edge(from))
         .map(|e| e.missed);
-    let span_s = match (
-        rx.iter().map(|r| r.log_ns).min(),
-        rx.iter().map(|r| r.log_ns).max(),
-    ) {
+    // The samples of the run itself: the initial state (t = 0) is published ahead of the
+    // start (0.5 s and more for a launch), and its reception would stretch the span.
+    let running = || rx.iter().filter(|r| r.sample.t > 0.0).map(|r| r.log_ns);
+    let span_s = match (running().min(), running().max()) {
         (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
         _ => 0.0,
     };
     let rate_hz = if span_s > 0.0 {
-        (rx.len() as f64 - 1.0) / span_s
+        (running().count() as f64 - 1.0) / span_s
     } else {
         0.0
     };
