@@ -266,6 +266,32 @@ fn compare_says_which_run_tracks_better() {
     assert!((m[1].as_f64().unwrap() - mb).abs() < 1e-9);
     // One panel per agent.
     assert_eq!(png_size(&out.join("compare_tracking.png")), figure_size(5));
+
+    // Against a short run of agent 2 alone: A's other followers are named, not dropped
+    // in silence, and so are B's missing ones and the two horizons.
+    let lone = tmp("lone_b");
+    write_steps_only(&lone, 2, &[]);
+    let out = a.join("cmp_lone");
+    let stdout = ok(coop()
+        .arg("analyze")
+        .arg("--compare")
+        .arg(a.join("run"))
+        .arg(&lone)
+        .arg("--out")
+        .arg(&out)
+        .arg("--no-plots")
+        .output()
+        .unwrap());
+    for line in [
+        "ONLY IN A: follower(s) [1, 3, 4, 5] (not compared)",
+        "B is MISSING follower(s) [1, 3, 4, 5]",
+        "NOTE: the horizons differ, A 4 s and B ",
+    ] {
+        assert!(stdout.contains(line), "{line}:\n{stdout}");
+    }
+    let c = json(&out.join("compare.json"));
+    assert_eq!(c["only_in"], serde_json::json!([[1, 3, 4, 5], []]));
+    assert_eq!(c["agents"].as_array().unwrap().len(), 1);
 }
 
 #[test]

@@ -31,6 +31,11 @@ pub struct Comparison {
     pub runs: [String; 2],
     /// Per agent present in both.
     pub agents: Vec<AgentComparison>,
+    /// Followers analysed in only one of the runs, A's then B's (not compared: named in
+    /// the table, so that a run missing agents is not judged on the others alone).
+    pub only_in: [Vec<u32>; 2],
+    /// Horizons analysed, A and B, s (the tails compared are the last fraction of each).
+    pub duration_s: [f64; 2],
     /// Mean over the agents measured in both runs of the tail tracking RMS, A and B (NaN
     /// when there is none).
     pub mean_tracking_error_rms_tail: [f64; 2],
@@ -81,11 +86,18 @@ pub fn compare(a: &Analysis, b: &Analysis) -> Comparison {
             / both.len() as f64
     };
     let means = [mean(0), mean(1)];
+    let only = |x: &Analysis, y: &Analysis| -> Vec<u32> {
+        let nodes = |r: &Analysis| r.summary.run.agents.iter().map(|g| g.node).collect();
+        let (xs, ys): (Vec<u32>, Vec<u32>) = (nodes(x), nodes(y));
+        xs.into_iter().filter(|n| !ys.contains(n)).collect()
+    };
     Comparison {
         runs: [a.run.label.clone(), b.run.label.clone()],
         better: better(means[0], means[1]),
         mean_tracking_error_rms_tail: means,
         agents,
+        only_in: [only(a, b), only(b, a)],
+        duration_s: [a.summary.run.duration_s, b.summary.run.duration_s],
     }
 }
 
@@ -114,6 +126,17 @@ pub fn table(c: &Comparison) -> String {
             a.u_max[0],
             a.u_max[1],
             a.better
+        );
+    }
+    for (run, only) in ["A", "B"].iter().zip(&c.only_in) {
+        if !only.is_empty() {
+            out += &format!("ONLY IN {run}: follower(s) {only:?} (not compared)\n");
+        }
+    }
+    if c.duration_s[0] != c.duration_s[1] {
+        out += &format!(
+            "NOTE: the horizons differ, A {} s and B {} s: each tail is the last part of its own\n",
+            c.duration_s[0], c.duration_s[1]
         );
     }
     let [ma, mb] = c.mean_tracking_error_rms_tail;

@@ -180,6 +180,13 @@ fn compare_runs(
                 r.summary.run.duration_s, r.summary.scenario_duration_s
             ))?;
         }
+        if !r.summary.missing_nodes.is_empty() {
+            emit(&format!(
+                "{tag} is MISSING follower(s) {:?} of its scenario: no control step in its \
+                 files\n",
+                r.summary.missing_nodes
+            ))?;
+        }
     }
     let c = compare::compare(&ra, &rb);
     emit(&compare::table(&c))?;

@@ -95,10 +95,13 @@ fn panel(grid: &Grid, points: &[PointResult], reps: u32, metric: Metric, axis: u
         } else {
             label.join(", ")
         };
-        let spreads: Vec<(f64, _)> = members
+        // In x order, whatever order the grid lists the values in (`40,0,20` is drawn
+        // 0, 20, 40, not zig-zagging back).
+        let mut spreads: Vec<(f64, _)> = members
             .iter()
             .filter_map(|p| Some((x_of(p.point.choice[axis]), p.spread(metric)?)))
             .collect();
+        spreads.sort_by(|a, b| a.0.total_cmp(&b.0));
         if spreads.iter().any(|(_, s)| s.min < s.max) {
             let upper = spreads.iter().map(|(x, s)| (*x, s.max));
             let lower = spreads.iter().rev().map(|(x, s)| (*x, s.min));
