@@ -434,6 +434,32 @@ fn agents_learn_the_start_instant_from_the_leader() {
     assert!(e.to_string().contains("duration_s"), "{e}");
 }
 
+/// A process that joins a run under way (a restarted agent) learns the start from those
+/// that serve it, at once: no beacon runs here, so before the wait asked, it waited for a
+/// put that never came (and a real restart for the leader's next one, up to 0.5 s, while
+/// its arrival queues filled).
+#[test]
+fn a_joining_agent_asks_for_the_start_of_a_run_under_way() {
+    let scenario = Scenario::new("joining").unwrap();
+    let (s0, ep) = leader();
+    let s1 = agent(&ep);
+    let start_ns = wall_clock_ns() - 2_000_000_000;
+    let _serve = start::serve_start(&s0, &scenario, start_ns, 10.0).unwrap();
+    let mut found = None;
+    // Each wait asks once, when declared; the first may go before the route to s0's
+    // queryable is known.
+    assert!(eventually(|| {
+        let wait = StartWait::declare(&s1, &scenario, 10.0).unwrap();
+        found = wait.wait(Duration::from_millis(300)).ok();
+        found.is_some()
+    }));
+    let a = found.unwrap();
+    assert_eq!((a.start.as_ns(), a.duration_s), (start_ns, 10.0));
+    // A server of another duration's run is no start for this one.
+    let wait = StartWait::declare(&s1, &scenario, 40.0).unwrap();
+    assert!(wait.wait(Duration::from_millis(500)).is_err());
+}
+
 /// Garbage and announcements of another run (scenario, duration), of a start two days
 /// ahead or of a run long over are ignored and counted; the wait times out saying so, and
 /// with the noise still flowing the leader's announcement gets through.

@@ -418,6 +418,10 @@ fn a_killed_agent_is_restarted_rejoins_and_resynchronises() {
     assert!(resync_t < 11.5, "resynchronised before the end: {resync_t}");
     let report = read_report(dir.path(), ProcessRole::Agent, 3);
     assert_eq!(report.ended, Ended::Completed);
+    // It asked for the start when it came back instead of waiting for the leader's next
+    // beacon (up to 0.5 s, 256 arrivals a queue holds): its queues lost none on the way
+    // in but what came after its last step (0 and 1 in two runs).
+    assert!(report.rx_queue_dropped < 64, "{report:?}");
     // The neighbours ran on their live links meanwhile, bounded.
     for i in [1u32, 5] {
         let e = tracking(&dir.join(&format!("agent-{i}.mcap")), i);

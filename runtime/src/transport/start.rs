@@ -28,6 +28,10 @@ pub const MAX_START_DELAY_MS: u64 = 86_400_000;
 /// from a clock years off) is ignored rather than waited for.
 const MAX_START_LEAD_S: f64 = MAX_START_DELAY_MS as f64 / 1000.0 + 60.0;
 
+/// How long [`StartWait::declare`]'s query waits for replies (they come in the
+/// background: the wait itself is on the subscription as well).
+const START_QUERY_TIMEOUT: Duration = Duration::from_secs(2);
+
 /// How long after its end a run's announcement is still taken, s (clocks that disagree).
 const ENDED_SLACK_S: f64 = 1.0;
 
@@ -264,7 +268,11 @@ pub struct StartWait {
 }
 
 impl StartWait {
-    /// Subscribes to the start key of `scenario`.
+    /// Subscribes to the start key of `scenario`, and asks it once too: a process that
+    /// joins a run under way (a restarted agent) learns the start at once from those that
+    /// serve it ([`serve_start`]) instead of at the leader's next beacon put (every 0.5 s
+    /// once the run is under way), while its arrival queues fill with samples it cannot
+    /// use yet. Replies are judged like the puts and go the same way.
     pub fn declare(
         session: &Session,
         scenario: &Scenario,
@@ -274,22 +282,33 @@ impl StartWait {
         let ignored = Arc::new(Mutex::new(Ignored::default()));
         let key = keys::start(scenario);
         let (name, tally) = (scenario.clone(), Arc::clone(&ignored));
+        let take = Arc::new(move |bytes: &[u8]| match judge(bytes, &name, duration_s) {
+            // A full buffer means valid announcements are already waiting.
+            Ok(a) => {
+                let _ = tx.try_send(a);
+            }
+            Err(misfit) => tally
+                .lock()
+                .unwrap_or_else(PoisonError::into_inner)
+                .note(misfit.reason),
+        });
+        let on_put = Arc::clone(&take);
         let subscriber = session
             .declare_subscriber(key.clone())
-            .callback(
-                move |s| match judge(&s.payload().to_bytes(), &name, duration_s) {
-                    // A full buffer means valid announcements are already waiting.
-                    Ok(a) => {
-                        let _ = tx.try_send(a);
-                    }
-                    Err(misfit) => tally
-                        .lock()
-                        .unwrap_or_else(PoisonError::into_inner)
-                        .note(misfit.reason),
-                },
-            )
+            .callback(move |s| on_put(&s.payload().to_bytes()))
             .wait()
             .map_err(|e| TransportError::zenoh(format!("declare subscriber on {key}"), e))?;
+        session
+            .get(key.clone())
+            .timeout(START_QUERY_TIMEOUT)
+            .callback(move |reply| {
+                // An error reply is no announcement: the subscription still waits.
+                if let Ok(sample) = reply.result() {
+                    take(&sample.payload().to_bytes());
+                }
+            })
+            .wait()
+            .map_err(|e| TransportError::zenoh(format!("query {key}"), e))?;
         Ok(StartWait {
             scenario: scenario.clone(),
             valid,
