@@ -81,7 +81,12 @@ pub fn run(
     let arrivals = Arc::new(Handoff::<Arrival>::new(
         ARRIVALS_PER_EDGE * sources.len().max(1),
     )?);
-    let stage = Arc::new(QueueStage::new(Arc::clone(&arrivals), id, record.clone()));
+    let stage = Arc::new(QueueStage::new(
+        Arc::clone(&arrivals),
+        id,
+        &sources,
+        record.clone(),
+    ));
     let edges = sources
         .iter()
         .map(|&source| Edge {
@@ -348,6 +353,7 @@ pub fn run(
                 .collect(),
             missed: e.missed(),
             out_of_order: e.out_of_order(),
+            queue_dropped: stage.dropped_from(e.source()),
             left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
             fates: outcome
                 .fates

@@ -837,7 +837,7 @@ fn the_receive_stage_counts_and_records_what_the_loop_never_drained() {
         },
     );
     let queue = Arc::new(Handoff::new(2).unwrap());
-    let stage = QueueStage::new(Arc::clone(&queue), 1, Some(rec.handle()));
+    let stage = QueueStage::new(Arc::clone(&queue), 1, &[2], Some(rec.handle()));
     let deliver = |seq: u64| {
         let mut s = Sample::zeros(2, 2, 3);
         s.seq = seq;
@@ -855,6 +855,7 @@ fn the_receive_stage_counts_and_records_what_the_loop_never_drained() {
     deliver(3);
     stage.close_and_drain();
     assert_eq!(stage.dropped(), 3);
+    assert_eq!(stage.dropped_from(2), 3);
     assert!(queue.pop().is_none());
     drop(stage);
     rec.close().unwrap();

@@ -439,6 +439,23 @@ pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
     ProcessReport::read(dir, role, node).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
+/// Nothing lost silently on one edge of an agent's report (`who` names it in the
+/// message): every sample received was accepted or rejected with a reason, and every one
+/// accepted reached the loop's inbox or is counted lost on the way (`queue_dropped`).
+pub fn assert_edge_accounted(e: &runtime::process::EdgeReport, who: &str) {
+    let rejected: u64 = e.rejected.values().sum();
+    assert_eq!(
+        e.received,
+        e.accepted + rejected,
+        "{who}: every sample counted: {e:?}"
+    );
+    assert_eq!(
+        e.accepted,
+        e.fates.offered + e.queue_dropped,
+        "{who}: every accepted sample offered to the inbox or lost on the way: {e:?}"
+    );
+}
+
 /// The final `LoopStats` record of node `node` in `rec` (scenario `scenario`).
 pub fn final_loop_stats(rec: &Recording, scenario: &str, node: u32) -> LoopStats {
     rec.messages_on(&topics::loop_stats(scenario, node))

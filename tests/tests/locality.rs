@@ -7,8 +7,8 @@ use common::sample::Sample;
 use common::scenario::Scenario;
 use common::wire::NodeState;
 use coop_tests::{
-    coop_launch, leader_endpoint, read_report, scenario_path, serial, wait_for,
-    wait_for_scenario_time, RunDir,
+    assert_edge_accounted, coop_launch, leader_endpoint, read_report, scenario_path, serial,
+    wait_for, wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::{Decoded, Direction, ProcessRole, Recording};
@@ -118,13 +118,7 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
                 "agent {i}, edge from {}: {e:?}",
                 e.source
             );
-            let rejected: u64 = e.rejected.values().sum();
-            assert_eq!(
-                e.received,
-                e.accepted + rejected,
-                "agent {i}, edge from {}: {e:?}",
-                e.source
-            );
+            assert_edge_accounted(e, &format!("agent {i}, edge from {}", e.source));
             let attacked =
                 (e.source == 3 && (i == 1 || i == 5)) || (e.source == 2 && (i == 3 || i == 4));
             if !attacked {

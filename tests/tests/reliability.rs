@@ -6,10 +6,10 @@
 
 use common::sim::NoObserver;
 use coop_tests::{
-    agent_pid, assert_files_complete, assert_nothing_left, bin, coop_analyze, coop_launch,
-    final_loop_stats, leader_endpoint, leader_pid, read_report, repo_root, scenario_path,
-    send_signal, serial, simulate, spawn, start_by_hand, wait_for, wait_for_scenario_time, RunDir,
-    Spawned,
+    agent_pid, assert_edge_accounted, assert_files_complete, assert_nothing_left, bin,
+    coop_analyze, coop_launch, final_loop_stats, leader_endpoint, leader_pid, read_report,
+    repo_root, scenario_path, send_signal, serial, simulate, spawn, start_by_hand, wait_for,
+    wait_for_scenario_time, RunDir, Spawned,
 };
 use runtime::process::{EdgeReport, Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -723,13 +723,8 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
         let Some(e) = edge_from_3(r) else {
             continue;
         };
-        let rejected: u64 = e.rejected.values().sum();
         eprintln!("agent {i} from 3: {e:?}");
-        assert_eq!(
-            e.received,
-            e.accepted + rejected,
-            "agent {i}: every sample counted"
-        );
+        assert_edge_accounted(e, &format!("agent {i}, edge from 3"));
         for (reason, _, _) in &battery {
             assert!(
                 e.rejected.get(*reason).is_some_and(|&n| n > 0),

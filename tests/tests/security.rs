@@ -5,8 +5,8 @@
 //! key; the run itself works through it as on the default network.
 
 use coop_tests::{
-    bin, read_report, repo_root, serial, spawn, start_by_hand, wait_for, wait_for_scenario_time,
-    RunDir,
+    assert_edge_accounted, bin, read_report, repo_root, serial, spawn, start_by_hand, wait_for,
+    wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::ProcessRole;
@@ -172,11 +172,7 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
                 published(e.source),
                 e.rejected
             );
-            assert_eq!(
-                e.received,
-                e.accepted + rejected,
-                "agent {i}: every sample counted"
-            );
+            assert_edge_accounted(e, &format!("agent {i}, edge from {}", e.source));
             // The run's own traffic gets through: all but what was sent before this
             // agent subscribed or after it stopped, and what a full queue of the router
             // dropped (state puts `Drop`), which the agent counts as missed.

@@ -36,6 +36,11 @@ pub struct EdgeReport {
     /// bound of the samples that never arrived.
     #[serde(default)]
     pub out_of_order: u64,
+    /// Accepted samples lost on the way to the loop (the arrival queue full, or arrived
+    /// after the last step): the edge's share of the report's `rx_queue_dropped`, so that
+    /// `accepted = fates.offered + queue_dropped`.
+    #[serde(default)]
+    pub queue_dropped: u64,
     /// Times the sender's liveliness token was deleted (it crashed, was stopped, or lost
     /// the network).
     pub left: u64,

@@ -67,17 +67,44 @@ pub struct QueueStage {
     record: Option<RecordHandle>,
     /// Samples [`QueueStage::close_and_drain`] found in the queue after the last step.
     late: AtomicU64,
+    /// Per source (the node's in-edges): its samples lost here, refused or late.
+    lost: Vec<(u32, AtomicU64)>,
 }
 
 impl QueueStage {
-    /// A stage of node `node` feeding `queue`, recording drops into `record` if given.
-    pub fn new(queue: Arc<Handoff<Arrival>>, node: u32, record: Option<RecordHandle>) -> Self {
+    /// A stage of node `node` feeding `queue` from the edges of `sources`, recording drops
+    /// into `record` if given.
+    pub fn new(
+        queue: Arc<Handoff<Arrival>>,
+        node: u32,
+        sources: &[u32],
+        record: Option<RecordHandle>,
+    ) -> Self {
         QueueStage {
             queue,
             node,
             record,
             late: AtomicU64::new(0),
+            lost: sources.iter().map(|&s| (s, AtomicU64::new(0))).collect(),
         }
+    }
+
+    /// Counts a sample of `source` lost here (a source not given to [`QueueStage::new`]
+    /// is in the total only).
+    fn lose(&self, source: u32) {
+        if let Some((_, n)) = self.lost.iter().find(|(s, _)| *s == source) {
+            n.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Samples of the edge from `source` lost on the way to the loop (refused by the
+    /// queue, or found in it after the last step): the edge's share of
+    /// [`QueueStage::dropped`].
+    pub fn dropped_from(&self, source: u32) -> u64 {
+        self.lost
+            .iter()
+            .find(|(s, _)| *s == source)
+            .map_or(0, |(_, n)| n.load(Ordering::Relaxed))
     }
 
     /// The end of the run, once the loop has drained the queue for the last time: closes
@@ -90,6 +117,7 @@ impl QueueStage {
         while let Some(a) = self.queue.pop() {
             self.record_drop(&a, wall_clock_ns(), "arrived after the last step");
             self.late.fetch_add(1, Ordering::Relaxed);
+            self.lose(a.sample.node);
         }
     }
 
@@ -120,13 +148,14 @@ impl QueueStage {
 }
 
 impl RxStage for QueueStage {
-    fn deliver(&self, _source: u32, sample: Sample, rx_wall_ns: i64, payload: &[u8]) {
+    fn deliver(&self, source: u32, sample: Sample, rx_wall_ns: i64, payload: &[u8]) {
         let arrival = Arrival {
             sample,
             rx_wall_ns,
             bytes: payload.len() as u32,
         };
         if !self.queue.push(arrival) {
+            self.lose(source);
             self.record_drop(
                 &arrival,
                 rx_wall_ns,
@@ -177,7 +206,7 @@ mod tests {
             .with_writer(move || writer.clone())
             .with_ansi(false)
             .finish();
-        let stage = QueueStage::new(Arc::new(Handoff::new(1).unwrap()), 2, None);
+        let stage = QueueStage::new(Arc::new(Handoff::new(1).unwrap()), 2, &[1], None);
         let sample = |seq| Sample {
             seq,
             ..Sample::zeros(1, 1, 2)
@@ -205,5 +234,6 @@ mod tests {
         }
         // 150 refused while open, 1 refused once closed, 1 found in the queue at the end.
         assert_eq!(stage.dropped(), 152);
+        assert_eq!((stage.dropped_from(1), stage.dropped_from(2)), (152, 0));
     }
 }
