@@ -15,7 +15,7 @@
 //! `r = g^T Z dH~/dx~ = y~ + z dH~/dq~`; `Z = I` ("without IP") gives `r = y~`.
 //! Along solutions with exact parameters and no disturbance
 //! `H~' = -y~^T (D + C + K + M_dot(q, q_d')/2) y~` (THEORY.md 3: `H~` depends on time
-//! through `M(q)`, and the last term is `y~^T C(q, q_d') y~`), non-increasing whenever the
+//! through `M(q)`, and the last term is `-y~^T C(q, q_d') y~`), non-increasing whenever the
 //! damping terms dominate `-M_dot(q, q_d')/2` (they do in every shipped scenario).
 
 use crate::models::Mechanical;

@@ -549,7 +549,8 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
             non_negative("controller.f_gain", gains.f_gain)?;
             non_negative("controller.g_gain", gains.g_gain)?;
             check_nn(nn)?;
-            // The law divides by g^ = W_g^T phi(x) (3.27), which starts at w_g0 sum(phi).
+            // The law divides by g^ = W_g^T phi(x) in u_c (3.21), which starts at w_g0
+            // sum(phi).
             positive("controller.nn.w_g0", nn.w_g0).map_err(|mut e| {
                 e.message += ": the law divides by the estimate of g, W_g^T phi(x), which \
                               starts at w_g0 times the sum of the features";
