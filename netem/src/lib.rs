@@ -40,8 +40,11 @@
 //! 7. **Rate / queue** — with `rate_msgs_per_s` and/or `rate_bytes_per_s` a single
 //!    serializer (as in Linux netem `rate`): a message reaching it at offer time + delay
 //!    starts when the previous one is done and occupies it `max(1/rate_msgs_per_s,
-//!    bytes/rate_bytes_per_s)` s, so releases are FIFO and spaced. A message that finds
-//!    `queue_limit` messages in this stage is dropped: [`DropReason::RateLimit`].
+//!    bytes/rate_bytes_per_s)` s, so releases are FIFO and spaced. The serializer takes
+//!    messages in the order they were offered, so a message queues behind every earlier
+//!    one not yet released, even one whose larger jitter has it reach the stage later. A
+//!    message that finds `queue_limit` of those ahead of it (being serialized, waiting,
+//!    or still delayed on the way to the stage) is dropped: [`DropReason::RateLimit`].
 //! 8. **Release** — the message waits in the link's preallocated queue (capacity fixed at
 //!    construction; when full: [`DropReason::QueueFull`]) until `poll(now_s)` with
 //!    `now_s >= release_s`.
@@ -54,7 +57,10 @@
 //! All randomness comes from ChaCha8 seeded from the link seed, one stream per stage (loss,
 //! duplicate, jitter, corrupt); a correlated model draws its start state from its stage's
 //! stream at construction. Same seed and same calls give bit-identical verdicts, and enabling
-//! one stage leaves the others' draws unchanged. Configs that use none of the options added
+//! one stage leaves the sequence of each other stage's draws unchanged; the messages take
+//! those draws in order, so a stage before another (loss, duplication) changes which
+//! message gets which draw of the later one (a lost message takes no jitter draw, a
+//! duplicate takes one of its own). Configs that use none of the options added
 //! for tc-netem parity give the same draws as before them. A table seeds
 //! edge `e` with [`edge_seed`]`(master_seed, e)`.
 //!

@@ -1,8 +1,10 @@
 //! Rate stage: a single serializer (like Linux netem `rate`). A message reaching it at
 //! `arrival_s` (offer time + delay) starts when the previous one is done and occupies it for
 //! `max(1/rate_msgs_per_s, size/rate_bytes_per_s)` seconds; it is released when done. So the
-//! release times are FIFO and spaced by the serialization time. With a `queue_limit`, a
-//! message that finds that many messages in the stage is dropped.
+//! release times are FIFO and spaced by the serialization time, in offer order: a message
+//! waits behind every earlier one, even one whose jitter has it arrive later. With a
+//! `queue_limit`, a message that finds that many messages ahead of it, offered before it
+//! and not yet released (those still in the delay stage included), is dropped.
 
 use crate::config::EdgeConfig;
 

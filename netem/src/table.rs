@@ -124,9 +124,12 @@ impl<T> Netem<T> {
             .map_err(|_| NetemError::UnknownEdge(edge))
     }
 
+    /// Applies the switches due by `now_s`; a NaN time applies none (written so that a
+    /// NaN does not count as past every switch and apply them all for good).
     fn apply_switches(&mut self, now_s: f64) {
         while let Some(&sw) = self.switches.get(self.next_switch) {
-            if sw.at_s > now_s {
+            let due = sw.at_s <= now_s;
+            if !due {
                 break;
             }
             if let Ok(i) = self.index(sw.edge) {

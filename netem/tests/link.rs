@@ -189,7 +189,8 @@ fn intermittent_link_is_down_in_the_off_part() {
     for k in 0..1000u32 {
         let t = f64::from(k) * 0.01;
         let v = l.offer(t, 8, k);
-        let expect_down = t.rem_euclid(1.0) >= 0.75;
+        // On the grid of 10 ms steps: the last 25 of each 100.
+        let expect_down = k % 100 >= 75;
         assert_eq!(
             v == Verdict::Dropped(DropReason::Outage),
             expect_down,
@@ -198,6 +199,32 @@ fn intermittent_link_is_down_in_the_off_part() {
         down += u32::from(expect_down);
     }
     assert_eq!(l.stats().dropped.outage, u64::from(down));
+}
+
+/// The times a simulator offers at, `(k + 1) dt` rounded, fall in the same part of every
+/// cycle: 5 up and 5 down of each 10 for a 0.1 s cycle half up at 10 ms (by the remainder
+/// alone, rounding put 0.15 in the up part and 0.3 in the down part). Always up with
+/// `up_s = period_s`, also just before a phase; never up with `up_s = 0`.
+#[test]
+fn an_intermittent_cycle_switches_at_the_same_step_of_every_cycle() {
+    let cycle = |up_s: f64, phase_s: f64| Intermittent {
+        period_s: 0.1,
+        up_s,
+        phase_s,
+    };
+    let half = cycle(0.05, 0.0);
+    for k in 0..10_000u32 {
+        let t = f64::from(k + 1) * 0.01;
+        assert_eq!(half.is_up(t), (k + 1) % 10 < 5, "t = {t:e}");
+    }
+    let always = Intermittent {
+        period_s: 4.0,
+        up_s: 4.0,
+        phase_s: 0.7,
+    };
+    assert!(always.is_up(0.7f64.next_down()) && always.is_up(0.7) && always.is_up(123.4));
+    let never = cycle(0.0, 0.0);
+    assert!((0..100).all(|k| !never.is_up(f64::from(k) * 0.01)));
 }
 
 #[test]

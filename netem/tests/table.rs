@@ -92,6 +92,8 @@ fn topology_switches_apply_as_time_passes() {
     let mut net: Netem<u32> = Netem::new(&config(), 1, 64, &[A, C]).expect("valid");
     let at = |net: &mut Netem<u32>, t: f64| net.offer(C, t, 8, 0).expect("known edge");
     assert!(matches!(at(&mut net, 4.999), Verdict::Queued { .. }));
+    // A NaN time applies no switch (it had applied them all, the down at 5 s lost).
+    let _ = at(&mut net, f64::NAN);
     assert_eq!(
         at(&mut net, 5.0),
         Verdict::Dropped(DropReason::TopologyDown)

@@ -55,8 +55,10 @@ pub struct EdgeConfig {
     /// With both rates set, a message occupies the link for the longer of the two times.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub rate_bytes_per_s: Option<f64>,
-    /// Most messages the rate stage may hold (waiting or being serialized) when a new one
-    /// reaches it; that new one is then dropped with reason `RateLimit`. Needs a rate.
+    /// Most messages a new one may find ahead of it in the rate stage: offered before it
+    /// and not yet released (being serialized, waiting, or still delayed on the way: the
+    /// stage serializes in offer order, crate docs stage 7); beyond it the new one is
+    /// dropped with reason `RateLimit`. Needs a rate.
     /// `None`: the stage is bounded only by the link's queue capacity.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub queue_limit: Option<usize>,
@@ -402,10 +404,23 @@ pub struct Intermittent {
     pub phase_s: f64,
 }
 
+/// How close to a boundary of an intermittent link's cycle (as a fraction of the cycle) a
+/// time counts as on it: the times of a control grid (`k * dt`, each a few ulps off) then
+/// fall in the same part of every cycle, instead of on either side of an edge by rounding.
+const CYCLE_EDGE_SLACK: f64 = 1e-9;
+
 impl Intermittent {
-    /// Whether the link is in the up part of its cycle at `t_s` (seconds).
+    /// Whether the link is in the up part of its cycle at `t_s` (seconds): the cycle's
+    /// `[0, up_s)` after each `phase_s + n period_s`, edges to within
+    /// [`CYCLE_EDGE_SLACK`] of a cycle; always with `up_s = period_s`, never with 0.
     pub fn is_up(&self, t_s: f64) -> bool {
-        (t_s - self.phase_s).rem_euclid(self.period_s) < self.up_s
+        if self.up_s >= self.period_s {
+            return true;
+        }
+        let cycles = (t_s - self.phase_s) / self.period_s;
+        // In [-slack, 1 - slack): a time a rounding short of a cycle's start is at it.
+        let into = cycles - (cycles + CYCLE_EDGE_SLACK).floor();
+        into < self.up_s / self.period_s - CYCLE_EDGE_SLACK
     }
 }
 
