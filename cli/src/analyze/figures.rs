@@ -207,7 +207,11 @@ pub struct Effort {
     /// Max of `|u_i|`.
     pub u_max: f64,
     /// `sum |u_i|^2 dt` over the steps: the integral of `|u|^2` with `u` held over each
-    /// step (as the plant sees it), (input unit)^2 s.
+    /// step (as the plant sees it), (input unit)^2 s. In a real-time run the step after
+    /// skipped ticks counts one period, though its plant held that control over the
+    /// skipped ones too (the records do not say where a step's plant started, and a
+    /// restarted agent's gap is no held control): the integral is short by at most the
+    /// skipped periods' share, which the process table's `skipped` bounds.
     pub u_sq_integral: f64,
 }
 
