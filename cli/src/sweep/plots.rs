@@ -158,6 +158,51 @@ fn panel(grid: &Grid, points: &[PointResult], reps: u32, metric: Metric, axis: u
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::sweep::grid::Point;
+    use crate::sweep::metrics::RunMetrics;
+    use crate::sweep::report::RepResult;
+    use crate::sweep::run::Outcome;
+    use crate::sweep::verdict::{Thresholds, Verdict};
+
+    /// A curve is drawn in x order whatever order the grid lists the values in: `40,0,20`
+    /// gives the points at 0, 20, 40 (drawn in grid order they had zig-zagged back).
+    #[test]
+    fn curves_run_in_x_order() {
+        let grid = Grid::new(vec!["netem.default.delay_ms=40,0,20".parse().unwrap()], &[]).unwrap();
+        let points: Vec<PointResult> = (0..3)
+            .map(|k| PointResult {
+                point: Point {
+                    index: k,
+                    choice: vec![k],
+                },
+                thresholds: Thresholds {
+                    converged_below: 0.1,
+                    diverged_above: 10.0,
+                },
+                verdict: Verdict::Bounded,
+                reps: vec![RepResult {
+                    rep: 0,
+                    seed: 1,
+                    outcome: Outcome::Finished(RunMetrics {
+                        tracking_rms_tail: [3.0, 1.0, 2.0][k],
+                        tracking_max_tail: 1.0,
+                        sync_rms_tail: 1.0,
+                        u_max: 1.0,
+                        delivered_fraction: None,
+                        dropped_fraction: None,
+                    }),
+                    verdict: Verdict::Bounded,
+                }],
+            })
+            .collect();
+        let p = panel(&grid, &points, 1, Metric::TrackingRmsTail, 0);
+        let line = p
+            .series
+            .iter()
+            .find(|s| matches!(s.style, Style::Marked(_)))
+            .unwrap();
+        assert_eq!(line.points, [(0.0, 1.0), (20.0, 2.0), (40.0, 3.0)]);
+    }
 
     #[test]
     fn file_names_and_short_keys() {
