@@ -11,7 +11,7 @@ use common::scenario::Scenario;
 use runtime::process::ProcessReport;
 use runtime::transport::session::TransportConfig;
 use std::io::{BufRead, BufReader};
-use std::os::unix::process::ExitStatusExt;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitCode, ExitStatus, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -177,6 +177,28 @@ fn start_child(
     if let Some(filter) = log {
         cmd.env("RUST_LOG", filter);
     }
+    // A process group of its own: a terminal's Ctrl-C (SIGINT to its foreground group)
+    // reaches the launcher alone, which stops the children in order. Sent to both, a
+    // child took the launcher's SIGTERM for a second signal and exited at once, without
+    // its report.
+    cmd.process_group(0);
+    let launcher = std::process::id() as libc::pid_t;
+    // SAFETY: between fork and exec the closure makes only async-signal-safe system calls
+    // (prctl, getppid) and allocates nothing.
+    unsafe {
+        cmd.pre_exec(move || {
+            // SIGTERM when the launcher ends without stopping it (killed, crashed): no
+            // orphan runs its real-time loop on. If the launcher ended before this call,
+            // it never comes: give up the start instead.
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != launcher {
+                return Err(std::io::Error::from_raw_os_error(libc::ESRCH));
+            }
+            Ok(())
+        });
+    }
     let mut child = cmd
         .args(args)
         .stdin(Stdio::null())
@@ -235,9 +257,14 @@ const GRACE: Duration = Duration::from_secs(5);
 
 fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Result<RunSummary> {
     // Signals received: the first stops every child (SIGTERM, then SIGKILL after GRACE),
-    // a second one kills them at once.
+    // a second one kills them at once. A terminal's hangup too: the children, in groups of
+    // their own, do not get it.
     let signals = Arc::new(AtomicUsize::new(0));
-    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+    for sig in [
+        signal_hook::consts::SIGINT,
+        signal_hook::consts::SIGTERM,
+        signal_hook::consts::SIGHUP,
+    ] {
         let count = Arc::clone(&signals);
         // SAFETY: the handler only increments an atomic, which is async-signal-safe.
         unsafe {

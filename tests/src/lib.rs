@@ -233,6 +233,9 @@ impl Drop for Spawned {
 /// started with the workspace root as the working directory.
 pub fn coop_launch(scenario: &str, duration_s: f64, dir: &RunDir, extra: &[&str]) -> Spawned {
     let mut cmd = Command::new(bin("coop"));
+    // In a process group of its own, as a shell starts a command, so that a test can send
+    // a signal to the group as a terminal does ([`send_group_signal`]).
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
     cmd.current_dir(repo_root())
         .arg("launch")
         .arg(scenario_path(scenario))
@@ -389,6 +392,15 @@ pub fn send_signal(pid: u32, sig: i32) {
     // SAFETY: kill(2) has no memory-safety preconditions.
     unsafe {
         libc::kill(pid as i32, sig);
+    }
+}
+
+/// Sends `sig` to every process of the process group `pgid`, as a terminal sends Ctrl-C's
+/// SIGINT to its foreground group.
+pub fn send_group_signal(pgid: u32, sig: i32) {
+    // SAFETY: kill(2) has no memory-safety preconditions.
+    unsafe {
+        libc::kill(-(pgid as i32), sig);
     }
 }
 

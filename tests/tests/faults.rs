@@ -4,7 +4,8 @@
 
 use coop_tests::{
     agent_pid, assert_files_complete, assert_nothing_left, bin, coop_launch, read_report,
-    repo_root, scenario_path, send_signal, serial, spawn, wait_for_scenario_time, RunDir,
+    repo_root, scenario_path, send_group_signal, send_signal, serial, spawn,
+    wait_for_scenario_time, RunDir,
 };
 use runtime::process::Ended;
 use runtime::record::ProcessRole;
@@ -92,13 +93,27 @@ fn an_agent_alone_gives_up_naming_the_missing_neighbour() {
     assert_nothing_left(&dir);
 }
 
+/// SIGTERM to the launcher, then Ctrl-C as a terminal sends it (SIGINT to the launcher's
+/// whole process group): every process stops cleanly, with its report and complete file.
+/// (The children once shared the launcher's group, so Ctrl-C reached them too, and the
+/// launcher's SIGTERM after it made them exit at once, as on a second signal.)
 #[test]
 fn sigterm_to_the_launcher_stops_every_process_cleanly() {
     let _serial = serial();
-    let dir = RunDir::new("sigterm");
+    for ctrl_c in [false, true] {
+        stopped_cleanly(ctrl_c);
+    }
+}
+
+fn stopped_cleanly(ctrl_c: bool) {
+    let dir = RunDir::new(if ctrl_c { "ctrl-c" } else { "sigterm" });
     let launch = coop_launch(SCENARIO, 20.0, &dir, &[]);
     wait_for_scenario_time(&dir, NAME, 1, 0.5, Duration::from_secs(30));
-    send_signal(launch.pid(), libc::SIGTERM);
+    if ctrl_c {
+        send_group_signal(launch.pid(), libc::SIGINT);
+    } else {
+        send_signal(launch.pid(), libc::SIGTERM);
+    }
     let out = launch.wait(Duration::from_secs(60));
     // The launcher exits 0 only when every child did (a child's failure is an error).
     assert!(out.status.success(), "{}", out.text());
