@@ -79,7 +79,11 @@ fn main() -> ExitCode {
                 ),
                 s.map_or(f64::NAN, |s| s.u_max),
             );
-            ExitCode::SUCCESS
+            if report.ended == runtime::process::Ended::Diverged {
+                ExitCode::from(runtime::process::EXIT_DIVERGED)
+            } else {
+                ExitCode::SUCCESS
+            }
         }
         Err(e) => {
             eprintln!("agent {}: {e:#}", args.node);

@@ -8,7 +8,7 @@ use crate::EXIT_BAD_INPUT;
 use anyhow::Context;
 use common::metrics::RunSummary;
 use common::scenario::Scenario;
-use runtime::process::ProcessReport;
+use runtime::process::{Ended, ProcessReport, EXIT_DIVERGED};
 use runtime::transport::session::TransportConfig;
 use std::io::{BufRead, BufReader};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
@@ -241,9 +241,19 @@ pub fn run(args: LaunchArgs) -> ExitCode {
         eprintln!("coop launch: WARNING: {w}");
     }
     match launch(&args, &scenario, &set) {
-        Ok(summary) => {
+        Ok((summary, diverged)) => {
             print!("{}", summary.table());
-            ExitCode::SUCCESS
+            for (node, t) in &diverged {
+                eprintln!(
+                    "coop launch: agent {node} DIVERGED at t = {t:.4} s (non-finite state; \
+                     its figures above are those of its last finite state)"
+                );
+            }
+            if diverged.is_empty() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::FAILURE
+            }
         }
         Err(e) => {
             eprintln!("coop launch: {e:#}");
@@ -255,7 +265,10 @@ pub fn run(args: LaunchArgs) -> ExitCode {
 /// How long a child has after SIGTERM before the launcher kills it (SIGKILL).
 const GRACE: Duration = Duration::from_secs(5);
 
-fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Result<RunSummary> {
+/// A launch's summary and its agents that diverged, `(node, t_s)`.
+type Launched = (RunSummary, Vec<(u32, f64)>);
+
+fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Result<Launched> {
     // Signals received: the first stops every child (SIGTERM, then SIGKILL after GRACE),
     // a second one kills them at once. A terminal's hangup too: the children, in groups of
     // their own, do not get it.
@@ -433,8 +446,10 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
         for p in procs.iter_mut().filter(|p| p.status.is_none()) {
             if let Ok(Some(st)) = p.child.try_wait() {
                 p.status = Some(st);
-                // Once we are stopping everyone, an exit is expected, not a failure.
-                if st.success() || failure.is_some() || terminating.is_some() {
+                // Once we are stopping everyone, an exit is expected, not a failure; a
+                // divergence ends the agent as designed (reported at the end).
+                let diverged = st.code() == Some(i32::from(EXIT_DIVERGED));
+                if st.success() || diverged || failure.is_some() || terminating.is_some() {
                     continue;
                 }
                 let died = format!("{} died with {}", p.label, describe(&st));
@@ -503,16 +518,22 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
     failure
 }
 
-/// The run summary from the agents' reports.
+/// The run summary from the agents' reports, and the agents whose reports say they
+/// diverged, with when.
 fn collect_summary(
     scenario: &Scenario,
     out: &Path,
     json: Option<&Path>,
-) -> anyhow::Result<RunSummary> {
+) -> anyhow::Result<Launched> {
     let mut agents = Vec::new();
+    let mut diverged = Vec::new();
     for i in 1..=scenario.spec.graph.nodes as u32 {
+        let report = ProcessReport::read(out, runtime::record::ProcessRole::Agent, i)?;
+        if report.ended == Ended::Diverged {
+            diverged.push((i, report.t_end_s));
+        }
         agents.push(
-            ProcessReport::read(out, runtime::record::ProcessRole::Agent, i)?
+            report
                 .summary
                 .with_context(|| format!("agent {i}'s report has no summary"))?,
         );
@@ -527,5 +548,5 @@ fn collect_summary(
     if let Some(p) = json {
         std::fs::write(p, &text).with_context(|| format!("cannot write {}", p.display()))?;
     }
-    Ok(summary)
+    Ok((summary, diverged))
 }

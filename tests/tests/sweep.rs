@@ -59,4 +59,14 @@ fn a_runtime_sweep_launches_every_point_and_reads_an_agents_divergence() {
     assert_eq!(report.t_end_s, t_s);
     let calm = read_report(&out_dir.join("runs/p000-r0"), ProcessRole::Agent, node);
     assert_eq!(calm.ended, Ended::Completed, "{calm:?}");
+    // The launch itself said so and failed (it had printed its table and exited 0), and
+    // the diverged agent exited with its own status, neither restarted nor a crash.
+    let log = std::fs::read_to_string(out_dir.join("runs/p001-r0/launch.log")).unwrap();
+    assert!(
+        log.contains(&format!(
+            "coop launch: agent {node} DIVERGED at t = {t_s:.4} s"
+        )),
+        "{log}"
+    );
+    assert!(!log.contains("died with"), "{log}");
 }

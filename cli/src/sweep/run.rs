@@ -86,6 +86,8 @@ pub fn run_dir(out: &Path, run: &Run) -> PathBuf {
 pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcome> {
     let dir = run_dir(out, run);
     std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    // What a launch of an earlier sweep into this directory left is not this run's.
+    let _ = std::fs::remove_file(dir.join("summary.json"));
     let log_path = dir.join("launch.log");
     let log = std::fs::File::create(&log_path)
         .with_context(|| format!("cannot create {}", log_path.display()))?;
@@ -104,20 +106,22 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
         .stderr(log)
         .status()
         .with_context(|| format!("cannot start {} launch", exe.display()))?;
-    if !status.success() {
+    let failed = || {
         let text = std::fs::read_to_string(&log_path).unwrap_or_default();
         let tail: Vec<&str> = text.lines().rev().take(5).collect();
-        anyhow::bail!(
+        anyhow::anyhow!(
             "point {} rep {}: coop launch ended with {status} (log {}):\n{}",
             run.point,
             run.rep,
             log_path.display(),
             tail.into_iter().rev().collect::<Vec<_>>().join("\n")
-        );
-    }
+        )
+    };
+    // A launch in which an agent diverged fails, but writes its summary first.
     let path = dir.join("summary.json");
-    let text = std::fs::read_to_string(&path)
-        .with_context(|| format!("cannot read {}", path.display()))?;
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        return Err(failed());
+    };
     let summary: RunSummary =
         serde_json::from_str(&text).with_context(|| format!("cannot parse {}", path.display()))?;
     // An agent that diverged stopped at its last finite state, so its figures can look
@@ -130,6 +134,9 @@ pub fn launched(scenario: &Path, out: &Path, run: &Run) -> anyhow::Result<Outcom
                 t_s: report.t_end_s,
             });
         }
+    }
+    if !status.success() {
+        return Err(failed());
     }
     Ok(Outcome::Finished(RunMetrics::new(&summary, None)))
 }

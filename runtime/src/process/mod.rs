@@ -14,6 +14,12 @@ pub use args::ProcessArgs;
 pub use lifecycle::{Process, StateOut, StateTx};
 pub use report::{EdgeReport, Ended, ProcessReport};
 
+/// Exit status of an agent whose state became NaN or infinite (its report says where and
+/// when, `ended: diverged`): the run reached no result, as `coop sim` exits 1 on one, but
+/// the process itself ended as designed, so `coop launch` neither restarts it nor stops
+/// the others for it, and reports the divergence at the end.
+pub const EXIT_DIVERGED: u8 = 3;
+
 /// What a process logs when `RUST_LOG` is not set: coop's own crates at `info`, every
 /// dependency (Zenoh's session and link chatter among them) at `warn`.
 pub const DEFAULT_LOG_FILTER: &str =
