@@ -453,8 +453,10 @@ fn supervise(procs: &mut [Proc], signals: &AtomicUsize, restart: Restart) -> Opt
                     continue;
                 }
                 let died = format!("{} died with {}", p.label, describe(&st));
+                // Bad input (a scenario or argument it refused) fails again every time.
+                let bad_input = st.code() == Some(i32::from(EXIT_BAD_INPUT));
                 match restart {
-                    Restart::OnFailure { max } if p.restarts < max => {
+                    Restart::OnFailure { max } if p.restarts < max && !bad_input => {
                         p.restarts += 1;
                         let wait = backoff(p.restarts);
                         eprintln!(
