@@ -151,3 +151,25 @@ fn stopped_cleanly(ctrl_c: bool) {
     assert_files_complete(&dir, 6);
     assert_nothing_left(&dir);
 }
+
+/// `--restart on-failure` does not restart a child that refused its input (exit 2): it
+/// would fail the same way each time. The launch fails at once, naming it.
+#[test]
+fn a_child_that_refuses_its_input_is_not_restarted() {
+    let _serial = serial();
+    let dir = RunDir::new("bad-arg-restart");
+    let out = coop_launch(
+        SCENARIO,
+        5.0,
+        &dir,
+        &["--restart", "on-failure", "--process-arg=--sleep=bogus"],
+    )
+    .wait(Duration::from_secs(60));
+    assert!(!out.status.success(), "{}", out.text());
+    assert!(
+        out.stderr.contains("died with exit status 2"),
+        "{}",
+        out.text()
+    );
+    assert!(!out.stderr.contains("restarting it"), "{}", out.text());
+}
