@@ -803,9 +803,11 @@ fn a_file_that_lost_records_says_how_many() {
         .output()
         .unwrap());
     assert!(
-        stdout.contains(&format!("RECORD LOST loop_records={lost} messages=0")),
+        stdout.contains(&format!("RECORD LOST {lost} record(s)")),
         "{stdout}"
     );
+    let summary = json(&dir.join("out").join("summary.json"));
+    assert_eq!(summary["files"][0]["records_lost"], lost, "{summary}");
 }
 
 /// Issue 9, bad input: a recording cut anywhere, or with bytes flipped all along it, gives

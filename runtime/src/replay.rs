@@ -18,7 +18,7 @@
 
 use crate::record::{
     topics, ControlStep, Decoded, FileEnd, InputKind, LoopInput, ProcessRole, RecordError,
-    RecorderStats, Recording, PROCESS_METADATA, SCENARIO_ATTACHMENT, STATS_METADATA,
+    Recording, PROCESS_METADATA, SCENARIO_ATTACHMENT,
 };
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::sample::Sample;
@@ -140,7 +140,7 @@ impl ReplayInputs {
             .get("node")
             .and_then(|n| n.parse().ok())
             .ok_or_else(|| unusable("no node id in the process metadata".into()))?;
-        let lost = lost_records(&rec);
+        let lost = rec.lost_records();
         if lost > 0 {
             return Err(unusable(format!(
                 "the recorder lost {lost} records in this run, so its inputs are incomplete and \
@@ -306,28 +306,6 @@ fn arrival(
         rx_wall_ns: input.rx_wall_ns,
         bytes: input.bytes,
     })
-}
-
-/// Records the recorder says it lost: the final count when the file was closed, else the
-/// largest periodic one.
-fn lost_records(rec: &Recording) -> u64 {
-    let count = |k: &str| -> u64 {
-        rec.metadata(STATS_METADATA)
-            .and_then(|m| m.get(k))
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(0)
-    };
-    let periodic = rec
-        .messages
-        .iter()
-        .filter(|m| m.schema_name() == RecorderStats::SCHEMA_NAME)
-        .filter_map(|m| match m.decode() {
-            Ok(Decoded::RecorderStats(s)) => Some(s.dropped()),
-            _ => None,
-        })
-        .max()
-        .unwrap_or(0);
-    periodic.max(count("loop_records_dropped") + count("messages_dropped"))
 }
 
 /// Runs the node again on `inputs` and compares each control step with the recorded one;

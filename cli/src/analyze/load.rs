@@ -61,6 +61,9 @@ pub struct FileInfo {
     pub unattributed_rx: u64,
     /// The final `coop.recorder_stats` record (empty for a file that was not closed).
     pub recorder_stats: BTreeMap<String, String>,
+    /// Records its recorder lost ([`runtime::record::Recording::lost_records`]): what the
+    /// file shows is short by them.
+    pub records_lost: u64,
 }
 
 /// A wire sample with the two times its record carries.
@@ -332,6 +335,7 @@ impl RunDataBuilder {
             first_decode_error: None,
             unattributed_rx: 0,
             recorder_stats: rec.metadata(STATS_METADATA).cloned().unwrap_or_default(),
+            records_lost: rec.lost_records(),
         };
         let mut end_ns = 0u64;
         for m in &rec.messages {

@@ -231,12 +231,11 @@ pub fn tables(a: &Analysis) -> String {
                 f.first_decode_error.as_deref().unwrap_or("")
             );
         }
-        let lost = |key: &str| f.recorder_stats.get(key).map_or("0", String::as_str);
-        let (loop_lost, messages_lost) = (lost("loop_records_dropped"), lost("messages_dropped"));
-        if (loop_lost, messages_lost) != ("0", "0") {
+        if f.records_lost > 0 {
             out += &format!(
-                " RECORD LOST loop_records={loop_lost} messages={messages_lost} (the \
-                 recorder's full queues: the counts below are short by them)"
+                " RECORD LOST {} record(s) (the recorder's full queues: the counts below are \
+                 short by them)",
+                f.records_lost
             );
         }
         out += "\n";

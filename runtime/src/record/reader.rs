@@ -437,6 +437,29 @@ impl Recording {
     pub fn attachment(&self, name: &str) -> Option<&AttachmentRecord> {
         self.attachments.iter().find(|a| a.name == name)
     }
+
+    /// Records the recorder says it lost (loop records and messages, to full queues or a
+    /// failed writer): the final count when the file was closed, else the largest
+    /// periodic one; what the file shows of the run is short by them.
+    pub fn lost_records(&self) -> u64 {
+        let count = |k: &str| -> u64 {
+            self.metadata(super::STATS_METADATA)
+                .and_then(|m| m.get(k))
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        };
+        let periodic = self
+            .messages
+            .iter()
+            .filter(|m| m.schema_name() == RecorderStats::SCHEMA_NAME)
+            .filter_map(|m| match m.decode() {
+                Ok(Decoded::RecorderStats(s)) => Some(s.dropped()),
+                _ => None,
+            })
+            .max()
+            .unwrap_or(0);
+        periodic.max(count("loop_records_dropped") + count("messages_dropped"))
+    }
 }
 
 /// A recorded payload decoded into its coop type.

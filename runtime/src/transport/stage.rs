@@ -65,9 +65,8 @@ pub struct QueueStage {
     queue: Arc<Handoff<Arrival>>,
     node: u32,
     record: Option<RecordHandle>,
-    /// Samples [`QueueStage::close_and_drain`] found in the queue after the last step.
-    late: AtomicU64,
-    /// Per source (the node's in-edges): its samples lost here, refused or late.
+    /// Per source (the node's in-edges): its samples lost here, refused by the queue or
+    /// found in it after the last step.
     lost: Vec<(u32, AtomicU64)>,
 }
 
@@ -84,15 +83,16 @@ impl QueueStage {
             queue,
             node,
             record,
-            late: AtomicU64::new(0),
             lost: sources.iter().map(|&s| (s, AtomicU64::new(0))).collect(),
         }
     }
 
-    /// Counts a sample of `source` lost here (a source not given to [`QueueStage::new`]
-    /// is in the total only).
+    /// Counts a sample of `source` lost here (every sample comes from an edge of the
+    /// sources given to [`QueueStage::new`]).
     fn lose(&self, source: u32) {
-        if let Some((_, n)) = self.lost.iter().find(|(s, _)| *s == source) {
+        let counter = self.lost.iter().find(|(s, _)| *s == source);
+        debug_assert!(counter.is_some(), "a sample from {source}, not an in-edge");
+        if let Some((_, n)) = counter {
             n.fetch_add(1, Ordering::Relaxed);
         }
     }
@@ -116,7 +116,6 @@ impl QueueStage {
         self.queue.close();
         while let Some(a) = self.queue.pop() {
             self.record_drop(&a, wall_clock_ns(), "arrived after the last step");
-            self.late.fetch_add(1, Ordering::Relaxed);
             self.lose(a.sample.node);
         }
     }
@@ -124,7 +123,10 @@ impl QueueStage {
     /// Samples lost on the way to the loop: refused by the queue (full or closed) and
     /// found in it after the last step.
     pub fn dropped(&self) -> u64 {
-        self.queue.dropped() + self.late.load(Ordering::Relaxed)
+        self.lost
+            .iter()
+            .map(|(_, n)| n.load(Ordering::Relaxed))
+            .sum()
     }
 }
 
