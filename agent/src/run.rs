@@ -221,7 +221,12 @@ pub fn run(
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
         move |tick| {
-            let t = tick.index as f64 * dt;
+            // The period this tick executes: its own, or the run's last when overruns
+            // skipped the ticks before the horizon (its step carries the plant there);
+            // none once the plant is at the horizon.
+            let period = follower.period_at(tick.index, steps);
+            let index = period.unwrap_or(tick.index);
+            let t = index as f64 * dt;
             let now = wall_clock_ns();
             let now_s = scenario_s(now);
             let log_ns = now.max(0) as u64;
@@ -243,24 +248,26 @@ pub fn run(
                         seq: a.sample.seq,
                         rx_wall_ns: a.rx_wall_ns,
                         bytes: a.bytes,
-                        ..LoopInput::new(id, tick.index, InputKind::Arrival, a.sample.node)
+                        ..LoopInput::new(id, index, InputKind::Arrival, a.sample.node)
                     };
                     s.push_input(log_ns, &input);
                 }
                 follower.offer(&a.sample, a.bytes, scenario_s(a.rx_wall_ns), &mut sink);
             }
             let ended = if loop_stop.raised() {
-                Some(Ended::Signal)
+                Some((t, Ended::Signal))
             } else {
-                (tick.index >= steps).then_some(Ended::Completed)
+                period
+                    .is_none()
+                    .then(|| (follower.plant_time(), Ended::Completed))
             };
-            if let Some(ended) = ended {
+            if let Some((t_end, ended)) = ended {
                 finish(
                     &loop_watch,
                     follower.follower_mut(),
                     &ages,
                     &outcome_w,
-                    (t, now_s, ended),
+                    (t_end, now_s, ended),
                     &mut sink,
                 );
                 return Flow::Stop;
@@ -280,7 +287,7 @@ pub fn run(
                         } else {
                             InputKind::Gone
                         };
-                        s.push_input(log_ns, &LoopInput::new(id, tick.index, kind, source));
+                        s.push_input(log_ns, &LoopInput::new(id, index, kind, source));
                     }
                 }
             }
@@ -300,7 +307,7 @@ pub fn run(
                     sink.push(log_ns, tel);
                 }
             };
-            if follower.step(tick.index, now_s, log).is_err() {
+            if follower.step(index, now_s, log).is_err() {
                 // Reported as the run's end; the state it reached is in the log.
                 let end = (t, now_s, Ended::Diverged);
                 let follower = follower.follower_mut();

@@ -72,3 +72,39 @@ fn a_follower_joining_a_run_under_way_is_believed_from_its_first_sample() {
     assert_eq!(next.seq, k + 1);
     assert!((next.t - (k + 1) as f64 * dt).abs() < 1e-9, "{}", next.t);
 }
+
+/// A loop whose last ticks were skipped (an overrun near the horizon) still ends with the
+/// plant at the horizon: the first tick past it executes the run's last period, whose step
+/// covers the skipped ones, and only then is the run complete. On time, the tick at the
+/// horizon finds the run complete at once.
+#[test]
+fn skipped_last_ticks_are_caught_up_before_the_run_ends() {
+    let s = load("ch5_manipulators.toml", &["time.duration_s=0.01"]).unwrap();
+    let dt = s.spec.time.control_dt_s;
+    let steps = s.steps();
+    assert_eq!(steps, 10);
+    let mut f = TickedFollower::new(&s, 1).unwrap();
+    let mut stepped = Vec::new();
+    // Ticks 0 to 6 on time, then 7, 8 and 9 skipped: the next tick is 10, the horizon's.
+    for tick in [0u64, 1, 2, 3, 4, 5, 6, 10, 11] {
+        let Some(period) = f.period_at(tick, steps) else {
+            break;
+        };
+        let now_s = tick as f64 * dt;
+        f.read(now_s, |_| true, &mut |_| {});
+        f.step(period, now_s, |tel| stepped.push(tel.t)).unwrap();
+    }
+    assert_eq!(stepped.len(), 8, "{stepped:?}");
+    assert!((stepped[7] - 9.0 * dt).abs() < 1e-12, "{stepped:?}");
+    assert!((f.plant_time() - steps as f64 * dt).abs() < 1e-12);
+    let last = f.follower().published();
+    assert!((last.t - 0.01).abs() < 1e-12, "published t = {}", last.t);
+    assert_eq!(f.period_at(11, steps), None);
+    // On time: period 9 is the last step, and tick 10 ends the run.
+    let mut g = TickedFollower::new(&s, 1).unwrap();
+    for tick in 0..steps {
+        assert_eq!(g.period_at(tick, steps), Some(tick));
+        g.step(tick, tick as f64 * dt, |_| {}).unwrap();
+    }
+    assert_eq!(g.period_at(steps, steps), None);
+}

@@ -135,7 +135,10 @@ fn run(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
             if tick.index >= steps || loop_stop.raised() {
-                t_end_w.store((tick.index as f64 * dt).to_bits(), Ordering::Relaxed);
+                // The reference's time: a tick late past the horizon (the last ones
+                // skipped) does not take the run beyond it.
+                let t_end = tick.index.min(steps) as f64 * dt;
+                t_end_w.store(t_end.to_bits(), Ordering::Relaxed);
                 // Said here, not inferred from the time: a horizon between two periods
                 // ends the run at a time other than the horizon.
                 completed_w.store(tick.index >= steps, Ordering::Relaxed);

@@ -62,9 +62,11 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
             ls.ticks_run, ls.overruns, ls.skipped, r.t_end_s, summary.tracking_error_max_tail
         );
         assert_eq!(r.ended, Ended::Completed, "agent {i}");
+        // At the horizon, not a period past it, even when the last ticks were skipped.
         assert!(
-            r.t_end_s >= duration_s - 1e-9,
-            "agent {i} reached the horizon"
+            (r.t_end_s - duration_s).abs() < 1e-9,
+            "agent {i} ended at t = {} s",
+            r.t_end_s
         );
         // At least one overrun and one skipped deadline per slow step (up to twice that
         // measured: the other processes' spins delay the next tick too), and most ticks
@@ -107,7 +109,21 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
             .iter()
             .filter(|t| ((*t * 1e3) - (*t * 1e3).round()).abs() > 1e-6);
         assert_eq!(off_grid.count(), 0, "agent {i}: steps on the 1 ms grid");
+        // The last period is stepped even when an overrun skipped its tick: its step
+        // carries the plant to the horizon.
+        let last = times.last().copied().unwrap_or(f64::NAN);
+        assert!(
+            (last - (duration_s - 1e-3)).abs() < 1e-9,
+            "agent {i}: last control step at t = {last} s"
+        );
     }
+    let leader = read_report(dir.path(), ProcessRole::Leader, 0);
+    assert_eq!(leader.ended, Ended::Completed);
+    assert!(
+        (leader.t_end_s - duration_s).abs() < 1e-9,
+        "the leader ended at t = {} s",
+        leader.t_end_s
+    );
     // On its deadlines: the run takes its 3 s plus the start-up, not 10 % longer per
     // slow step.
     assert!(wall_s < duration_s + 10.0, "{wall_s} s of wall time");

@@ -61,6 +61,20 @@ impl TickedFollower {
         self.plant_period = k;
     }
 
+    /// The period tick `index` executes in a run of `steps` periods: its own, or, for a
+    /// tick past the horizon while the plant has not reached it (overruns skipped the last
+    /// ticks), the last one, `steps - 1`, whose step ([`TickedFollower::step`]) carries the
+    /// plant over the skipped periods to the horizon. `None` once the plant is there: the
+    /// run is complete.
+    pub fn period_at(&self, index: u64, steps: u64) -> Option<u64> {
+        (self.plant_period < steps).then(|| index.min(steps - 1))
+    }
+
+    /// Scenario time the plant has reached, s (`plant_period` periods).
+    pub fn plant_time(&self) -> f64 {
+        self.plant_period as f64 * self.dt
+    }
+
     /// The follower (inbox, published sample, summary).
     pub fn follower(&self) -> &Follower {
         &self.follower
