@@ -117,6 +117,9 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
             "agent {i}: last control step at t = {last} s"
         );
     }
+    // Skipped ticks, the steps that cover them and the last period caught up past the
+    // horizon replay bit for bit from the recorded inputs.
+    super::replay::replayed_equal(dir.path(), &[], 5);
     let leader = read_report(dir.path(), ProcessRole::Leader, 0);
     assert_eq!(leader.ended, Ended::Completed);
     assert!(
