@@ -1,16 +1,17 @@
 //! Thesis 4.7 on `scenarios/ch4_auv.toml`: the NN-based canonical transformation steering
 //! a REMUS 100 round a 100 m circle, against the same law with the NN switched off.
 
-use crate::published::{at_most_worse, with_and_without};
+use crate::published::{at_most_worse, near, with_and_without};
 use crate::support::load;
 use common::models::auv::AuvParams;
 use common::scenario::ModelSpec;
-use common::sim::{run, SimObserver};
+use common::sim::{run, NoObserver, SimError, SimObserver};
 use common::telemetry::StepTelemetry;
 
 /// README's "Underwater vehicle" figures, RMS of the horizontal position error with the NN
-/// and without, over 50-100 s (settled) and 600-800 s (the tail); and with the NN the tail
-/// RMS of the depth error and of the worst of roll, pitch and yaw.
+/// and without, over 0-10 s (the approach), 50-100 s (settled) and 600-800 s (the tail);
+/// and with the NN the tail RMS of the depth error and of the worst of roll, pitch and yaw.
+const XY_0_10: [f64; 2] = [0.21, 0.26];
 const XY_50_100: [f64; 2] = [0.0066, 0.100];
 const XY_TAIL: [f64; 2] = [0.0045, 0.100];
 const DEPTH_TAIL: f64 = 0.0028;
@@ -32,7 +33,7 @@ impl Window {
     }
 }
 
-struct Windows([Window; 2]);
+struct Windows([Window; 3]);
 
 impl SimObserver for Windows {
     fn on_step(&mut self, tel: &StepTelemetry) {
@@ -57,6 +58,11 @@ fn windows(overrides: &'static [&'static str]) -> std::thread::JoinHandle<Window
         let s = load("ch4_auv.toml", overrides).unwrap_or_else(|e| panic!("{e}"));
         let mut w = Windows([
             Window {
+                from_s: 0.0,
+                to_s: 10.0,
+                ..Window::default()
+            },
+            Window {
                 from_s: 50.0,
                 to_s: 100.0,
                 ..Window::default()
@@ -75,7 +81,7 @@ fn windows(overrides: &'static [&'static str]) -> std::thread::JoinHandle<Window
 #[test]
 fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
     let (nn, off) = (windows(&[]), windows(&["controller.nn.learning_rate=0"]));
-    let (Windows([nn_50, nn_tail]), Windows([off_50, off_tail])) =
+    let (Windows([nn_0, nn_50, nn_tail]), Windows([off_0, off_50, off_tail])) =
         (nn.join().unwrap(), off.join().unwrap());
     let (nn, off) = (nn_tail.rms(0), off_tail.rms(0));
     let attitude = (2..5).map(|i| nn_tail.rms(i)).fold(0.0, f64::max);
@@ -95,6 +101,13 @@ fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
         "{off} m without the NN against {nn} m with it"
     );
     let figure = "README: ch4_auv horizontal error RMS";
+    eprintln!(
+        "0-10 s: {:.4} m with the NN, {:.4} m without",
+        nn_0.rms(0),
+        off_0.rms(0)
+    );
+    near(nn_0.rms(0), XY_0_10[0], figure);
+    near(off_0.rms(0), XY_0_10[1], figure);
     at_most_worse(nn_50.rms(0), XY_50_100[0], figure);
     at_most_worse(off_50.rms(0), XY_50_100[1], figure);
     at_most_worse(off, XY_TAIL[1], figure);
@@ -109,6 +122,35 @@ fn the_nn_learns_what_the_rigid_body_model_leaves_out() {
         ATTITUDE_TAIL,
         "README: ch4_auv attitude errors below 2e-3 rad RMS",
     );
+}
+
+/// The gains the README says diverge: `Kp = 1` (every component) lets the vehicle turn
+/// over at 129 s, `C = 50` diverges at once (0.93 s) on the 5 ms step.
+#[test]
+fn smaller_kp_or_larger_c_diverge_where_the_readme_says() {
+    let runs: [(&'static str, f64); 2] = [
+        ("controller.kp=[1.0]", 129.0),
+        ("controller.c=[50.0]", 0.93),
+    ];
+    let handles: Vec<_> = runs
+        .into_iter()
+        .map(|(set, at_s)| {
+            std::thread::spawn(move || {
+                let s = load("ch4_auv.toml", &[set]).unwrap_or_else(|e| panic!("{e}"));
+                match run(&s, &mut NoObserver) {
+                    Err(SimError::Diverged(d)) => near(
+                        d.t,
+                        at_s,
+                        &format!("README: ch4_auv {set} diverges at {at_s} s"),
+                    ),
+                    other => panic!("{set} should diverge: {other:?}"),
+                }
+            })
+        })
+        .collect();
+    for h in handles {
+        h.join().unwrap();
+    }
 }
 
 #[test]

@@ -1,10 +1,10 @@
 //! The DC motor scenario kind (issue 10): `scenarios/dc_motors.toml`, five different
 //! motors tracking a speed reference under the chapter-3 law at 1 kHz.
 
-use crate::published::with_and_without;
+use crate::published::{at_least_fraction, at_most_worse, near, with_and_without};
 use crate::support::load;
 use common::metrics::RunSummary;
-use common::sim::{run, NoObserver};
+use common::sim::{run, NoObserver, SimError};
 
 /// Per motor (node 1..=5), the tail RMS speed errors behind README's "DC motors" figures
 /// (0.0078-0.016 rad/s with the NNs, 0.011-0.022 rad/s without).
@@ -50,5 +50,29 @@ fn five_motors_track_the_speed_reference_and_the_nn_helps() {
             slow.tracking_error_rms_tail > 5.0 * a.tracking_error_rms_tail,
             "motor {node}: lambda_1 = 1 gives {slow:?}"
         );
+        let figure = format!("README: dc_motors with lambda_1 = 1, 0.089-0.17 rad/s, motor {node}");
+        at_least_fraction(slow.tracking_error_rms_tail, 0.089, &figure);
+        at_most_worse(slow.tracking_error_rms_tail, 0.17, &figure);
+    }
+}
+
+/// The thesis's `G = I` diverges (README: after 6.8 s, `G = 0.1 I` after 57 s): `W_g`
+/// drifts until `g^` reaches `g_lower` and the `I = 0` branch of (3.27) blows up.
+#[test]
+fn a_larger_g_gain_drifts_to_divergence() {
+    for (g, at_s) in [(1.0, 6.8), (0.1, 57.0)] {
+        let s = load(
+            "dc_motors.toml",
+            &[&format!("controller.g_gain={g}"), "time.duration_s=120"],
+        )
+        .unwrap_or_else(|e| panic!("{e}"));
+        match run(&s, &mut NoObserver) {
+            Err(SimError::Diverged(d)) => near(
+                d.t,
+                at_s,
+                &format!("README: dc_motors G = {g} I diverges at {at_s} s"),
+            ),
+            other => panic!("G = {g} I should diverge: {other:?}"),
+        }
     }
 }

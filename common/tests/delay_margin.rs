@@ -18,10 +18,34 @@
 //! processing delay, window 2 -> 12: default 2.26 -> 2.8e-5 at 0.9x, 36.1 -> 2.3e5 at 1.1x;
 //! ring 1.77 -> 1.8e-3 at 0.9x, 24.0 -> 3.4e4 at 1.1x.
 
+use crate::published::{at_least_fraction, at_most_worse};
 use common::scenario::Scenario;
 use common::sim::{run, SimObserver};
 use common::telemetry::StepTelemetry;
 use std::path::PathBuf;
+
+/// The README's figures, measured (above) and guarded within 2x (the simulator is
+/// deterministic), per graph in [`GRAPHS`]' order: the margin `tau*` (s), the last
+/// window's max error with delay on the neighbours only at 0.5x, 1x, 2x and 5x `tau*`, and
+/// with processing delay at 0.9x and 1.1x.
+struct Published {
+    margin_s: f64,
+    neighbours_only: [f64; 4],
+    processing: [f64; 2],
+}
+
+const PUBLISHED: [Published; 2] = [
+    Published {
+        margin_s: 0.5907,
+        neighbours_only: [8.8e-10, 5.4e-8, 7.5e-6, 2.6e-3],
+        processing: [2.8e-5, 2.3e5],
+    },
+    Published {
+        margin_s: 0.6134,
+        neighbours_only: [9.7e-7, 1.8e-5, 4.2e-4, 1.8e-2],
+        processing: [1.8e-3, 3.4e4],
+    },
+];
 
 /// The default digraph (the scenario's own) and a directed ring 1 -> 2 -> 3 -> 4 -> 5 -> 1
 /// pinned at node 1.
@@ -81,9 +105,17 @@ fn envelope(graph: &[&str], tau_s: f64, processing_delay: bool, duration_s: f64)
 
 #[test]
 fn delay_on_the_neighbours_only_never_destabilises() {
-    for (name, graph) in GRAPHS {
+    for ((name, graph), published) in GRAPHS.into_iter().zip(&PUBLISHED) {
         let margin = scenario(graph, &[]).graph().delay_margin();
-        for factor in [0.5, 1.0, 2.0, 5.0] {
+        assert!(
+            (margin - published.margin_s).abs() < 1e-4,
+            "{name}: tau* {margin} s, published {} s",
+            published.margin_s
+        );
+        for (factor, figure) in [0.5, 1.0, 2.0, 5.0]
+            .into_iter()
+            .zip(published.neighbours_only)
+        {
             let env = envelope(graph, factor * margin, false, 120.0);
             let (first, last) = (env[0], *env.last().unwrap());
             eprintln!(
@@ -93,6 +125,8 @@ fn delay_on_the_neighbours_only_never_destabilises() {
             // 2.9e-3 of the start) and still falling over the last three windows.
             let n = env.len();
             assert!(last < 1e-2 * first, "{name} at {factor}x tau*: {env:?}");
+            let what = format!("README/above: {name} at {factor}x tau*, last window");
+            at_most_worse(last, figure, &what);
             assert!(
                 env[n - 1] < env[n - 2] && env[n - 2] < env[n - 3],
                 "{name} at {factor}x tau*: not decreasing: {env:?}"
@@ -103,7 +137,7 @@ fn delay_on_the_neighbours_only_never_destabilises() {
 
 #[test]
 fn with_processing_delay_the_margin_separates_convergence_from_growth() {
-    for (name, graph) in GRAPHS {
+    for ((name, graph), published) in GRAPHS.into_iter().zip(&PUBLISHED) {
         let margin = scenario(graph, &[]).graph().delay_margin();
         let below = envelope(graph, 0.9 * margin, true, 120.0);
         let above = envelope(graph, 1.1 * margin, true, 120.0);
@@ -114,5 +148,12 @@ fn with_processing_delay_the_margin_separates_convergence_from_growth() {
         );
         assert!(below[n - 1] < 1e-2 * below[1], "{name} 0.9x: {below:?}");
         assert!(above[n - 1] > 2.0 * above[1], "{name} 1.1x: {above:?}");
+        let [converged, grown] = published.processing;
+        at_most_worse(
+            below[n - 1],
+            converged,
+            &format!("{name} 0.9x, last window"),
+        );
+        at_least_fraction(above[n - 1], grown, &format!("{name} 1.1x, last window"));
     }
 }

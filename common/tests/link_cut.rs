@@ -14,8 +14,9 @@
 //! cycle each NLSR is one neighbour's sample, and the one-period-old acceleration fed
 //! forward through `q_d''` gives the sampled loop (THEORY.md 4) a gain of 1 around it.
 
+use crate::published::near;
 use common::scenario::Scenario;
-use common::sim::{run_report, SimObserver, SimReport};
+use common::sim::{run_report, NoObserver, SimError, SimObserver, SimReport};
 use common::telemetry::StepTelemetry;
 use std::path::PathBuf;
 
@@ -49,10 +50,17 @@ impl SimObserver for Peaks {
     }
 }
 
-fn ch5(overrides: &[&str]) -> (SimReport, Peaks) {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml");
+/// Scenario `name` of `scenarios/` with `overrides`.
+fn scenario(name: &str, overrides: &[&str]) -> Scenario {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenarios")
+        .join(name);
     let o: Vec<String> = overrides.iter().map(|s| s.to_string()).collect();
-    let s = Scenario::load(&path, &o).unwrap_or_else(|e| panic!("{e}"));
+    Scenario::load(&path, &o).unwrap_or_else(|e| panic!("{e}"))
+}
+
+fn ch5(overrides: &[&str]) -> (SimReport, Peaks) {
+    let s = scenario("ch5_manipulators.toml", overrides);
     let mut peaks = Peaks::default();
     let report = run_report(&s, &mut peaks).unwrap_or_else(|e| panic!("{overrides:?}: {e}"));
     (report, peaks)
@@ -150,5 +158,20 @@ fn with_hold_and_timeout_the_slow_recovery_does_not_get_worse() {
             ratio <= 2.0 * measured[i as usize - 1],
             "node {i}: ratio {ratio}"
         );
+    }
+}
+
+/// The nominal law on the same cut diverges 0.39 s into it (README: at 10.4 s), on the
+/// leaderless cycle 1 -> 2 -> 3, node 1 first.
+#[test]
+fn the_nominal_law_diverges_on_the_leaderless_cycle() {
+    let s = scenario("ch5_manipulators_nominal.toml", &[CUT, TIMEOUT]);
+    match run_report(&s, &mut NoObserver) {
+        Err(SimError::Diverged(d)) => {
+            assert!(LOST.contains(&d.node), "{d}");
+            let figure = "README: the nominal law diverges 0.39 s into the cut (10.4 s)";
+            near(d.t - 10.0, 0.39, figure);
+        }
+        other => panic!("the nominal law should diverge on the cut: {other:?}"),
     }
 }

@@ -5,6 +5,7 @@
 //! Measured: the isolated arm (node 4, links down from 5 s) rests at 20 s within 1.6e-3 rad
 //! (joint 1) and 5.7e-3 rad (joint 2) of its held `q_d`, `|q'|` <= 0.014 rad/s.
 
+use crate::published::{at_most_worse, near};
 use crate::support::load;
 use common::sample::Sample;
 use common::sim::{run_report, SimError, SimObserver, SimReport};
@@ -50,16 +51,25 @@ fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
 /// Corruption that still decodes (a flipped exponent bit makes a neighbour's state huge)
 /// drives ch5's node 3 to divergence within a second at 30 % corruption on 2 -> 3; a
 /// bound on plausible states (`robustness.max_abs_state`, 100 rad, rad/s, rad/s^2 here)
-/// refuses those samples, counted as `implausible`, and the arms track. README figure
-/// ("Network impairment in the scenario"): node 3's tail RMS 0.062 with the bound. The
-/// bound changes nothing where no state reaches it: bit-identical on perfect links.
+/// refuses those samples, counted as `implausible`, and the arms track. README figures
+/// ("Network impairment in the scenario"), each guarded within 2x: without the bound node
+/// 3 diverges at 0.39 s (30 %) and 1.75 s (5 %); with it its tail RMS is 0.062 at 30 %
+/// (321 samples of edge 2 -> 3 refused as implausible, 2025 refused in all) and 0.057 at
+/// 5 %. The bound changes nothing where no state reaches it: bit-identical on perfect
+/// links.
 #[test]
 fn a_state_bound_refuses_what_corruption_makes_implausible() {
     let corrupt = "netem.edges=[{from=2,to=3,corrupt=0.3}]";
     let bound = "robustness.max_abs_state=100";
-    match run(&[corrupt, "time.duration_s=5"]) {
-        Err(SimError::Diverged(d)) => assert_eq!(d.node, 3, "{d}"),
-        other => panic!("unbounded corruption should diverge: {other:?}"),
+    let corrupt_5 = "netem.edges=[{from=2,to=3,corrupt=0.05}]";
+    for (sets, at_s) in [(corrupt, 0.39), (corrupt_5, 1.75)] {
+        match run(&[sets, "time.duration_s=5"]) {
+            Err(SimError::Diverged(d)) => {
+                assert_eq!(d.node, 3, "{d}");
+                near(d.t, at_s, &format!("README: {sets} diverges at {at_s} s"));
+            }
+            other => panic!("unbounded corruption should diverge: {other:?}"),
+        }
     }
     // The time check needs no bound: extrapolating over a corrupted time's age diverged.
     let extrapolate = "robustness.stale=\"extrapolate\"";
@@ -68,15 +78,17 @@ fn a_state_bound_refuses_what_corruption_makes_implausible() {
     let e = bounded.network.edge(2, 3).unwrap();
     let implausible = e.rejected["implausible"];
     assert!(e.balanced, "{e:?}");
-    assert!(
-        implausible > e.corrupted / 200 && implausible < e.corrupted,
-        "{implausible} of {} corrupted samples refused as implausible: {e:?}",
-        e.corrupted
-    );
+    let rejected: u64 = e.rejected.values().sum();
+    let figure = "README: 321 of 11925 corrupted samples refused as implausible";
+    near(implausible as f64, 321.0, figure);
+    near(rejected as f64, 2025.0, "README: 2025 refused in all");
     // Near the published 0.062 (the simulator is deterministic; the thesis-level 0.1 of
     // the other ch5 tests is looser).
     let node3 = &bounded.summary.agents[2];
     assert!(node3.tracking_error_rms_tail < 1.3 * 0.062, "{node3:?}");
+    let node3_5 = &run(&[corrupt_5, bound]).unwrap().summary.agents[2];
+    let figure = "README: node 3's tail RMS 0.057 at 5 % corruption with the bound";
+    at_most_worse(node3_5.tracking_error_rms_tail, 0.057, figure);
     // A bound below what the leader publishes (amplitude 1 rad, 1 rad/s, 1 rad/s^2 here)
     // is loaded with a warning; 100 is not.
     let warned = |b: &str| load("ch5_manipulators.toml", &[b]).unwrap().warnings();

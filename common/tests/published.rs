@@ -44,6 +44,15 @@ pub fn at_least_fraction(value: f64, published: f64, figure: &str) {
     );
 }
 
+/// Within [`WORSE`] of `published` either way, for a figure that moves the README's text
+/// whichever way it goes (a divergence time, an iteration count, a difference between two
+/// runs).
+#[track_caller]
+pub fn near(value: f64, published: f64, figure: &str) {
+    at_most_worse(value, published, figure);
+    at_least_fraction(value, published, figure);
+}
+
 /// `without / with >= RATIO_FLOOR * published_ratio`, naming the figure it guards.
 #[track_caller]
 fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &str) {
