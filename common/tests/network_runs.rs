@@ -259,3 +259,56 @@ fn extrapolation_and_a_constant_delay_do_not_mix_on_example_5_6() {
         "{held:?}"
     );
 }
+
+/// The README's sweep of example 5.6 against delay, loss and the IP filter ("Example 5.6
+/// against delay"), point by point, each guarded within 2x: the worst tail RMS over the
+/// arms 0.084-0.086 rad at 10 ms, 0.28 at 50 ms (0.51 without the filter, whose largest
+/// tail max error is 0.68 rad), 1.34 and 1.40 rad at 1 s with the followers synchronised
+/// (sync RMS 0.07 and 0.26 rad); and 30 % loss moves the tail RMS by at most 0.002 rad.
+#[test]
+fn the_sweep_of_example_5_6_against_delay_gives_the_published_points() {
+    let worst = |sets: &[&str], what: fn(&common::metrics::AgentSummary) -> f64| -> f64 {
+        let r = run(sets).unwrap_or_else(|e| panic!("{sets:?}: {e}"));
+        r.summary.agents.iter().map(what).fold(0.0, f64::max)
+    };
+    let rms = |a: &common::metrics::AgentSummary| a.tracking_error_rms_tail;
+    let loss = "netem.default.loss={model=\"bernoulli\",p=0.3}";
+    let no_ip = "controller.ip_filter=false";
+    for (sets, published) in [
+        (&["netem.default.delay_ms=10"][..], 0.085),
+        (&["netem.default.delay_ms=10", loss][..], 0.085),
+        (&["netem.default.delay_ms=50"][..], 0.28),
+        (&["netem.default.delay_ms=50", no_ip][..], 0.51),
+    ] {
+        let got = worst(sets, rms);
+        eprintln!("{sets:?}: worst tail RMS {got:.4} rad");
+        near(got, published, &format!("README sweep: {sets:?}"));
+    }
+    let max_tail = worst(&["netem.default.delay_ms=50", no_ip], |a| {
+        a.tracking_error_max_tail
+    });
+    near(
+        max_tail,
+        0.68,
+        "README sweep: largest tail max error 0.68 rad",
+    );
+    for (ip, tail, sync) in [(true, 1.34, 0.07), (false, 1.40, 0.26)] {
+        let ip = format!("controller.ip_filter={ip}");
+        let sets = ["netem.default.delay_ms=1000", &ip];
+        let (got_tail, got_sync) = (worst(&sets, rms), worst(&sets, |a| a.sync_error_rms_tail));
+        eprintln!("{sets:?}: worst tail RMS {got_tail:.4}, sync RMS {got_sync:.4} rad");
+        near(got_tail, tail, &format!("README sweep: {sets:?} tail RMS"));
+        near(got_sync, sync, &format!("README sweep: {sets:?} sync RMS"));
+    }
+    // Loss, point by point over the delays the sweep has: at most 0.002 rad of change.
+    for delay in ["0", "20", "50"] {
+        let d = format!("netem.default.delay_ms={delay}");
+        let moved = (worst(&[&d, loss], rms) - worst(&[&d], rms)).abs();
+        eprintln!("{delay} ms: 30 % loss moves the worst tail RMS by {moved:.5} rad");
+        at_most_worse(
+            moved,
+            0.002,
+            "README sweep: loss moves the tail RMS by at most 0.002",
+        );
+    }
+}
