@@ -90,6 +90,39 @@ fn fifo_kept_without_reorder_even_with_large_jitter() {
     assert!(order.windows(2).all(|w| w[0] < w[1]));
 }
 
+/// A link that keeps order holds a sample released early behind the one ahead of it, so
+/// jitter comparable to the period lengthens the mean delay (README, "Network impairment
+/// in the scenario": 20 +- 5 ms at 1 kHz gives 21.9 ms on average; with `reorder` the mean
+/// is the configured 20 ms).
+#[test]
+fn fifo_order_lengthens_the_mean_delay_under_jitter() {
+    let mean_ms = |reorder: bool| {
+        let mut l = link(EdgeConfig {
+            delay_ms: 20.0,
+            jitter_ms: 5.0,
+            reorder,
+            ..EdgeConfig::default()
+        });
+        let (mut sum, mut n) = (0.0, 0u32);
+        for k in 0..20_000u32 {
+            let now = f64::from(k) * 0.001;
+            assert!(matches!(l.offer(now, 8, k), Verdict::Queued { .. }));
+            for d in drain(&mut l, now + 0.001 - 1e-9) {
+                sum += d.delay_s();
+                n += 1;
+            }
+        }
+        sum / f64::from(n) * 1e3
+    };
+    let (fifo, reordered) = (mean_ms(false), mean_ms(true));
+    eprintln!("mean delay {fifo:.2} ms in order, {reordered:.2} ms reordered");
+    assert!(
+        (fifo - 21.9).abs() < 0.2,
+        "in order: {fifo} ms, README 21.9"
+    );
+    assert!((reordered - 20.0).abs() < 0.2, "reordered: {reordered} ms");
+}
+
 #[test]
 fn large_jitter_reorders_when_allowed() {
     let order = delivery_order(true);

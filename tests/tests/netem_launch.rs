@@ -220,6 +220,11 @@ fn agents_that_lose_their_path_to_the_leader_report_it_as_the_simulator_does() {
             // steal per second).
             assert_eq!(lost, 1, "node {i}: one loss");
             let want = virt.steps_without_leader_path;
+            // The simulator's own count, as the README publishes it (deterministic).
+            assert!(
+                (1390..=1410).contains(&want),
+                "node {i}: {want} steps without a path in the simulator, README 1398 to 1401"
+            );
             assert!(
                 steps <= want + 20 && steps + skipped + 20 >= want,
                 "node {i}: {steps} steps without a path ({skipped} periods skipped), sim {want}"

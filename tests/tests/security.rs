@@ -192,9 +192,12 @@ fn the_secured_network_keeps_out_strangers_and_keeps_nodes_to_their_own_keys() {
                 );
             }
             if e.source == 2 {
+                // Measured: every one (README, 452 of 452); a put the router's full
+                // queue dropped would not arrive to be refused.
+                let malformed = e.rejected.get("malformed").copied().unwrap_or(0);
                 assert!(
-                    e.rejected.get("malformed").is_some_and(|&n| n > 0),
-                    "agent {i}: the rogue's puts on its own key were never delivered"
+                    malformed * 10 >= u64::from(puts) * 9 && malformed <= u64::from(puts),
+                    "agent {i}: {malformed} of the rogue's {puts} puts on its own key refused"
                 );
             }
         }
