@@ -245,8 +245,8 @@ pub fn run(args: LaunchArgs) -> ExitCode {
             print!("{}", summary.table());
             for (node, t) in &diverged {
                 eprintln!(
-                    "coop launch: agent {node} DIVERGED at t = {t:.4} s (non-finite state; \
-                     its figures above are those of its last finite state)"
+                    "coop launch: agent {node} DIVERGED at t = {t:.4} s (a state not finite \
+                     or beyond 1e150; its figures above are those of its last state before)"
                 );
             }
             if diverged.is_empty() {

@@ -113,7 +113,13 @@ pub fn run(args: SimArgs) -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("coop sim: {e:#}");
-            ExitCode::FAILURE
+            // A scenario the simulator refuses is bad input, as one the loader refuses.
+            match e.downcast_ref::<sim::SimError>() {
+                Some(sim::SimError::Scenario(_) | sim::SimError::NlsrRefused(_)) => {
+                    ExitCode::from(EXIT_BAD_INPUT)
+                }
+                _ => ExitCode::FAILURE,
+            }
         }
     }
 }

@@ -47,9 +47,63 @@ fn bad_fields_fail_with_exit_2_and_name_the_field() {
         ("controller.kp=[nan]", "controller.kp", "NaN"),
         ("controller.nn.neurons=0", "controller.nn.neurons", "0"),
         ("graph.pins=[]", "graph", "spanning tree"),
+        // Input weights whose range overflowed the sampler (a panic before).
+        ("controller.nn.v_scale=1e308", "controller.nn.v_scale", "1e308"),
+        // A phase with a spanning tree whose L+B is singular in floating point.
+        (
+            "graph.schedule=[{at_s=0.05,edges=[{from=3,to=1},{from=1,to=2},{from=2,to=3},{from=2,to=4},{from=3,to=5,weight=1e308},{from=4,to=5,weight=1e308}],pins=[{node=1},{node=4}]}]",
+            "graph.schedule[0]",
+            "numerically singular",
+        ),
     ] {
         assert_refused(set, field, what);
     }
+}
+
+/// What the simulator itself refuses is bad input too (exit 2, as the loader's refusals),
+/// not a failed run (exit 1): the simultaneous NLSR of a law without the loop or over
+/// impaired links; and nonsense gains are refused at loading.
+#[test]
+fn refusals_of_the_simulator_and_nonsense_gains_are_exit_2() {
+    let run = |file: &str, args: &[&str]| {
+        let out = coop()
+            .arg("sim")
+            .arg(scenarios().join(file))
+            .args(args)
+            .args(["--set", "time.duration_s=0.1"])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert!(!err.contains("panicked"), "{err}");
+        (out.status.code(), err)
+    };
+    let (code, err) = run("consensus_integrators.toml", &["--nlsr", "simultaneous"]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("does not read its neighbours' accelerations"),
+        "{err}"
+    );
+    let delayed = [
+        "--nlsr",
+        "simultaneous",
+        "--set",
+        "netem.default.delay_ms=1",
+    ];
+    let (code, err) = run("ch5_manipulators.toml", &delayed);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("[netem]"), "{err}");
+    for gains in ["controller.gains=[-1.0]", "controller.gains=[0.0, 1.0]"] {
+        let (code, err) = run("consensus_integrators.toml", &["--set", gains]);
+        assert_eq!(code, Some(2), "{gains}: {err}");
+        assert!(err.contains("controller.gains"), "{gains}: {err}");
+    }
+    let pitch = "leader.components.4.offset=1.5707963267948966";
+    let (code, err) = run("ch4_auv.toml", &["--set", pitch]);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(
+        err.contains("leader.components.4") && err.contains("pitch"),
+        "{err}"
+    );
 }
 
 /// A bad `[netem]` section is refused before the run, naming the file, the field and the
@@ -276,5 +330,25 @@ fn an_unwritable_output_fails_before_the_run() {
     assert!(
         !stdout.contains("simulated"),
         "the run did not start: {stdout}"
+    );
+}
+
+/// A run whose states grow past 1e150 while still finite (a disturbance of 1e308) is a
+/// divergence (exit 1, naming the node and time), not a finished run whose every figure
+/// is infinite (the norms square the states), as before.
+#[test]
+fn a_run_whose_figures_would_overflow_is_diverged() {
+    let out = coop()
+        .arg("sim")
+        .arg(scenarios().join("consensus_integrators.toml"))
+        .args(["--set", "disturbance={kind=\"uniform\",amplitude=1e308}"])
+        .args(["--set", "time.duration_s=1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("diverged at t =") && err.contains("beyond 1e150"),
+        "{err}"
     );
 }

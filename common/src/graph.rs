@@ -66,7 +66,7 @@ pub enum GraphError {
     #[error("the graph has {n} followers; at most {MAX_NODES} are supported (a node's distance from the leader travels in one byte)")]
     TooMany { n: usize },
     /// `L + B` is singular in floating point although a spanning tree exists.
-    #[error("L+B is numerically singular (some weights or pin gains are too small against the others): Lemma 3.1's q = (L+B)^-1 1 is not a positive finite vector")]
+    #[error("L+B is numerically singular (some weights or pin gains are too small or too large against the others): Lemma 3.1's q = (L+B)^-1 1 is not a positive finite vector")]
     Singular,
 }
 

@@ -100,10 +100,15 @@ pub enum SimError {
     /// A scenario problem found while building nodes.
     #[error(transparent)]
     Scenario(#[from] crate::scenario::ScenarioError),
-    /// A node's state became NaN or infinite.
+    /// A node's state became NaN, infinite or beyond
+    /// [`crate::node::follower::DIVERGED_BEYOND`].
     #[error(transparent)]
     Diverged(#[from] Diverged),
-    /// [`NlsrMode::Simultaneous`] cannot run this scenario, or found no fixed point.
+    /// [`NlsrMode::Simultaneous`] cannot run this scenario (bad input: a law without the
+    /// loop, `[netem]`, processing delay).
+    #[error("simultaneous NLSR: {0}")]
+    NlsrRefused(String),
+    /// [`NlsrMode::Simultaneous`] found no fixed point at a step.
     #[error("simultaneous NLSR: {0}")]
     Nlsr(String),
 }
@@ -197,7 +202,7 @@ fn solve_nlsr(
         let (mut change, mut scale) = (0.0f64, 0.0f64);
         for (d, n) in followers.iter_mut().zip(next.iter_mut()) {
             *n = d.follower.acceleration_under(now_s).ok_or_else(|| {
-                SimError::Nlsr(format!(
+                SimError::NlsrRefused(format!(
                     "node {}'s law does not read its neighbours' accelerations (only the \
                      PCH laws of chapters 4-5 have the algebraic loop)",
                     d.follower.id()
@@ -234,14 +239,14 @@ pub fn run_report_with(
     let spec = &scenario.spec;
     if nlsr == NlsrMode::Simultaneous {
         if spec.netem.is_some() {
-            return Err(SimError::Nlsr(
+            return Err(SimError::NlsrRefused(
                 "the scenario has a [netem] section; the loop is solved at one instant, on \
                  perfect links"
                     .into(),
             ));
         }
         if spec.robustness.processing_delay {
-            return Err(SimError::Nlsr(
+            return Err(SimError::NlsrRefused(
                 "robustness.processing_delay reads old own states; the loop is solved at one \
                  instant"
                     .into(),

@@ -24,6 +24,9 @@ fn loss_is_deterministic_per_seed_and_every_sample_is_accounted_for() {
     let sets = [
         "netem.default={loss={model=\"bernoulli\",p=0.3},delay_ms=30.0,jitter_ms=10.0,corrupt=0.05,duplicate=0.02}",
         "robustness.link_timeout_s=0.2",
+        // A flipped exponent bit that decodes is a huge state: without the bound node 2
+        // diverges at 26.9 s (README, "Corruption and the state bound").
+        "robustness.max_abs_state=1000",
     ];
     let report = |seed: &str| {
         let mut o = sets.to_vec();

@@ -167,12 +167,12 @@ fn the_solution_is_refused_where_it_has_no_meaning() {
         &["time.duration_s=1", "netem.default.delay_ms=5"],
     );
     assert!(
-        matches!(&netem, Err(SimError::Nlsr(m)) if m.contains("[netem]")),
+        matches!(&netem, Err(SimError::NlsrRefused(m)) if m.contains("[netem]")),
         "{netem:?}"
     );
     let bcf = sim("ch3_ex2.toml", &["time.duration_s=0.01"]);
     assert!(
-        matches!(&bcf, Err(SimError::Nlsr(m)) if m.contains("node 1's law does not read")),
+        matches!(&bcf, Err(SimError::NlsrRefused(m)) if m.contains("node 1's law does not read")),
         "{bcf:?}"
     );
 }

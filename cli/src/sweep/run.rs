@@ -70,7 +70,7 @@ pub fn in_process(text: &str, source: &str, run: &Run) -> anyhow::Result<Outcome
         }),
         Err(SimError::Scenario(e)) => Err(BadInput(format!("point {}: {e}", run.point)).into()),
         // Sweeps run the sampled NLSR, which has no fixed point to miss.
-        Err(e @ SimError::Nlsr(_)) => Err(e.into()),
+        Err(e @ (SimError::Nlsr(_) | SimError::NlsrRefused(_))) => Err(e.into()),
     }
 }
 

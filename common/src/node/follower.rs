@@ -13,10 +13,17 @@ use crate::node::{Node, RxContext};
 use crate::sample::{Sample, MAX_DIM, NO_LEADER_PATH};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::telemetry::StepTelemetry;
+use crate::wire::check_magnitude;
 
-/// A node's state became NaN or infinite: the run cannot go on.
+/// Magnitude beyond which a state value counts as diverged, as a non-finite one does: the
+/// run's norms and RMS figures square it, which overflows f64 beyond about 1.3e154, so
+/// every figure of such a run would be infinite.
+pub const DIVERGED_BEYOND: f64 = 1e150;
+
+/// A node's state became NaN, infinite or beyond [`DIVERGED_BEYOND`]: the run cannot go
+/// on.
 #[derive(Clone, Copy, Debug, PartialEq, thiserror::Error)]
-#[error("node {node} diverged at t = {t:.4} s (non-finite state); try a smaller time.control_dt_s or other gains")]
+#[error("node {node} diverged at t = {t:.4} s (a state not finite or beyond 1e150); try a smaller time.control_dt_s or other gains")]
 pub struct Diverged {
     /// Node id.
     pub node: u32,
@@ -182,7 +189,8 @@ impl Follower {
         self.published.hops = hops;
         self.published.q = q;
         self.published.seq += self.seq_offset;
-        if !self.published.is_finite() {
+        if !self.published.is_finite() || check_magnitude(&self.published, DIVERGED_BEYOND).is_err()
+        {
             return Err(Diverged {
                 node: self.published.node,
                 t: plant_start_s + dt,

@@ -4,7 +4,7 @@
 use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, ScenarioSpec};
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
-use crate::graph::Digraph;
+use crate::graph::{Digraph, GraphError};
 use crate::node::inbox::{own_history_span_s, worst_delay_s, OWN_HISTORY_S};
 use crate::scenario::NnSpec;
 use crate::topology::Topology;
@@ -103,6 +103,9 @@ pub const MAX_PHASES: usize = 10_000;
 
 /// Most entries of the dense weight matrices the phases keep (phases x nodes^2): 80 MB.
 pub const MAX_PHASE_ENTRIES: usize = 10_000_000;
+
+/// Largest `controller.nn.v_scale`, the bound of the random input weights and biases.
+pub const MAX_V_SCALE: f64 = 1e6;
 
 /// Index of the pitch angle `theta` in a 6-DOF vehicle's state `[x, y, z, phi, theta,
 /// psi, ...]`.
@@ -236,7 +239,7 @@ pub fn check(s: &ScenarioSpec) -> Result<Topology, ScenarioError> {
             check_offset(&format!("{field}.offset"), offset, family)?;
         }
     }
-    check_leader(&s.leader, family)?;
+    check_leader(&s.leader, &s.model, s.time.duration_s)?;
     check_controller(&s.controller, family)?;
     check_netem(s)?;
     if let Some(timeout) = s.robustness.link_timeout_s {
@@ -414,7 +417,11 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
     Ok(family)
 }
 
-fn check_leader(l: &LeaderSpec, family: Family) -> Check {
+/// The leader's reference: one component per position component of the followers,
+/// finite, and for a 6-DOF vehicle (`model`) a pitch that stays off +-pi/2 over the run
+/// (`duration_s`, s).
+fn check_leader(l: &LeaderSpec, model: &ModelSpec, duration_s: f64) -> Check {
+    let family = Family::of(model);
     let dim = family.dim();
     let count = |n: usize, field: &str| {
         if n == dim {
@@ -440,7 +447,25 @@ fn check_leader(l: &LeaderSpec, family: Family) -> Check {
                     finite(&format!("leader.components.{k}.{name}"), v)?;
                 }
             }
-            Ok(())
+            match (model, components.get(AUV_PITCH)) {
+                (ModelSpec::Auv { .. }, Some(c)) => {
+                    // The largest the reference pitch can reach over the run.
+                    let reach = c.offset.abs() + c.rate.abs() * duration_s + c.amplitude.abs();
+                    if reach > MAX_PITCH_RAD {
+                        return Err(ScenarioError::new(
+                            format!("leader.components.{AUV_PITCH}"),
+                            format!(
+                                "the reference pitch reaches {reach:.4} rad (|offset| + \
+                                 |rate| time.duration_s + |amplitude|); it must stay below \
+                                 pi/2 (at most {MAX_PITCH_RAD:.4}), where the Euler-angle \
+                                 transformation J(eta) is singular"
+                            ),
+                        ));
+                    }
+                    Ok(())
+                }
+                _ => Ok(()),
+            }
         }
         LeaderSpec::Constant { value } => {
             count(value.len(), "leader.value")?;
@@ -474,6 +499,16 @@ fn check_nn(nn: &NnSpec) -> Check {
         ));
     }
     positive("controller.nn.v_scale", nn.v_scale)?;
+    if nn.v_scale > MAX_V_SCALE {
+        return Err(ScenarioError::new(
+            "controller.nn.v_scale",
+            format!(
+                "{:e} is beyond {MAX_V_SCALE:e}: input weights that large saturate every \
+                 neuron at any input (the features are then constants)",
+                nn.v_scale
+            ),
+        ));
+    }
     non_negative("controller.nn.learning_rate", nn.learning_rate)?;
     non_negative("controller.nn.kappa", nn.kappa)?;
     finite("controller.nn.w_f0", nn.w_f0)?;
@@ -578,9 +613,15 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                     ),
                 ));
             }
+            // u = -sum_k gains[k] e^(k): a negative gain feeds the error back positively,
+            // and without a position gain nothing pulls the nodes together.
             g.gains
                 .iter()
-                .try_for_each(|k| finite("controller.gains", *k))
+                .try_for_each(|k| non_negative("controller.gains", *k))?;
+            positive("controller.gains", g.gains[0]).map_err(|mut e| {
+                e.message += ": the first gain acts on the position error";
+                e
+            })
         }
     }
 }
@@ -619,7 +660,11 @@ fn check_schedule(s: &ScenarioSpec) -> Result<Vec<(f64, Digraph)>, ScenarioError
         }
         last = phase.at_s;
         let graph = Digraph::new(s.graph.nodes, &phase.edges, &phase.pins)
-            .map_err(|e| ScenarioError::new(field, e.to_string()))?;
+            .map_err(|e| ScenarioError::new(field.clone(), e.to_string()))?;
+        // A phase may lack a spanning tree (warned), not be singular with one.
+        if let Err(e @ GraphError::Singular) = graph.lyapunov_q() {
+            return Err(ScenarioError::new(field, e.to_string()));
+        }
         switches.push((phase.at_s, graph));
     }
     Ok(switches)

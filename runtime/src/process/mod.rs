@@ -14,7 +14,8 @@ pub use args::ProcessArgs;
 pub use lifecycle::{Process, StateOut, StateTx};
 pub use report::{EdgeReport, Ended, ProcessReport};
 
-/// Exit status of an agent whose state became NaN or infinite (its report says where and
+/// Exit status of an agent whose state diverged (NaN, infinite or beyond
+/// [`common::node::follower::DIVERGED_BEYOND`]) (its report says where and
 /// when, `ended: diverged`): the run reached no result, as `coop sim` exits 1 on one, but
 /// the process itself ended as designed, so `coop launch` neither restarts it nor stops
 /// the others for it, and reports the divergence at the end.

@@ -57,7 +57,8 @@ pub enum Ended {
     Completed,
     /// SIGINT or SIGTERM (or the launcher) stopped it first.
     Signal,
-    /// The node's state became NaN or infinite (agents only).
+    /// The node's state diverged: NaN, infinite or beyond
+    /// [`common::node::follower::DIVERGED_BEYOND`] (agents only).
     Diverged,
 }
 
