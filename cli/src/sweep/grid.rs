@@ -91,18 +91,40 @@ pub struct Grid {
     pub axes: Vec<Axis>,
 }
 
+/// Whether two override keys set the same value: equal, or one a table holding the other
+/// (`netem.default` and `netem.default.delay_ms`).
+fn overlap(a: &str, b: &str) -> bool {
+    let inside = |outer: &str, inner: &str| {
+        inner
+            .strip_prefix(outer)
+            .is_some_and(|rest| rest.starts_with('.'))
+    };
+    a == b || inside(a, b) || inside(b, a)
+}
+
 impl Grid {
     /// A grid of `axes`; refuses none, a key swept twice, or a key also fixed by `--set`
-    /// (`fixed` are the `--set` assignments).
+    /// (`fixed` are the `--set` assignments), counting a table and a key inside it as the
+    /// same key (`time` and `time.duration_s`: one would silently undo the other).
     pub fn new(axes: Vec<Axis>, fixed: &[String]) -> Result<Grid, String> {
         if axes.is_empty() {
             return Err("no --grid KEY=V1,V2,...: the grid is empty".into());
         }
         for (i, a) in axes.iter().enumerate() {
-            if axes[..i].iter().any(|b| b.key == a.key) {
-                return Err(format!("--grid {}: the key is swept twice", a.key));
+            if let Some(b) = axes[..i].iter().find(|b| overlap(&b.key, &a.key)) {
+                return Err(if b.key == a.key {
+                    format!("--grid {}: the key is swept twice", a.key)
+                } else {
+                    format!(
+                        "--grid {}: the key overlaps --grid {} (one is inside the other)",
+                        a.key, b.key
+                    )
+                });
             }
-            let set = |s: &&String| s.split_once('=').is_some_and(|(k, _)| k.trim() == a.key);
+            let set = |s: &&String| {
+                s.split_once('=')
+                    .is_some_and(|(k, _)| overlap(k.trim(), &a.key))
+            };
             if let Some(s) = fixed.iter().find(set) {
                 return Err(format!(
                     "--grid {}: the key is also fixed by --set {s}",
@@ -194,8 +216,18 @@ mod tests {
         assert!(Grid::new(vec![], &[]).is_err());
         let a: Axis = "a=1,2".parse().unwrap();
         assert!(Grid::new(vec![a.clone(), a.clone()], &[]).is_err());
-        let e = Grid::new(vec![a], &["a = 3".into()]).unwrap_err();
+        let e = Grid::new(vec![a.clone()], &["a = 3".into()]).unwrap_err();
         assert!(e.contains("--set a = 3"), "{e}");
+        // A table and a key inside it overlap, either way round; a longer name does not.
+        let inner: Axis = "a.b=1,2".parse().unwrap();
+        let e = Grid::new(vec![a.clone(), inner.clone()], &[]).unwrap_err();
+        assert!(e.contains("overlaps --grid a"), "{e}");
+        let e = Grid::new(vec![a.clone()], &["a.b=0.5".into()]).unwrap_err();
+        assert!(e.contains("--set a.b=0.5"), "{e}");
+        let e = Grid::new(vec![inner], &["a={b=3}".into()]).unwrap_err();
+        assert!(e.contains("--set a={b=3}"), "{e}");
+        let other: Axis = "ab=1,2".parse().unwrap();
+        assert!(Grid::new(vec![a, other], &["abc=1".into()]).is_ok());
     }
 
     /// A grid too large to plan is refused by its size, even one whose point count
