@@ -104,7 +104,7 @@ impl NetemFigures {
     /// The figures of edge `from -> to` from the RxEvents of the samples that reached its
     /// link (`on_link`: every fate but those decided before it, refused on arrival or lost
     /// on the queue to the loop; duplicates share a seq), with `cfg` its configuration.
-    fn of(cfg: &netem::EdgeConfig, on_link: &[&RxEvent]) -> NetemFigures {
+    fn of(cfg: &netem::EdgeConfig, on_link: &[&RxEvent], losses: &mut MeanLosses) -> NetemFigures {
         let offered: BTreeSet<u64> = on_link.iter().map(|e| e.seq).collect();
         // Distinct samples the loss model dropped (it acts before the duplicate stage, so
         // a lost sample has no copy; a copy dropped later by the rate stage shares its
@@ -127,7 +127,7 @@ impl NetemFigures {
         NetemFigures {
             delay_ms: cfg.delay_ms,
             jitter_ms: cfg.jitter_ms,
-            loss: cfg.loss.mean_loss(),
+            loss: losses.of(&cfg.loss),
             added_delay: Distribution::of_ns(delays),
             added_delay_mean_ms: mean,
             measured_loss: if offered.is_empty() {
@@ -139,18 +139,36 @@ impl NetemFigures {
     }
 }
 
+/// The configured mean loss of each distinct loss model, computed once: that of a
+/// correlated netem model takes up to a second ([`netem::LossConfig::mean_loss`]), and
+/// every edge under `netem.default` shares one.
+#[derive(Default)]
+struct MeanLosses(Vec<(netem::LossConfig, f64)>);
+
+impl MeanLosses {
+    fn of(&mut self, cfg: &netem::LossConfig) -> f64 {
+        if let Some((_, mean)) = self.0.iter().find(|(c, _)| c == cfg) {
+            return *mean;
+        }
+        let mean = cfg.mean_loss();
+        self.0.push((*cfg, mean));
+        mean
+    }
+}
+
 /// Figures of every edge that has receptions or reception events.
 pub fn edges(run: &RunData) -> Vec<EdgeFigures> {
+    let mut losses = MeanLosses::default();
     let mut keys: BTreeSet<(u32, u32)> = run.rx.keys().map(|&(to, from)| (from, to)).collect();
     for (&to, evs) in &run.rx_events {
         keys.extend(evs.iter().map(|e| (e.value.source, to)));
     }
     keys.into_iter()
-        .map(|(from, to)| edge(run, from, to))
+        .map(|(from, to)| edge(run, from, to, &mut losses))
         .collect()
 }
 
-fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
+fn edge(run: &RunData, from: u32, to: u32, losses: &mut MeanLosses) -> EdgeFigures {
     let rx = run.rx.get(&(to, from)).map_or(&[][..], Vec::as_slice);
     let mut seqs = BTreeSet::new();
     let mut duplicates = 0;
@@ -230,12 +248,10 @@ fn edge(run: &RunData, from: u32, to: u32) -> EdgeFigures {
         latency,
         fates,
         age_used: Distribution::of_ns(ages),
-        netem: run
-            .scenario
-            .spec
-            .netem
-            .as_ref()
-            .map(|n| NetemFigures::of(n.edge_config(netem::EdgeId::new(from, to)), &on_link)),
+        netem: run.scenario.spec.netem.as_ref().map(|n| {
+            let cfg = n.edge_config(netem::EdgeId::new(from, to));
+            NetemFigures::of(cfg, &on_link, losses)
+        }),
     }
 }
 
@@ -360,7 +376,11 @@ mod tests {
             event(3, Fate::Delivered, ""),
         ];
         let on_link: Vec<&RxEvent> = events.iter().collect();
-        let f = NetemFigures::of(&netem::EdgeConfig::default(), &on_link);
+        let f = NetemFigures::of(
+            &netem::EdgeConfig::default(),
+            &on_link,
+            &mut super::MeanLosses::default(),
+        );
         assert_eq!(f.measured_loss, 0.25);
     }
 
