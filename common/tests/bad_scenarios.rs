@@ -234,31 +234,45 @@ fn an_error_in_the_file_names_its_line() {
     }
 }
 
-/// The links of a run together hold at most 1e6 periods (the simulator builds them all;
-/// each link alone may hold 1e5, and a 30-node complete digraph has 870): 132 links of 12
-/// nodes, each within its own bound at 10 s of 1 ms periods, are refused.
-#[test]
-fn the_links_of_a_run_hold_a_bounded_number_of_periods_together() {
-    let edges: Vec<String> = (1..=12)
+/// The complete digraph of `n` followers, node 1 pinned, as a `--set graph=...`.
+fn complete_graph(n: u32) -> String {
+    let edges: Vec<String> = (1..=n)
         .flat_map(|i| {
-            (1..=12)
+            (1..=n)
                 .filter(move |&j| j != i)
                 .map(move |j| format!("{{from={j},to={i}}}"))
         })
         .collect();
-    let graph = format!(
-        "graph={{nodes=12,edges=[{}],pins=[{{node=1}}]}}",
+    format!(
+        "graph={{nodes={n},edges=[{}],pins=[{{node=1}}]}}",
         edges.join(",")
-    );
+    )
+}
+
+/// The links of a run together hold at most 1e6 periods, each its worst delay plus the 64
+/// periods of slack the inbox gives it (the simulator builds them all; each link alone may
+/// hold 1e5, and a 30-node complete digraph has 870): 132 links of 12 nodes, each within
+/// its own bound at 10 s of 1 ms periods, are refused; and so are the 16 003 links of a
+/// 127-node complete digraph without any delay, by their slack alone (64 periods each:
+/// 1.02e6; counting the delays only, a 254-node one took 1.2 GB).
+#[test]
+fn the_links_of_a_run_hold_a_bounded_number_of_periods_together() {
+    let graph = complete_graph(12);
     let delayed = |ms: u32| load(CH5, &[&graph, &format!("netem.default={{delay_ms={ms}}}")]);
     assert!(delayed(1000).is_ok());
     let e = delayed(10_000).unwrap_err();
     assert_eq!(e.field, "netem", "{e}");
     assert!(
-        e.message
-            .contains("133 links' worst delays hold 1.330e6 periods"),
+        e.message.contains(
+            "133 links' buffers (each its worst delay plus 64 periods of slack) hold 1.339e6 \
+             periods"
+        ),
         "{e}"
     );
+    let large = complete_graph(127);
+    assert!(load(CH5, &[&large]).is_ok());
+    let e = load(CH5, &[&large, "netem.default={delay_ms=0}"]).unwrap_err();
+    assert!(e.message.contains("16003 links' buffers"), "{e}");
 }
 
 /// Times loading takes but warns about: a horizon that is not a whole number of periods

@@ -5,7 +5,7 @@ use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, Scenar
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::{Digraph, GraphError};
-use crate::node::inbox::{own_history_span_s, worst_delay_s, OWN_HISTORY_S};
+use crate::node::inbox::{own_history_span_s, worst_delay_s, LINK_SLACK_PERIODS, OWN_HISTORY_S};
 use crate::scenario::NnSpec;
 use crate::topology::Topology;
 
@@ -92,8 +92,9 @@ pub const MAX_PLANT_STEPS: f64 = 1e9;
 /// period, twice for a link (duplicates): 100 s at 1 kHz.
 pub const MAX_BUFFERED_PERIODS: f64 = 100_000.0;
 
-/// Most control periods all the links of a run may hold together (the simulator builds
-/// them all in one process, about 300 MB at this bound; each link alone may hold
+/// Most control periods all the links of a run may hold together, each link's worst delay
+/// plus its [`LINK_SLACK_PERIODS`] (the simulator builds them all in one process, about
+/// 460 MB at this bound, two 232-byte samples a period; each link alone may hold
 /// [`MAX_BUFFERED_PERIODS`], and a 30-node complete digraph has 870 links). Checked for
 /// every binary, as every check is, though an agent holds only its own in-links.
 pub const MAX_BUFFERED_PERIODS_TOTAL: f64 = 1_000_000.0;
@@ -728,15 +729,17 @@ fn check_netem(s: &ScenarioSpec) -> Check {
             worst,
             s.time.control_dt_s,
         )?;
-        total += worst / s.time.control_dt_s;
+        // What the inbox allocates for it (twice this many samples, for duplicates).
+        total += (worst / s.time.control_dt_s).ceil() + LINK_SLACK_PERIODS as f64;
     }
     if total > MAX_BUFFERED_PERIODS_TOTAL {
         return Err(ScenarioError::new(
             "netem",
             format!(
-                "the {} links' worst delays hold {total:.3e} periods of time.control_dt_s = \
-                 {} s together; at most {MAX_BUFFERED_PERIODS_TOTAL:.0e} are supported \
-                 (shorter delays, fewer links or a longer period)",
+                "the {} links' buffers (each its worst delay plus {LINK_SLACK_PERIODS} periods \
+                 of slack) hold {total:.3e} periods of time.control_dt_s = {} s together; at \
+                 most {MAX_BUFFERED_PERIODS_TOTAL:.0e} are supported (shorter delays, fewer \
+                 links or a longer period)",
                 topology.len(),
                 s.time.control_dt_s
             ),
