@@ -56,6 +56,12 @@ pub struct FileInfo {
     pub undecodable: u64,
     /// First decode error, if any.
     pub first_decode_error: Option<String>,
+    /// Records that decode but cannot belong to the run its scenario describes (a node
+    /// outside the graph, a time outside the horizon, a control step of another shape):
+    /// counted, shown and not used ([`foreign`]).
+    pub foreign: u64,
+    /// Why the first of them cannot, if any.
+    pub first_foreign: Option<String>,
     /// Received wire messages that could not be attributed to a receiver (the file has no
     /// node id), counted and not used.
     pub unattributed_rx: u64,
@@ -218,7 +224,9 @@ pub fn load(inputs: &[PathBuf]) -> Result<RunData, LoadError> {
                 }
             }
         }
-        run.add(path, &rec);
+        // Every file's scenario is the first's (checked above).
+        let (scenario, _, _) = first.as_ref().expect("the first file's scenario is set");
+        run.add(path, &rec, scenario);
     }
     let (scenario, _, _) = first.expect("mcap_files returns at least one file");
     Ok(run.finish(label, scenario))
@@ -302,6 +310,49 @@ fn scenario_of(path: &Path, rec: &Recording) -> Result<Scenario, LoadError> {
     Ok(scenario)
 }
 
+/// Why a decoded record (`direction` its channel's, `rx` for what a process received)
+/// cannot belong to a run of `scenario`, or `None` when it can: a control step, reception
+/// event or loop record of a node outside the graph, a control step or sent sample at a
+/// time outside the run's periods (`0` to `steps dt`), a control step whose inputs or
+/// tracking errors are not the scenario's dimension. A received sample is what arrived,
+/// foreign or not, and is left to the receiver's own refusals (`refused_on_arrival`).
+fn foreign(d: &Decoded, direction: Option<&str>, scenario: &Scenario) -> Option<String> {
+    let n = scenario.spec.graph.nodes as u32;
+    let dt = scenario.spec.time.control_dt_s;
+    let horizon = scenario.steps() as f64 * dt;
+    let dim = scenario.family().dim();
+    let outside = |what: &str, node: u32, first: u32| {
+        (node < first || node > n)
+            .then(|| format!("a {what} of node {node}, not a node of the graph ({first}..={n})"))
+    };
+    let off_time = |what: &str, t: f64| {
+        // Half a period of slack: times on the grid are multiples of dt, rounded.
+        (!(t >= -0.5 * dt && t <= horizon + 0.5 * dt))
+            .then(|| format!("a {what} at t = {t:e} s, outside the run's 0 to {horizon} s"))
+    };
+    match d {
+        Decoded::ControlStep(c) => outside("control step", c.node, 1)
+            .or_else(|| off_time("control step", c.t))
+            .or_else(|| {
+                (c.u.len() != dim || c.tracking.len() != dim).then(|| {
+                    format!(
+                        "a control step of node {} with {} inputs and {} tracking errors, \
+                         not the scenario's {dim}",
+                        c.node,
+                        c.u.len(),
+                        c.tracking.len()
+                    )
+                })
+            }),
+        Decoded::NodeState(sample) if direction != Some("rx") => {
+            outside("sent sample", sample.node, 0).or_else(|| off_time("sent sample", sample.t))
+        }
+        Decoded::RxEvent(e) => outside("reception event", e.node, 1),
+        Decoded::LoopStats(l) => outside("loop record", l.node, 0),
+        _ => None,
+    }
+}
+
 #[derive(Default)]
 struct RunDataBuilder {
     files: Vec<FileInfo>,
@@ -316,7 +367,7 @@ struct RunDataBuilder {
 }
 
 impl RunDataBuilder {
-    fn add(&mut self, path: PathBuf, rec: &Recording) {
+    fn add(&mut self, path: PathBuf, rec: &Recording, scenario: &Scenario) {
         let process = rec.metadata(PROCESS_METADATA);
         let get = |k: &str| process.and_then(|m| m.get(k)).cloned().unwrap_or_default();
         let node: Option<u32> = get("node").parse().ok();
@@ -333,6 +384,8 @@ impl RunDataBuilder {
             messages: rec.messages.len() as u64,
             undecodable: 0,
             first_decode_error: None,
+            foreign: 0,
+            first_foreign: None,
             unattributed_rx: 0,
             recorder_stats: rec.metadata(STATS_METADATA).cloned().unwrap_or_default(),
             records_lost: rec.lost_records(),
@@ -357,6 +410,12 @@ impl RunDataBuilder {
                     continue;
                 }
             };
+            let direction = m.channel.metadata.get("direction").map(String::as_str);
+            if let Some(why) = foreign(&decoded, direction, scenario) {
+                info.foreign += 1;
+                info.first_foreign.get_or_insert(why);
+                continue;
+            }
             match decoded {
                 Decoded::NodeState(sample) => {
                     let st = Stamped {
@@ -451,5 +510,40 @@ impl RunDataBuilder {
                 (node, at)
             })
             .collect()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use common::telemetry::StepTelemetry;
+
+    /// Records that cannot be of the run are told apart from those that can: a node
+    /// outside the graph, a time outside the horizon, a step of another dimension; a
+    /// received sample is left to the receiver's refusals.
+    #[test]
+    fn records_that_cannot_be_of_the_run_are_foreign() {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenarios/ch5_manipulators.toml");
+        let s = Scenario::load(&path, &["time.duration_s=0.5".into()]).unwrap();
+        let step = |node: u32, t: f64, dim: usize| {
+            let mut tel = StepTelemetry::new(node, dim, 2 * dim);
+            tel.t = t;
+            Decoded::ControlStep(ControlStep::from_telemetry(&tel))
+        };
+        assert_eq!(foreign(&step(1, 0.0, 2), None, &s), None);
+        assert_eq!(foreign(&step(5, 0.499, 2), None, &s), None);
+        let why = |d: &Decoded| foreign(d, None, &s).unwrap_or_default();
+        assert!(why(&step(999, 0.2, 2)).contains("node 999, not a node of the graph (1..=5)"));
+        assert!(why(&step(0, 0.2, 2)).contains("node 0"));
+        assert!(why(&step(1, 1e12, 2)).contains("outside the run's 0 to 0.5 s"));
+        assert!(why(&step(1, f64::NAN, 2)).contains("outside the run's"));
+        assert!(why(&step(1, 0.2, 5)).contains("with 5 inputs"));
+        let mut sample = Sample::zeros(0, 2, 3);
+        sample.t = 0.5;
+        assert_eq!(foreign(&Decoded::NodeState(sample), Some("tx"), &s), None);
+        sample.t = 1e12;
+        assert!(foreign(&Decoded::NodeState(sample), Some("tx"), &s).is_some());
+        assert_eq!(foreign(&Decoded::NodeState(sample), Some("rx"), &s), None);
     }
 }

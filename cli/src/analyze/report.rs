@@ -231,6 +231,13 @@ pub fn tables(a: &Analysis) -> String {
                 f.first_decode_error.as_deref().unwrap_or("")
             );
         }
+        if f.foreign > 0 {
+            out += &format!(
+                " FOREIGN {} record(s) not of this run, not used (first: {})",
+                f.foreign,
+                f.first_foreign.as_deref().unwrap_or("")
+            );
+        }
         if f.records_lost > 0 {
             out += &format!(
                 " RECORD LOST {} record(s) (the recorder's full queues: the counts below are \
