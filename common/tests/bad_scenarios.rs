@@ -86,6 +86,11 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CH3, "controller.nn.w_f0=inf", "controller.nn.w_f0", "finite"),
     (CH3, "controller.nn.w_g0=inf", "controller.nn.w_g0", "finite"),
     (CH3, "controller.nn.w_g0=0.0", "controller.nn.w_g0", "must be a positive finite number (got 0): the law divides"),
+    (CH5, "controller.nn.v_scale=1e308", "controller.nn.v_scale", "1e308 is beyond 1e6"),
+    // A value whose decimal expansion is long is shown in exponent form.
+    (CONS, "time.control_dt_s=1e-300", "time.duration_s", "30 s of 1e-300 s periods"),
+    (CONS, "controller.gains=[-1.0]", "controller.gains", ">= 0 (got -1)"),
+    (CONS, "controller.gains=[0.0]", "controller.gains", "the first gain acts on the position error"),
     // check_pch_shaping() and check_pch()
     (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
     (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),

@@ -1,5 +1,6 @@
 //! Turning a validated scenario into nodes, a leader and a graph.
 
+use super::validate::shown;
 use super::{AuvNominal, ControllerSpec, LeaderSpec, ModelSpec, NnSpec, Scenario, ScenarioError};
 use crate::controllers::bcf::BcfAdaptive;
 use crate::controllers::pch_tracking::{PchAdaptive, PchLaw};
@@ -176,8 +177,8 @@ impl Scenario {
             out.push(format!(
                 "time.duration_s = {} s is not a whole number of {} s periods: the run is {} \
                  periods, {} s",
-                t.duration_s,
-                t.control_dt_s,
+                shown(t.duration_s),
+                shown(t.control_dt_s),
                 self.steps(),
                 self.steps() as f64 * t.control_dt_s
             ));
@@ -186,15 +187,18 @@ impl Scenario {
             out.push(format!(
                 "metrics.tail_fraction = {} of {} s holds no {} s period: every tail figure \
                  will be unmeasured",
-                self.spec.metrics.tail_fraction, t.duration_s, t.control_dt_s
+                shown(self.spec.metrics.tail_fraction),
+                shown(t.duration_s),
+                shown(t.control_dt_s)
             ));
         }
         if let Some(timeout) = self.spec.robustness.link_timeout_s {
             if timeout < t.control_dt_s {
                 out.push(format!(
-                    "robustness.link_timeout_s = {timeout} s is shorter than a period ({} s): \
+                    "robustness.link_timeout_s = {} s is shorter than a period ({} s): \
                      every link times out between two of its samples",
-                    t.control_dt_s
+                    shown(timeout),
+                    shown(t.control_dt_s)
                 ));
             }
         }
@@ -224,9 +228,10 @@ impl Scenario {
         let (largest, at_s) = peak;
         (largest + offset > bound).then(|| {
             format!(
-                "robustness.max_abs_state = {bound} is below what the leader publishes \
+                "robustness.max_abs_state = {} is below what the leader publishes \
                  ({largest:.4} at t = {at_s:.3} s, plus formation offsets up to {offset}): \
-                 genuine samples will be refused as implausible"
+                 genuine samples will be refused as implausible",
+                shown(bound)
             )
         })
     }

@@ -39,13 +39,24 @@ pub fn reject_non_finite(t: &toml::Table) -> Check {
     t.iter().try_for_each(|(k, v)| walk(v, k))
 }
 
+/// `v` as a message shows it: as written when short, in exponent form when its decimal
+/// expansion would be long (`1e-300`, not three hundred digits).
+pub fn shown(v: f64) -> String {
+    let plain = v.to_string();
+    if plain.len() <= 16 {
+        plain
+    } else {
+        format!("{v:e}")
+    }
+}
+
 fn positive(field: &str, v: f64) -> Check {
     if v > 0.0 && v.is_finite() {
         Ok(())
     } else {
         Err(ScenarioError::new(
             field,
-            format!("must be a positive finite number (got {v})"),
+            format!("must be a positive finite number (got {})", shown(v)),
         ))
     }
 }
@@ -56,7 +67,7 @@ fn non_negative(field: &str, v: f64) -> Check {
     } else {
         Err(ScenarioError::new(
             field,
-            format!("must be a finite number >= 0 (got {v})"),
+            format!("must be a finite number >= 0 (got {})", shown(v)),
         ))
     }
 }
@@ -67,7 +78,7 @@ fn finite(field: &str, v: f64) -> Check {
     } else {
         Err(ScenarioError::new(
             field,
-            format!("must be finite (got {v})"),
+            format!("must be finite (got {})", shown(v)),
         ))
     }
 }
@@ -139,7 +150,8 @@ pub fn check(s: &ScenarioSpec) -> Result<Topology, ScenarioError> {
             "time.control_dt_s",
             format!(
                 "{} s is longer than the run ({} s)",
-                s.time.control_dt_s, s.time.duration_s
+                shown(s.time.control_dt_s),
+                shown(s.time.duration_s)
             ),
         ));
     }
@@ -150,7 +162,8 @@ pub fn check(s: &ScenarioSpec) -> Result<Topology, ScenarioError> {
             format!(
                 "{} s of {} s periods is {periods:.3e} periods; at most {MAX_PERIODS:.0e} are \
                  supported (about 28 h at 1 kHz)",
-                s.time.duration_s, s.time.control_dt_s
+                shown(s.time.duration_s),
+                shown(s.time.control_dt_s)
             ),
         ));
     }
