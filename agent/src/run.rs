@@ -254,14 +254,14 @@ pub fn run(
                 }
                 follower.offer(&a.sample, a.bytes, scenario_s(a.rx_wall_ns), &mut sink);
             }
-            let ended = if loop_stop.raised() {
-                Some((t, Ended::Signal))
+            // The run ends where the plant is (a late tick is not a time it reached).
+            let ended = if period.is_none() {
+                Some(Ended::Completed)
             } else {
-                period
-                    .is_none()
-                    .then(|| (follower.plant_time(), Ended::Completed))
+                loop_stop.raised().then_some(Ended::Signal)
             };
-            if let Some((t_end, ended)) = ended {
+            if let Some(ended) = ended {
+                let t_end = follower.plant_time();
                 finish(
                     &loop_watch,
                     follower.follower_mut(),

@@ -44,6 +44,12 @@ enum Command {
 pub const EXIT_BAD_INPUT: u8 = 2;
 
 fn main() -> ExitCode {
+    // Output into a pipe closed early (`coop sim ... | head`) ends the process quietly, as
+    // for any Unix tool, instead of a panic in `println!`.
+    // SAFETY: resetting SIGPIPE to its default disposition, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     let cli = Cli::parse();
     match cli.command {
         Command::Sim(args) => sim_cmd::run(args),

@@ -50,7 +50,8 @@ pub fn run(args: ReplayArgs) -> ExitCode {
     files.sort();
     if files.is_empty() {
         eprintln!(
-            "coop replay: no agent file{} in {}",
+            "coop replay: no agent file{} in {} (only an agent's recording holds the inputs \
+             its loop took; a `coop sim` file is replayed by running `coop sim` again)",
             args.node
                 .map(|n| format!(" of node {n}"))
                 .unwrap_or_default(),

@@ -49,11 +49,17 @@ fn bad_fields_fail_with_exit_2_and_name_the_field() {
         ("graph.pins=[]", "graph", "spanning tree"),
         // Input weights whose range overflowed the sampler (a panic before).
         ("controller.nn.v_scale=1e308", "controller.nn.v_scale", "1e308"),
-        // A phase with a spanning tree whose L+B is singular in floating point.
+        // A phase with a spanning tree whose L+B is singular in floating point, and one
+        // whose weights into a node overflow (before, both ran and diverged at the switch).
         (
-            "graph.schedule=[{at_s=0.05,edges=[{from=3,to=1},{from=1,to=2},{from=2,to=3},{from=2,to=4},{from=3,to=5,weight=1e308},{from=4,to=5,weight=1e308}],pins=[{node=1},{node=4}]}]",
+            "graph.schedule=[{at_s=0.05,edges=[{from=3,to=1},{from=1,to=2},{from=2,to=3},{from=2,to=4},{from=3,to=5},{from=4,to=5}],pins=[{node=1,gain=1e-300},{node=4,gain=1e-300}]}]",
             "graph.schedule[0]",
             "numerically singular",
+        ),
+        (
+            "graph.schedule=[{at_s=0.05,edges=[{from=3,to=5,weight=1e308},{from=4,to=5,weight=1e308}]}]",
+            "graph.schedule[0]",
+            "sum beyond what a f64 holds",
         ),
     ] {
         assert_refused(set, field, what);
@@ -92,7 +98,7 @@ fn refusals_of_the_simulator_and_nonsense_gains_are_exit_2() {
     let (code, err) = run("ch5_manipulators.toml", &delayed);
     assert_eq!(code, Some(2), "{err}");
     assert!(err.contains("[netem]"), "{err}");
-    for gains in ["controller.gains=[-1.0]", "controller.gains=[0.0, 1.0]"] {
+    for gains in ["controller.gains=[-1.0]", "controller.gains=[0.0]"] {
         let (code, err) = run("consensus_integrators.toml", &["--set", gains]);
         assert_eq!(code, Some(2), "{gains}: {err}");
         assert!(err.contains("controller.gains"), "{gains}: {err}");

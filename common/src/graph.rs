@@ -46,16 +46,29 @@ fn one() -> f64 {
 pub enum GraphError {
     /// An edge or pin names a node outside 1..=N.
     #[error("{what} names node {node}, but the followers are 1..={n}")]
-    UnknownNode { what: String, node: u32, n: usize },
+    UnknownNode {
+        what: String,
+        node: u32,
+        n: usize,
+        entry: GraphEntry,
+    },
     /// A self-loop `i -> i`.
     #[error("edge {node} -> {node} is a self-loop")]
-    SelfLoop { node: u32 },
-    /// The same edge or pin twice.
+    SelfLoop { node: u32, entry: GraphEntry },
+    /// The same edge or pin twice (`entry` the second).
     #[error("{what} is given twice")]
-    Duplicate { what: String },
+    Duplicate { what: String, entry: GraphEntry },
     /// A weight or gain that is not a positive finite number.
     #[error("{what} must be a positive finite number (got {value})")]
-    BadWeight { what: String, value: f64 },
+    BadWeight {
+        what: String,
+        value: f64,
+        entry: GraphEntry,
+    },
+    /// The weights into a node and its pin gain sum beyond what f64 holds: `d_i + b_i`, a
+    /// diagonal entry of `L + B`, is infinite.
+    #[error("the weights into node {node} and its pin gain sum beyond what a f64 holds (d_i + b_i is infinite): give weights of a sane scale")]
+    Overflow { node: u32 },
     /// Assumption 3.1 fails.
     #[error("no spanning tree rooted at the leader: node(s) {unreachable:?} receive no path from the leader (pin one of them or add edges towards them)")]
     NoSpanningTree { unreachable: Vec<u32> },
@@ -68,6 +81,40 @@ pub enum GraphError {
     /// `L + B` is singular in floating point although a spanning tree exists.
     #[error("L+B is numerically singular (some weights or pin gains are too small or too large against the others): Lemma 3.1's q = (L+B)^-1 1 is not a positive finite vector")]
     Singular,
+}
+
+/// Which entry of a graph's description an error is about, by its place in the lists
+/// given to [`Digraph::new`]: so that a scenario error names `graph.edges[12]`, and its
+/// line, rather than the whole graph.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GraphEntry {
+    /// `edges[k]`.
+    Edge(usize),
+    /// `pins[k]`.
+    Pin(usize),
+}
+
+impl GraphEntry {
+    /// The entry's path inside the graph's table: `edges[k]` or `pins[k]`.
+    pub fn field(&self) -> String {
+        match self {
+            GraphEntry::Edge(k) => format!("edges[{k}]"),
+            GraphEntry::Pin(k) => format!("pins[{k}]"),
+        }
+    }
+}
+
+impl GraphError {
+    /// The entry of the description the error is about, when it is about one.
+    pub fn entry(&self) -> Option<GraphEntry> {
+        match self {
+            GraphError::UnknownNode { entry, .. }
+            | GraphError::SelfLoop { entry, .. }
+            | GraphError::Duplicate { entry, .. }
+            | GraphError::BadWeight { entry, .. } => Some(*entry),
+            _ => None,
+        }
+    }
 }
 
 /// Graph Lyapunov quantities of Lemma 3.1.
@@ -105,44 +152,59 @@ impl Digraph {
         if n > MAX_NODES {
             return Err(GraphError::TooMany { n });
         }
-        let check_node = |what: String, node: u32| {
+        let check_node = |what: String, node: u32, entry| {
             if node == 0 || node as usize > n {
-                Err(GraphError::UnknownNode { what, node, n })
+                Err(GraphError::UnknownNode {
+                    what,
+                    node,
+                    n,
+                    entry,
+                })
             } else {
                 Ok(())
             }
         };
-        let check_weight = |what: String, value: f64| {
+        let check_weight = |what: String, value: f64, entry| {
             if value > 0.0 && value.is_finite() {
                 Ok(())
             } else {
-                Err(GraphError::BadWeight { what, value })
+                Err(GraphError::BadWeight { what, value, entry })
             }
         };
         let mut adjacency = DMatrix::zeros(n, n);
-        for e in edges {
+        for (k, e) in edges.iter().enumerate() {
+            let entry = GraphEntry::Edge(k);
             let what = format!("edge {} -> {}", e.from, e.to);
-            check_node(what.clone(), e.from)?;
-            check_node(what.clone(), e.to)?;
+            check_node(what.clone(), e.from, entry)?;
+            check_node(what.clone(), e.to, entry)?;
             if e.from == e.to {
-                return Err(GraphError::SelfLoop { node: e.from });
+                return Err(GraphError::SelfLoop {
+                    node: e.from,
+                    entry,
+                });
             }
-            check_weight(format!("weight of {what}"), e.weight)?;
+            check_weight(format!("weight of {what}"), e.weight, entry)?;
             let cell = &mut adjacency[(e.to as usize - 1, e.from as usize - 1)];
             if *cell != 0.0 {
-                return Err(GraphError::Duplicate { what });
+                return Err(GraphError::Duplicate { what, entry });
             }
             *cell = e.weight;
         }
         let mut b = DVector::zeros(n);
-        for p in pins {
+        for (k, p) in pins.iter().enumerate() {
+            let entry = GraphEntry::Pin(k);
             let what = format!("pin of node {}", p.node);
-            check_node(what.clone(), p.node)?;
-            check_weight(format!("gain of {what}"), p.gain)?;
+            check_node(what.clone(), p.node, entry)?;
+            check_weight(format!("gain of {what}"), p.gain, entry)?;
             if b[p.node as usize - 1] != 0.0 {
-                return Err(GraphError::Duplicate { what });
+                return Err(GraphError::Duplicate { what, entry });
             }
             b[p.node as usize - 1] = p.gain;
+        }
+        for i in 0..n {
+            if !(adjacency.row(i).sum() + b[i]).is_finite() {
+                return Err(GraphError::Overflow { node: i as u32 + 1 });
+            }
         }
         let in_neighbours = (0..n)
             .map(|i| {
@@ -444,7 +506,10 @@ mod tests {
         ));
         assert!(matches!(
             Digraph::new(2, &[e(1, 1)], &[pin(1)]),
-            Err(GraphError::SelfLoop { node: 1 })
+            Err(GraphError::SelfLoop {
+                node: 1,
+                entry: GraphEntry::Edge(0)
+            })
         ));
         let nan = Edge {
             from: 1,
@@ -455,9 +520,18 @@ mod tests {
             Digraph::new(2, &[nan], &[pin(1)]),
             Err(GraphError::BadWeight { .. })
         ));
-        assert!(matches!(
-            Digraph::new(2, &[e(1, 2), e(1, 2)], &[pin(1)]),
-            Err(GraphError::Duplicate { .. })
-        ));
+        let huge = Edge {
+            weight: 1e308,
+            ..e(1, 3)
+        };
+        assert_eq!(
+            Digraph::new(3, &[huge, Edge { from: 2, ..huge }], &[pin(1), pin(2)]).unwrap_err(),
+            GraphError::Overflow { node: 3 }
+        );
+        let twice = Digraph::new(2, &[e(1, 2), e(1, 2)], &[pin(1)]).unwrap_err();
+        assert!(matches!(twice, GraphError::Duplicate { .. }));
+        assert_eq!(twice.entry(), Some(GraphEntry::Edge(1)));
+        let pin_of_3 = Digraph::new(2, &[e(1, 2)], &[pin(1), pin(3)]).unwrap_err();
+        assert_eq!(pin_of_3.entry().map(|e| e.field()), Some("pins[1]".into()));
     }
 }

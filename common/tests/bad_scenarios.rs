@@ -90,7 +90,7 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     // A value whose decimal expansion is long is shown in exponent form.
     (CONS, "time.control_dt_s=1e-300", "time.duration_s", "30 s of 1e-300 s periods"),
     (CONS, "controller.gains=[-1.0]", "controller.gains", ">= 0 (got -1)"),
-    (CONS, "controller.gains=[0.0]", "controller.gains", "the first gain acts on the position error"),
+    (CONS, "controller.gains=[0.0]", "controller.gains", "are all 0"),
     // check_pch_shaping() and check_pch()
     (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
     (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),

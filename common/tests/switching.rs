@@ -131,7 +131,7 @@ fn bad_schedules_are_refused_naming_the_phase() {
         ),
         (
             "graph.schedule=[{at_s=5.0,edges=[{from=1,to=9}]}]",
-            "graph.schedule[0]",
+            "graph.schedule[0].edges[0]",
         ),
     ] {
         let e = load("consensus_integrators.toml", &[over]).expect_err(over);

@@ -135,13 +135,18 @@ fn run(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
             if tick.index >= steps || loop_stop.raised() {
-                // The reference's time: a tick late past the horizon (the last ones
-                // skipped) does not take the run beyond it.
-                let t_end = tick.index.min(steps) as f64 * dt;
-                t_end_w.store(t_end.to_bits(), Ordering::Relaxed);
+                let done = tick.index >= steps;
+                if done && leader.period() < steps {
+                    // Overruns skipped the last ticks: the reference still ends at the
+                    // horizon, published there, as every agent's plant does.
+                    leader.catch_up(steps, dt);
+                    tx.publish(leader.sample());
+                }
+                // Where the reference is, not the tick's time (a late tick).
+                t_end_w.store((leader.period() as f64 * dt).to_bits(), Ordering::Relaxed);
                 // Said here, not inferred from the time: a horizon between two periods
                 // ends the run at a time other than the horizon.
-                completed_w.store(tick.index >= steps, Ordering::Relaxed);
+                completed_w.store(done, Ordering::Relaxed);
                 return Flow::Stop;
             }
             // Advance to the end of this period and publish x_0(t_{k+1}): followers read it at

@@ -157,6 +157,11 @@ impl Leader {
         self.seq += 1;
     }
 
+    /// The control periods the reference has been stepped over (its time is `period dt`).
+    pub fn period(&self) -> u64 {
+        self.period
+    }
+
     /// The next sample at the end of control period `k - 1` (time `k dt` as `k` periods of
     /// `dt` sum to it), reached one period at a time from where the leader is: a loop that
     /// skipped ticks publishes, bit for bit, the reference the simulator has at that

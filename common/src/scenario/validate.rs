@@ -194,7 +194,7 @@ pub fn check(s: &ScenarioSpec) -> Result<Topology, ScenarioError> {
         ));
     }
     let g = Digraph::new(s.graph.nodes, &s.graph.edges, &s.graph.pins)
-        .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
+        .map_err(|e| graph_error("graph", &e))?;
     g.lyapunov_q()
         .map_err(|e| ScenarioError::new("graph", e.to_string()))?;
     let switches = check_schedule(s)?;
@@ -431,6 +431,22 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
     Ok(family)
 }
 
+/// A 6-DOF vehicle's reference pitch that reaches `reach` rad at most (`field` its
+/// source) stays off +-pi/2, as a follower's initial pitch must.
+fn leader_pitch(field: &str, reach: f64) -> Check {
+    if reach > MAX_PITCH_RAD {
+        return Err(ScenarioError::new(
+            field,
+            format!(
+                "the reference pitch (component {AUV_PITCH}) reaches {reach:.4} rad; it must \
+                 stay below pi/2 (at most {MAX_PITCH_RAD:.4}), where the Euler-angle \
+                 transformation J(eta) is singular"
+            ),
+        ));
+    }
+    Ok(())
+}
+
 /// The leader's reference: one component per position component of the followers,
 /// finite, and for a 6-DOF vehicle (`model`) a pitch that stays off +-pi/2 over the run
 /// (`duration_s`, s).
@@ -463,27 +479,22 @@ fn check_leader(l: &LeaderSpec, model: &ModelSpec, duration_s: f64) -> Check {
             }
             match (model, components.get(AUV_PITCH)) {
                 (ModelSpec::Auv { .. }, Some(c)) => {
-                    // The largest the reference pitch can reach over the run.
-                    let reach = c.offset.abs() + c.rate.abs() * duration_s + c.amplitude.abs();
-                    if reach > MAX_PITCH_RAD {
-                        return Err(ScenarioError::new(
-                            format!("leader.components.{AUV_PITCH}"),
-                            format!(
-                                "the reference pitch reaches {reach:.4} rad (|offset| + \
-                                 |rate| time.duration_s + |amplitude|); it must stay below \
-                                 pi/2 (at most {MAX_PITCH_RAD:.4}), where the Euler-angle \
-                                 transformation J(eta) is singular"
-                            ),
-                        ));
-                    }
-                    Ok(())
+                    // The largest the reference pitch can reach over the run: its ramp's
+                    // larger end plus the sinusoid's amplitude.
+                    let ramp_end = c.offset + c.rate * duration_s;
+                    let reach = c.offset.abs().max(ramp_end.abs()) + c.amplitude.abs();
+                    leader_pitch(&format!("leader.components.{AUV_PITCH}"), reach)
                 }
                 _ => Ok(()),
             }
         }
         LeaderSpec::Constant { value } => {
             count(value.len(), "leader.value")?;
-            value.iter().try_for_each(|v| finite("leader.value", *v))
+            value.iter().try_for_each(|v| finite("leader.value", *v))?;
+            match (model, value.get(AUV_PITCH)) {
+                (ModelSpec::Auv { .. }, Some(pitch)) => leader_pitch("leader.value", pitch.abs()),
+                _ => Ok(()),
+            }
         }
         LeaderSpec::Ex1 { initial } => {
             if family != (Family::Brunovsky { order: 3 }) {
@@ -627,17 +638,32 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                     ),
                 ));
             }
-            // u = -sum_k gains[k] e^(k): a negative gain feeds the error back positively,
-            // and without a position gain nothing pulls the nodes together.
+            // u = -sum_k gains[k] e^(k): a negative gain feeds the error back positively.
+            // A zero one is a protocol (velocity alignment has no position gain), all
+            // zero is none.
             g.gains
                 .iter()
                 .try_for_each(|k| non_negative("controller.gains", *k))?;
-            positive("controller.gains", g.gains[0]).map_err(|mut e| {
-                e.message += ": the first gain acts on the position error";
-                e
-            })
+            if g.gains.iter().all(|k| *k == 0.0) {
+                return Err(ScenarioError::new(
+                    "controller.gains",
+                    "are all 0: the law would apply no input",
+                ));
+            }
+            Ok(())
         }
     }
+}
+
+/// `e`, an error of the graph described at `table` (`graph`, `graph.schedule[2]`), at the
+/// entry it is about when it is about one (`graph.edges[12]`, whose line the error then
+/// names).
+fn graph_error(table: &str, e: &GraphError) -> ScenarioError {
+    let field = match e.entry() {
+        Some(entry) => format!("{table}.{}", entry.field()),
+        None => table.to_owned(),
+    };
+    ScenarioError::new(field, e.to_string())
 }
 
 /// `[[graph.schedule]]`: every phase a valid digraph of the same followers, switching
@@ -674,7 +700,7 @@ fn check_schedule(s: &ScenarioSpec) -> Result<Vec<(f64, Digraph)>, ScenarioError
         }
         last = phase.at_s;
         let graph = Digraph::new(s.graph.nodes, &phase.edges, &phase.pins)
-            .map_err(|e| ScenarioError::new(field.clone(), e.to_string()))?;
+            .map_err(|e| graph_error(&field, &e))?;
         // A phase may lack a spanning tree (warned), not be singular with one.
         if let Err(e @ GraphError::Singular) = graph.lyapunov_q() {
             return Err(ScenarioError::new(field, e.to_string()));

@@ -27,7 +27,7 @@ pub struct ProcessArgs {
     /// process of a run must get the same overrides.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
-    /// A standard Zenoh JSON5 configuration (router, TLS, several hosts), used unchanged;
+    /// A standard Zenoh JSON5 configuration (router, QUIC with TLS, several hosts), used unchanged;
     /// without it the embedded default is used: peer mode, loopback, no multicast scouting.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,

@@ -45,7 +45,8 @@ pub struct LoopInput {
     pub version: u16,
     /// Receiving node id (the process's own node).
     pub node: u32,
-    /// Tick index (control period) the input entered at.
+    /// Control period the input entered at: the tick's index, or the run's last period for
+    /// a tick past the horizon that catches up periods its overrun skipped.
     pub period: u64,
     /// [`InputKind`] code.
     pub kind: u8,
