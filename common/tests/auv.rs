@@ -1,11 +1,11 @@
 //! Thesis 4.7 on `scenarios/ch4_auv.toml`: the NN-based canonical transformation steering
 //! a REMUS 100 round a 100 m circle, against the same law with the NN switched off.
 
-use crate::published::{at_most_worse, near, with_and_without};
+use crate::published::{at_most_worse, diverges_near, near, with_and_without};
 use crate::support::load;
 use common::models::auv::AuvParams;
 use common::scenario::ModelSpec;
-use common::sim::{run, NoObserver, SimError, SimObserver};
+use common::sim::{run, NoObserver, SimObserver};
 use common::telemetry::StepTelemetry;
 
 /// README's "Underwater vehicle" figures, RMS of the horizontal position error with the NN
@@ -137,14 +137,8 @@ fn smaller_kp_or_larger_c_diverge_where_the_readme_says() {
         .map(|(set, at_s)| {
             std::thread::spawn(move || {
                 let s = load("ch4_auv.toml", &[set]).unwrap_or_else(|e| panic!("{e}"));
-                match run(&s, &mut NoObserver) {
-                    Err(SimError::Diverged(d)) => near(
-                        d.t,
-                        at_s,
-                        &format!("README: ch4_auv {set} diverges at {at_s} s"),
-                    ),
-                    other => panic!("{set} should diverge: {other:?}"),
-                }
+                let figure = format!("README: ch4_auv {set} diverges at {at_s} s");
+                diverges_near(run(&s, &mut NoObserver), at_s, &figure);
             })
         })
         .collect();

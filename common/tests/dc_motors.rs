@@ -1,10 +1,10 @@
 //! The DC motor scenario kind (issue 10): `scenarios/dc_motors.toml`, five different
 //! motors tracking a speed reference under the chapter-3 law at 1 kHz.
 
-use crate::published::{at_least_fraction, at_most_worse, near, with_and_without};
+use crate::published::{at_least_fraction, at_most_worse, diverges_near, with_and_without};
 use crate::support::load;
 use common::metrics::RunSummary;
-use common::sim::{run, NoObserver, SimError};
+use common::sim::{run, NoObserver};
 
 /// Per motor (node 1..=5), the tail RMS speed errors behind README's "DC motors" figures
 /// (0.0078-0.016 rad/s with the NNs, 0.011-0.022 rad/s without).
@@ -66,13 +66,7 @@ fn a_larger_g_gain_drifts_to_divergence() {
             &[&format!("controller.g_gain={g}"), "time.duration_s=120"],
         )
         .unwrap_or_else(|e| panic!("{e}"));
-        match run(&s, &mut NoObserver) {
-            Err(SimError::Diverged(d)) => near(
-                d.t,
-                at_s,
-                &format!("README: dc_motors G = {g} I diverges at {at_s} s"),
-            ),
-            other => panic!("G = {g} I should diverge: {other:?}"),
-        }
+        let figure = format!("README: dc_motors G = {g} I diverges at {at_s} s");
+        diverges_near(run(&s, &mut NoObserver), at_s, &figure);
     }
 }

@@ -5,7 +5,7 @@
 //! Measured: the isolated arm (node 4, links down from 5 s) rests at 20 s within 1.6e-3 rad
 //! (joint 1) and 5.7e-3 rad (joint 2) of its held `q_d`, `|q'|` <= 0.014 rad/s.
 
-use crate::published::{at_most_worse, near};
+use crate::published::{at_most_worse, diverges_near, near};
 use crate::support::load;
 use common::sample::Sample;
 use common::sim::{run_report, SimError, SimObserver, SimReport};
@@ -66,13 +66,9 @@ fn a_state_bound_refuses_what_corruption_makes_implausible() {
     let bound = "robustness.max_abs_state=100";
     let corrupt_5 = "netem.edges=[{from=2,to=3,corrupt=0.05}]";
     for (sets, at_s) in [(corrupt, 0.39), (corrupt_5, 1.75)] {
-        match run(&[sets, "time.duration_s=5"]) {
-            Err(SimError::Diverged(d)) => {
-                assert_eq!(d.node, 3, "{d}");
-                near(d.t, at_s, &format!("README: {sets} diverges at {at_s} s"));
-            }
-            other => panic!("unbounded corruption should diverge: {other:?}"),
-        }
+        let figure = format!("README: {sets} diverges at {at_s} s");
+        let d = diverges_near(run(&[sets, "time.duration_s=5"]), at_s, &figure);
+        assert_eq!(d.node, 3, "{d}");
     }
     // The time check needs no bound: extrapolating over a corrupted time's age diverged.
     let extrapolate = "robustness.stale=\"extrapolate\"";

@@ -53,6 +53,23 @@ pub fn near(value: f64, published: f64, figure: &str) {
     at_least_fraction(value, published, figure);
 }
 
+/// A run the README says diverges at `at_s` (its figure `figure`): it stops diverged,
+/// within [`WORSE`] of that time either way. Gives the divergence (node, time).
+#[track_caller]
+pub fn diverges_near<T: std::fmt::Debug>(
+    result: Result<T, common::sim::SimError>,
+    at_s: f64,
+    figure: &str,
+) -> common::node::follower::Diverged {
+    match result {
+        Err(common::sim::SimError::Diverged(d)) => {
+            near(d.t, at_s, figure);
+            d
+        }
+        other => panic!("{figure}: the run should diverge, got {other:?}"),
+    }
+}
+
 /// `without / with >= RATIO_FLOOR * published_ratio`, naming the figure it guards.
 #[track_caller]
 fn ratio_at_least(without: f64, with: f64, published_ratio: f64, figure: &str) {
