@@ -81,6 +81,16 @@ impl Sample {
             .flat_map(move |row| row[..dim].iter().copied())
     }
 
+    /// True when `q` is finite and every carried value at most `bound` in magnitude (so
+    /// finite: NaN compares false). One pass, for the divergence check of every step.
+    pub fn within(&self, bound: f64) -> bool {
+        let dim = self.dim as usize;
+        self.q.is_finite()
+            && self.x[..self.orders as usize]
+                .iter()
+                .all(|row| row[..dim].iter().all(|v| v.abs() <= bound))
+    }
+
     /// True when every carried value (and `q`) is finite.
     pub fn is_finite(&self) -> bool {
         self.q.is_finite() && self.flat().all(f64::is_finite)

@@ -13,7 +13,6 @@ use crate::node::{Node, RxContext};
 use crate::sample::{Sample, MAX_DIM, NO_LEADER_PATH};
 use crate::scenario::{Scenario, ScenarioError};
 use crate::telemetry::StepTelemetry;
-use crate::wire::check_magnitude;
 
 /// Magnitude beyond which a state value counts as diverged, as a non-finite one does: the
 /// run's norms and RMS figures square it, which overflows f64 beyond about 1.3e154, so
@@ -189,8 +188,7 @@ impl Follower {
         self.published.hops = hops;
         self.published.q = q;
         self.published.seq += self.seq_offset;
-        if !self.published.is_finite() || check_magnitude(&self.published, DIVERGED_BEYOND).is_err()
-        {
+        if !self.published.within(DIVERGED_BEYOND) {
             return Err(Diverged {
                 node: self.published.node,
                 t: plant_start_s + dt,
