@@ -275,8 +275,12 @@ pub fn run(
             // A follower that vanishes drops out at once; the leader's last sample is kept
             // (held or extrapolated, until the link timeout if one is set), so that a
             // leader loss leaves the reference as the policy says (THEORY.md 5). Each
-            // change of a sender's liveliness is a recorded input.
-            for (k, &source) in loop_sources.iter().enumerate() {
+            // change of a sender's liveliness is a recorded input. Past the horizon (a tick
+            // catching up the last period) neighbours that ended on time drop their tokens
+            // as they finish, not as losses: the last period is stepped over the links it
+            // had.
+            let past_horizon = tick.index >= steps;
+            for (k, &source) in loop_sources.iter().enumerate().filter(|_| !past_horizon) {
                 let now_alive =
                     source == 0 || loop_watch.neighbour(source).is_none_or(|l| l.is_alive());
                 if now_alive != alive[k] {
