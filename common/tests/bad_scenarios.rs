@@ -91,6 +91,11 @@ const CASES: &[(&str, &str, &str, &str)] = &[
     (CONS, "time.control_dt_s=1e-300", "time.duration_s", "30 s of 1e-300 s periods"),
     (CONS, "controller.gains=[-1.0]", "controller.gains", ">= 0 (got -1)"),
     (CONS, "controller.gains=[0.0]", "controller.gains", "are all 0"),
+    // A rate limit that passes nothing in the run, as a delay beyond it is refused.
+    (CH5, "netem.default={rate_msgs_per_s=1e-300}", "netem (link 0->1).rate_msgs_per_s", "1e-300 passes less than one message"),
+    (CH5, "netem.default={rate_bytes_per_s=1}", "netem (link 0->1).rate_bytes_per_s", "less than one sample's bytes"),
+    // An entry of a list the file lacks.
+    (CH5, "agents.0.initial=[1.0,0.0,0.0,0.0]", "agents", "set the list whole"),
     // check_pch_shaping() and check_pch()
     (CONS, "controller={kind=\"pch_nominal\",kp=[1.0],c=[1.0]}", "controller.kind", "needs a mechanical model"),
     (CH5, "controller.kp=[1.0,2.0,3.0]", "controller.kp", "give 1 or 2"),

@@ -40,6 +40,20 @@ pub fn apply_override(root: &mut toml::Table, assignment: &str) -> Result<(), Sc
         root.insert(first.to_string(), value.take().expect("set once"));
         return Ok(());
     }
+    // A missing table is made on the way; a missing list cannot be (an entry of it set
+    // alone would be a table with a key `0`, which no list field reads).
+    let missing_list = |here: &str, next: &str| {
+        ScenarioError::new(
+            here,
+            format!(
+                "is not in the file, so its entry `{next}` cannot be set alone: set the list \
+                 whole (--set '{here}=[...]')"
+            ),
+        )
+    };
+    if !root.contains_key(*first) && rest[0].parse::<usize>().is_ok() {
+        return Err(missing_list(first, rest[0]));
+    }
     let mut node = root
         .entry(first.to_string())
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
@@ -51,6 +65,10 @@ pub fn apply_override(root: &mut toml::Table, assignment: &str) -> Result<(), Sc
                 if last {
                     t.insert(part.to_string(), value.take().expect("set once"));
                     return Ok(());
+                }
+                let next = rest[i + 1];
+                if !t.contains_key(*part) && next.parse::<usize>().is_ok() {
+                    return Err(missing_list(&format!("{here}.{part}"), next));
                 }
                 t.entry(part.to_string())
                     .or_insert_with(|| toml::Value::Table(toml::Table::new()))
@@ -122,6 +140,14 @@ mod tests {
         apply_override(&mut t, "agents.0.initial=[0.5, 0]").unwrap();
         assert_eq!(t["agents"][0]["initial"][0], toml::Value::Float(0.5));
         assert!(apply_override(&mut t, "agents.3.node=2").is_err());
+        // An entry of a list the file lacks: refused, saying to set the list whole.
+        let e = apply_override(&mut t, "netem.edges.0.delay_ms=3").unwrap_err();
+        assert_eq!(e.field, "netem.edges", "{e}");
+        assert!(e.message.contains("set the list whole"), "{e}");
+        let mut bare: toml::Table = "seed = 1\n".parse().unwrap();
+        let e = apply_override(&mut bare, "agents.0.initial=[1.0]").unwrap_err();
+        assert_eq!(e.field, "agents", "{e}");
+        assert!(!bare.contains_key("agents"));
         // A key nested without bound is refused before any tree is built.
         let deep = vec!["a"; 20_000].join(".") + "=1";
         let e = apply_override(&mut t, &deep).unwrap_err();

@@ -749,8 +749,37 @@ fn check_netem(s: &ScenarioSpec) -> Check {
     // A link is sized for the messages its worst delay holds: one that delays beyond the
     // run delivers nothing in it (and would be sized for periods the run does not have).
     let mut total = 0.0;
+    // Wire size of a state sample, bytes (every node's has the scenario's one shape).
+    let family = Family::of(&s.model);
+    let shape = crate::sample::Sample::zeros(0, family.dim(), family.orders());
+    let sample_bytes = crate::wire::NodeState::from_sample(&shape).encode().len() as f64;
     for id in &topology {
-        let worst = worst_delay_s(cfg.edge_config(*id));
+        let edge = cfg.edge_config(*id);
+        // A rate limit too low for one sample in the whole run delivers nothing.
+        let per_run = [
+            (edge.rate_msgs_per_s, 1.0, "rate_msgs_per_s", "message"),
+            (
+                edge.rate_bytes_per_s,
+                sample_bytes,
+                "rate_bytes_per_s",
+                "sample's bytes",
+            ),
+        ];
+        for (rate, unit, name, what) in per_run {
+            if let Some(r) = rate.filter(|r| r * s.time.duration_s < unit) {
+                return Err(ScenarioError::new(
+                    format!("netem (link {id}).{name}"),
+                    format!(
+                        "{} passes less than one {what} in the run (time.duration_s = {} s): \
+                         nothing it carries would arrive (loss = 1 is a link that delivers \
+                         nothing)",
+                        shown(r),
+                        shown(s.time.duration_s)
+                    ),
+                ));
+            }
+        }
+        let worst = worst_delay_s(edge);
         if worst > s.time.duration_s {
             return Err(ScenarioError::new(
                 format!("netem (link {id})"),
