@@ -205,7 +205,7 @@ pub fn run(
     let loop_stop = stop.clone();
     let host = args.loop_host();
     // Wire size of a state sample (the shape never changes), for the fate records.
-    let sample_bytes = common::wire::NodeState::from_sample(&first).encode().len() as u32;
+    let sample_bytes = scenario.family().sample_bytes() as u32;
     let scenario_s = move |wall_ns: i64| scenario_seconds(wall_ns, start_ns);
     let mut ages = Box::new(AgeStats::new(sources.len())?);
     let mut slow_step = args.faults.slow_step();

@@ -150,13 +150,11 @@ impl McapObserver {
         let state_topics = (0..=scenario.spec.graph.nodes as u32)
             .map(|n| Arc::from(keys::state(&name, n)))
             .collect();
-        let f = scenario.family();
-        let shape = Sample::zeros(0, f.dim(), f.orders());
         Ok(McapObserver {
             sink: recorder.step_sink(),
             handle: recorder.handle(),
             state_topics,
-            sample_bytes: NodeState::from_sample(&shape).encode().len() as u32,
+            sample_bytes: scenario.family().sample_bytes() as u32,
             refused: 0,
         })
     }

@@ -93,6 +93,6 @@ impl Sample {
 
     /// True when every carried value (and `q`) is finite.
     pub fn is_finite(&self) -> bool {
-        self.q.is_finite() && self.flat().all(f64::is_finite)
+        self.within(f64::MAX)
     }
 }

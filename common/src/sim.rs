@@ -28,7 +28,6 @@ use crate::node::inbox::FateEvent;
 use crate::sample::{Sample, MAX_DIM};
 use crate::scenario::Scenario;
 use crate::telemetry::StepTelemetry;
-use crate::wire::NodeState;
 use serde::Serialize;
 
 /// How far past a step's time the inboxes are read, s: a release due exactly at the step
@@ -120,12 +119,12 @@ struct Driven {
 }
 
 /// Offers every follower the samples its in-edges' sources published at `now_s` (the
-/// latest sample of follower j, `leader` for the pin), `bytes[j]` long on the wire,
+/// latest sample of follower j, `leader` for the pin), `bytes` long on the wire (every node's),
 /// borrowed from where they were published: the inbox copies what it keeps.
 fn offer_all(
     followers: &mut [Driven],
     leader: &Sample,
-    bytes: &[usize],
+    bytes: usize,
     now_s: f64,
     observer: &mut dyn SimObserver,
 ) {
@@ -143,9 +142,7 @@ fn offer_all(
             let _ = to
                 .follower
                 .inbox_mut()
-                .offer(j, s, bytes[j as usize], now_s, &mut |ev| {
-                    observer.on_fate(ev)
-                });
+                .offer(j, s, bytes, now_s, &mut |ev| observer.on_fate(ev));
         }
     }
 }
@@ -274,12 +271,9 @@ pub fn run_report_with(
     for d in &followers {
         observer.on_sample(d.follower.published());
     }
-    // Wire sizes (netem's byte rate and corruption), by node id: shapes never change.
-    let bytes: Vec<usize> = std::iter::once(&leader_sample)
-        .chain(followers.iter().map(|d| d.follower.published()))
-        .map(|s| NodeState::from_sample(s).encode().len())
-        .collect();
-    offer_all(&mut followers, &leader_sample, &bytes, 0.0, observer);
+    // Wire size of a sample (netem's byte rate and corruption): one shape for every node.
+    let bytes = scenario.family().sample_bytes();
+    offer_all(&mut followers, &leader_sample, bytes, 0.0, observer);
     let mut acc = vec![[0.0; MAX_DIM]; followers.len()];
     let mut next = acc.clone();
     let mut solved = NlsrReport {
@@ -315,13 +309,7 @@ pub fn run_report_with(
         leader_sample = leader.sample();
         observer.on_sample(&leader_sample);
         let published_s = (k + 1) as f64 * dt;
-        offer_all(
-            &mut followers,
-            &leader_sample,
-            &bytes,
-            published_s,
-            observer,
-        );
+        offer_all(&mut followers, &leader_sample, bytes, published_s, observer);
     }
     let end_s = scenario.steps() as f64 * dt + READ_SLACK_S;
     for d in &mut followers {

@@ -389,6 +389,13 @@ impl InEdge {
 /// counted).
 pub const LINK_SLACK_PERIODS: usize = 64;
 
+/// Periods of messages a link of worst delay `worst_delay_s` holds at `period_s` (s): its
+/// delay's worth plus [`LINK_SLACK_PERIODS`]; its queue holds twice as many messages
+/// (duplicates). What the scenario's bound on all links together counts.
+pub fn link_periods(worst_delay_s: f64, period_s: f64) -> usize {
+    (worst_delay_s / period_s).ceil() as usize + LINK_SLACK_PERIODS
+}
+
 /// How far back the own-state history of [`RxPolicy::processing_delay`] reaches at least
 /// when there is no link timeout, s ([`own_history_span_s`]). Older requests get the
 /// oldest sample held and are counted ([`Inbox::own_history_short`]).
@@ -537,7 +544,7 @@ impl Inbox {
                     worst_s = worst_s.max(delay_s);
                     // Two messages per period at most (duplicates), plus slack for a
                     // burst of offers after a loop that woke late (`LINK_SLACK_PERIODS`).
-                    let capacity = 2 * ((delay_s / period_s).ceil() as usize + LINK_SLACK_PERIODS);
+                    let capacity = 2 * link_periods(delay_s, period_s);
                     Some(
                         Link::new(cfg, netem::edge_seed(net.seed, id), capacity)
                             .map_err(|e| e.within(format!("link {id}")))?,

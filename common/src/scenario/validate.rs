@@ -5,7 +5,9 @@ use super::{ControllerSpec, Family, LeaderSpec, ModelSpec, ScenarioError, Scenar
 use crate::controllers::pch_tracking::PchGains;
 use crate::disturbance::DisturbanceSpec;
 use crate::graph::{Digraph, GraphError};
-use crate::node::inbox::{own_history_span_s, worst_delay_s, LINK_SLACK_PERIODS, OWN_HISTORY_S};
+use crate::node::inbox::{
+    link_periods, own_history_span_s, worst_delay_s, LINK_SLACK_PERIODS, OWN_HISTORY_S,
+};
 use crate::scenario::NnSpec;
 use crate::topology::Topology;
 
@@ -320,19 +322,14 @@ fn check_initial(field: &str, init: &[f64], m: &ModelSpec) -> Check {
         ));
     }
     init.iter().try_for_each(|v| finite(field, *v))?;
-    if let (ModelSpec::Auv { .. }, Some(&pitch)) = (m, init.get(AUV_PITCH)) {
-        if pitch.abs() > MAX_PITCH_RAD {
-            return Err(ScenarioError::new(
-                field,
-                format!(
-                    "pitch (value {AUV_PITCH}) is {pitch} rad; |pitch| must be below pi/2 \
-                     (at most {MAX_PITCH_RAD:.4}), where the Euler-angle transformation \
-                     J(eta) is singular"
-                ),
-            ));
-        }
+    match (m, init.get(AUV_PITCH)) {
+        (ModelSpec::Auv { .. }, Some(&pitch)) => check_pitch(
+            field,
+            pitch.abs(),
+            &format!("pitch (value {AUV_PITCH}) is {pitch} rad"),
+        ),
+        _ => Ok(()),
     }
-    Ok(())
 }
 
 fn check_params<T: serde::Serialize>(
@@ -431,20 +428,25 @@ fn check_model(field: &str, m: &ModelSpec) -> Result<Family, ScenarioError> {
     Ok(family)
 }
 
-/// A 6-DOF vehicle's reference pitch that reaches `reach` rad at most (`field` its
-/// source) stays off +-pi/2, as a follower's initial pitch must.
-fn leader_pitch(field: &str, reach: f64) -> Check {
+/// A 6-DOF vehicle's pitch that reaches `reach` rad at most (an initial attitude or the
+/// leader's reference, `field`; `said` what it is, for the message) stays off +-pi/2.
+fn check_pitch(field: &str, reach: f64, said: &str) -> Check {
     if reach > MAX_PITCH_RAD {
         return Err(ScenarioError::new(
             field,
             format!(
-                "the reference pitch (component {AUV_PITCH}) reaches {reach:.4} rad; it must \
-                 stay below pi/2 (at most {MAX_PITCH_RAD:.4}), where the Euler-angle \
-                 transformation J(eta) is singular"
+                "{said}; |pitch| must be below pi/2 (at most {MAX_PITCH_RAD:.4}), where the \
+                 Euler-angle transformation J(eta) is singular"
             ),
         ));
     }
     Ok(())
+}
+
+/// [`check_pitch`] of the leader's reference pitch, which reaches `reach` rad.
+fn leader_pitch(field: &str, reach: f64) -> Check {
+    let said = format!("the reference pitch (component {AUV_PITCH}) reaches {reach:.4} rad");
+    check_pitch(field, reach, &said)
 }
 
 /// The leader's reference: one component per position component of the followers,
@@ -749,10 +751,7 @@ fn check_netem(s: &ScenarioSpec) -> Check {
     // A link is sized for the messages its worst delay holds: one that delays beyond the
     // run delivers nothing in it (and would be sized for periods the run does not have).
     let mut total = 0.0;
-    // Wire size of a state sample, bytes (every node's has the scenario's one shape).
-    let family = Family::of(&s.model);
-    let shape = crate::sample::Sample::zeros(0, family.dim(), family.orders());
-    let sample_bytes = crate::wire::NodeState::from_sample(&shape).encode().len() as f64;
+    let sample_bytes = Family::of(&s.model).sample_bytes() as f64;
     for id in &topology {
         let edge = cfg.edge_config(*id);
         // A rate limit too low for one sample in the whole run delivers nothing.
@@ -797,8 +796,7 @@ fn check_netem(s: &ScenarioSpec) -> Check {
             worst,
             s.time.control_dt_s,
         )?;
-        // What the inbox allocates for it (twice this many samples, for duplicates).
-        total += (worst / s.time.control_dt_s).ceil() + LINK_SLACK_PERIODS as f64;
+        total += link_periods(worst, s.time.control_dt_s) as f64;
     }
     if total > MAX_BUFFERED_PERIODS_TOTAL {
         return Err(ScenarioError::new(
