@@ -72,16 +72,7 @@ fn bad_fields_fail_with_exit_2_and_name_the_field() {
 #[test]
 fn refusals_of_the_simulator_and_nonsense_gains_are_exit_2() {
     let run = |file: &str, args: &[&str]| {
-        let out = coop()
-            .arg("sim")
-            .arg(scenarios().join(file))
-            .args(args)
-            .args(["--set", "time.duration_s=0.1"])
-            .output()
-            .unwrap();
-        let err = String::from_utf8_lossy(&out.stderr).into_owned();
-        assert!(!err.contains("panicked"), "{err}");
-        (out.status.code(), err)
+        sim_in(file, &[args, &["--set", "time.duration_s=0.1"]].concat())
     };
     let (code, err) = run("consensus_integrators.toml", &["--nlsr", "simultaneous"]);
     assert_eq!(code, Some(2), "{err}");
@@ -344,17 +335,25 @@ fn an_unwritable_output_fails_before_the_run() {
 /// is infinite (the norms square the states), as before.
 #[test]
 fn a_run_whose_figures_would_overflow_is_diverged() {
-    let out = coop()
-        .arg("sim")
-        .arg(scenarios().join("consensus_integrators.toml"))
-        .args(["--set", "disturbance={kind=\"uniform\",amplitude=1e308}"])
-        .args(["--set", "time.duration_s=1"])
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(1), "{err}");
+    let disturbance = "disturbance={kind=\"uniform\",amplitude=1e308}";
+    let args = ["--set", disturbance, "--set", "time.duration_s=1"];
+    let (code, err) = sim_in("consensus_integrators.toml", &args);
+    assert_eq!(code, Some(1), "{err}");
     assert!(
         err.contains("diverged at t =") && err.contains("beyond 1e150"),
         "{err}"
     );
+}
+
+/// `coop sim` of scenario `file` with `args`: its exit code and stderr, never a panic.
+fn sim_in(file: &str, args: &[&str]) -> (Option<i32>, String) {
+    let out = coop()
+        .arg("sim")
+        .arg(scenarios().join(file))
+        .args(args)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    (out.status.code(), err)
 }
