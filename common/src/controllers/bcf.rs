@@ -18,7 +18,8 @@ pub struct BcfGains {
     pub c: f64,
     /// Switching rate `gamma` of Eq. (3.27) (per unit of control).
     pub gamma: f64,
-    /// Lower bound `g_lower` for the estimated input gain, Eq. (3.26).
+    /// Lower bound `g_lower` for the estimated input gain, Eq. (3.26) (compared with
+    /// `g_hat` itself, not its magnitude: see `control`).
     pub g_lower: f64,
     /// Control bound `s` of the indicator, Eq. (3.26). **[choice]**: the thesis does not
     /// give it; about 400 keeps |u| near Fig. 3.7's (THEORY.md 2).
@@ -110,11 +111,18 @@ pub fn switched_control(u_c: f64, u_r: f64, indicator: f64, s: f64, gamma: f64) 
 
 /// Eqs. (3.24-3.27) from the estimates `f_hat`, `g_hat`, the auxiliary `nu` and the
 /// sliding error `r`: `(u, u_c, u_r, I)`. The certainty-equivalence control `u_c` divides
-/// by `g_hat`, which the tuning may bring to 0 or so near it that `u_c` overflows (tanh
-/// features take both signs): then `u_c` is not finite, `I = 0` (no tuning of `W_g`,
+/// by `g_hat`, which the tuning may bring to 0 or so near it that `u_c` overflows
+/// (`g_hat = W_g^T phi_g` turns negative through negative weights): then `u_c` is not finite, `I = 0` (no tuning of `W_g`,
 /// [`bcf_g_rate`]) and `u` is the limit of (3.27) as `|u_c|` grows, `u_r` written without
 /// the division (`|g_hat| |u_c| = |nu - f_hat|`), instead of NaN. A NaN `g_hat` (NaN
 /// weights) stays NaN, and the node's divergence is reported.
+///
+/// **[choice]** The indicator (3.26) is 1 when `g_hat >= g_lower` (and `|u_c| <= s`),
+/// where the thesis writes `|g_hat| >= g_lower`: with `g_hat <= -g_lower` the thesis's
+/// reading would apply `u_c` with the input's sign reversed (the true `g_i` is positive);
+/// here the robust term `u_r` takes over and `W_g` is not tuned until `g_hat` is back
+/// above `g_lower`. The two readings agree whenever `g_hat > -g_lower`, in every run of
+/// the thesis's examples.
 fn control(gains: &BcfGains, f_hat: f64, g_hat: f64, nu: f64, r: f64) -> (f64, f64, f64, f64) {
     let u_c = (-f_hat + nu) / g_hat;
     let indicator = if g_hat >= gains.g_lower && u_c.abs() <= gains.s {

@@ -29,7 +29,12 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum L2Penalty {
-    /// `h^T h = |q~|^2`, as in example 4.6.1 (`h = q - q_d`).
+    /// `h^T h = |q~|^2`, as in example 4.6.1 (`h = q - q_d`). **[choice]** For several
+    /// joints the thesis (4.24, 5.40) calls `h` a weighting matrix and sets `h = q - q_d`;
+    /// read as one row `q~^T`, `h^T h` would be the outer product `q~ q~^T`. The scalar
+    /// `|q~|^2` times the identity is used: the same for one joint, and for the two-link
+    /// arm within about 1 % of the L2 damping `K = (I / gamma^2 + h^T h) / 2`, where
+    /// `1 / gamma^2 = 100` dominates.
     PositionError,
     /// A constant weight `h^T h = w^2`.
     Constant(f64),
@@ -162,6 +167,8 @@ impl PchAdaptive {
     }
 
     /// Inputs of each net for `N` joints: `x_N = [q~, y~, q_d, q_d' (, q_d'')]`.
+    /// **[choice]** The thesis's `[x~, x~', x_d, x_d', x_d'']` (4.15, 5.35) read with `x`
+    /// the configuration, each an `N`-vector; `x = (q, p)` would double every part.
     pub fn input_len(n: usize, include_acc: bool) -> usize {
         n * if include_acc { 5 } else { 4 }
     }

@@ -640,7 +640,9 @@ fn check_controller(c: &ControllerSpec, family: Family) -> Check {
                     ),
                 ));
             }
-            // u = -sum_k gains[k] e^(k): a negative gain feeds the error back positively.
+            // u = sum_k gains[k] e^(k), e the local neighbourhood error of (3.5) (the
+            // neighbours' states minus the node's own): a negative gain feeds the
+            // disagreement back positively.
             // A zero one is a protocol (velocity alignment has no position gain), all
             // zero is none.
             g.gains
