@@ -18,12 +18,11 @@ use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use common::wire::NodeState;
 use runtime::process::live::{EdgeGauges, StepGauge};
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
-    Direction, Fate, InputKind, LoopInput, MessageSchema, ProcessRole, RxReport,
+    Direction, Fate, InputKind, LoopInput, MessageSchema, ProcessRole, RefusedPayload, RxReport,
 };
 use runtime::rt::handoff::Handoff;
 use runtime::rt::histogram::Histogram;
@@ -97,31 +96,38 @@ pub fn run(
     let observer: Option<Observer> = record.clone().map(|rec| {
         Arc::new(move |ev: &runtime::transport::subscriber::RxEvent<'_>| {
             let log_ns = ev.rx_wall_ns.max(0) as u64;
-            let (publish_ns, seq) = match ev.fate {
-                RxFate::Accepted(s) => (s.stamp_ns.max(0) as u64, s.seq),
-                RxFate::Rejected { .. } => (log_ns, 0),
-            };
-            // A payload longer than any NodeState is recorded cut (its full size is in the
-            // RxEvent below).
-            rec.message(
-                Direction::Rx,
-                ev.key,
-                MessageSchema::NODE_STATE,
-                log_ns,
-                publish_ns,
-                NodeState::recordable(ev.payload).to_vec(),
-            );
-            if let RxFate::Rejected { reason, detail } = ev.fate {
-                let report = RxReport {
-                    node: id,
-                    source: ev.source,
-                    seq,
-                    fate: Fate::DroppedInvalid,
-                    netem_delay_ns: 0,
-                    age_used_ns: -1,
-                    payload_size: ev.payload.len() as u32,
-                };
-                rec.rx_event(log_ns, &report, format!("{}: {detail}", reason.name()));
+            match ev.fate {
+                RxFate::Accepted(s) => {
+                    rec.message(
+                        Direction::Rx,
+                        ev.key,
+                        MessageSchema::NODE_STATE,
+                        log_ns,
+                        s.stamp_ns.max(0) as u64,
+                        ev.payload.to_vec(),
+                    );
+                }
+                // Not a NodeState: kept as it came on the node's `refused` channel (cut when
+                // longer than any NodeState; the full size is in both records), its reason
+                // in `rx_events` at the same log time.
+                RxFate::Rejected { reason, detail } => {
+                    let why = format!("{}: {detail}", reason.name());
+                    let payload_size = ev.payload.len().try_into().unwrap_or(u32::MAX);
+                    let report = RxReport {
+                        node: id,
+                        source: ev.source,
+                        seq: 0,
+                        fate: Fate::DroppedInvalid,
+                        netem_delay_ns: 0,
+                        age_used_ns: -1,
+                        payload_size,
+                    };
+                    let kept = (id, ev.source);
+                    let refused =
+                        RefusedPayload::of(kept, ev.key, why.clone(), ev.payload, ev.attachment);
+                    rec.refused(log_ns, refused);
+                    rec.rx_event(log_ns, &report, why);
+                }
             }
         }) as Observer
     });

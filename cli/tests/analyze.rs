@@ -9,7 +9,7 @@ use common::telemetry::StepTelemetry;
 use common::wire::NodeState;
 use runtime::record::{
     Clock, Direction, EdgeRxStats, Fate, HistogramSummary, LoopStats, MessageSchema, ProcessRole,
-    Recorder, RecorderConfig, RecorderMeta, RxReport, RECORD_VERSION,
+    Recorder, RecorderConfig, RecorderMeta, RefusedPayload, RxReport, RECORD_VERSION,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -444,17 +444,15 @@ fn write_two_process_run(dir: &Path) {
             h.rx_event(sent + LATENCY_NS, &report, String::new());
         } else {
             // What arrives in its place is refused on arrival (numbered beyond the agent's
-            // clock, say): the agent records the payload as received, with its arrival as
-            // publish time, and a dropped_invalid event at the same instant. It is not a
+            // clock, say): the agent records the payload as received on its `refused`
+            // channel and a dropped_invalid event at the same instant. It is not a
             // reception: LOST_SEQ stays lost.
             let at = x.stamp_ns as u64 + LATENCY_NS;
-            h.message(
-                Direction::Rx,
-                topic(0),
-                MessageSchema::NODE_STATE,
+            let why = "ahead_of_clock: seq 3 beyond 2";
+            let bytes = NodeState::from_sample(&x).encode();
+            h.refused(
                 at,
-                at,
-                NodeState::from_sample(&x).encode(),
+                RefusedPayload::of((1, 0), &topic(0), why.into(), &bytes, None),
             );
             let report = RxReport {
                 node: 1,
@@ -465,7 +463,7 @@ fn write_two_process_run(dir: &Path) {
                 age_used_ns: -1,
                 payload_size: 100,
             };
-            h.rx_event(at, &report, "ahead_of_clock: seq 3 beyond 2".into());
+            h.rx_event(at, &report, why.into());
         }
         if k < STEPS {
             let mut tel = StepTelemetry::new(1, 2, 4);

@@ -5,12 +5,13 @@
 use clap::Parser;
 use common::scenario::Scenario;
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
+use runtime::process::tx_log::start_logger;
 use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::ProcessRole;
 use runtime::rt::histogram::HistogramSummary;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::start::{self, StartBeacon};
-use runtime::transport::{liveliness, wall_clock_ns};
+use runtime::transport::{keys, liveliness, wall_clock_ns};
 use std::process::ExitCode;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Arc;
@@ -105,9 +106,9 @@ fn run(
     let beacon = StartBeacon::spawn(
         session,
         key_scn,
-        start_ns,
-        scenario.spec.time.duration_s,
+        (start_ns, scenario.spec.time.duration_s),
         Duration::from_millis(50),
+        start_logger(process.record.clone(), keys::start(key_scn)),
     )?;
     let mut leader = scenario.build_leader();
     // Resuming: the reference advanced, period by period, to the period we join at.

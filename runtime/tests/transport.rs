@@ -411,8 +411,14 @@ fn agents_learn_the_start_instant_from_the_leader() {
     let (s0, ep) = leader();
     let s1 = agent(&ep);
     let start_ns = wall_clock_ns() + 60_000_000_000;
-    let beacon =
-        StartBeacon::spawn(&s0, &scenario, start_ns, 12.5, Duration::from_millis(20)).unwrap();
+    let beacon = StartBeacon::spawn(
+        &s0,
+        &scenario,
+        (start_ns, 12.5),
+        Duration::from_millis(20),
+        None,
+    )
+    .unwrap();
     let a = StartWait::declare(&s1, &scenario, 12.5)
         .unwrap()
         .wait(PATIENCE)
@@ -425,9 +431,9 @@ fn agents_learn_the_start_instant_from_the_leader() {
     let e = StartBeacon::spawn(
         &s0,
         &scenario,
-        start_ns,
-        f64::NAN,
+        (start_ns, f64::NAN),
         Duration::from_millis(20),
+        None,
     )
     .err()
     .unwrap();
@@ -510,8 +516,14 @@ fn waiting_for_start_ignores_bad_announcements_and_says_so() {
     assert!(first >= 5 && second > first, "{first}, then {second}");
     // The genuine announcement, among the noise.
     let start_ns = wall_clock_ns() + 60_000_000_000;
-    let beacon =
-        StartBeacon::spawn(&s0, &scenario, start_ns, 1.0, Duration::from_millis(20)).unwrap();
+    let beacon = StartBeacon::spawn(
+        &s0,
+        &scenario,
+        (start_ns, 1.0),
+        Duration::from_millis(20),
+        None,
+    )
+    .unwrap();
     let a = wait.wait(PATIENCE).unwrap();
     assert_eq!((a.start.as_ns(), a.duration_s), (start_ns, 1.0));
     beacon.stop();

@@ -5,7 +5,8 @@ Usage: read_mcap.py FILE.mcap [FILE.mcap ...]
 
 For each file, every record is read in file order with ``mcap.stream_reader.StreamReader``
 (chunk CRCs checked) and EVERY message is decoded through its embedded ``ros2msg`` schema
-with ``mcap_ros2.decoder.DecoderFactory``. A message that does not decode is a hard error
+with ``mcap_ros2.decoder.DecoderFactory``. A message that does not decode, or a channel
+without the ``offered_qos_profiles`` key the ``ros2`` profile requires, is a hard error
 (exit status 1). A file that stops early (a killed process) is not: reading stops at the
 first incomplete record and the file is reported with ``"complete": false``.
 
@@ -26,7 +27,9 @@ from collections import Counter
 
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
-from mcap.records import Attachment, Channel, DataEnd, Footer, Message, Metadata, Schema
+from mcap.records import (
+    Attachment, Channel, DataEnd, Footer, Header, Message, Metadata, Schema,
+)
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
@@ -44,15 +47,22 @@ def stream_file(path):
     schemas, channels = {}, {}
     counts = Counter()
     metadata, attachments = [], []
-    complete, stopped, in_summary = False, None, False
+    complete, stopped, in_summary, profile = False, None, False, None
     with open(path, "rb") as f:
         try:
             for record in StreamReader(f, validate_crcs=True).records:
-                if isinstance(record, DataEnd):
+                if isinstance(record, Header):
+                    profile = record.profile
+                elif isinstance(record, DataEnd):
                     in_summary = True
                 elif isinstance(record, Schema) and not in_summary:
                     schemas.setdefault(record.id, record)
                 elif isinstance(record, Channel) and not in_summary:
+                    # The ros2 profile (the header's) requires this key on every channel.
+                    if profile == "ros2" and "offered_qos_profiles" not in record.metadata:
+                        raise DecodeFailure(
+                            f"channel {record.topic} lacks offered_qos_profiles (ros2 profile)"
+                        )
                     channels.setdefault(record.id, record)
                 elif isinstance(record, Message):
                     channel = channels.get(record.channel_id)

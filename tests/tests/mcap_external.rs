@@ -51,6 +51,28 @@ fn every_message_is_readable_externally_and_accounted_for() {
         })
         .collect();
 
+    // The leader records the start announcements it put, and each agent the one it
+    // received: the same start.
+    let start_of = |i: u32, dir: Direction| -> Vec<i64> {
+        rec[&i]
+            .messages_on(&format!("coop/{NAME}/start"))
+            .filter(|m| m.channel.metadata.get("direction").map(String::as_str) == Some(dir.name()))
+            .map(|m| match m.decode() {
+                Ok(Decoded::StartAnnouncement(a)) => a.start.as_ns(),
+                other => panic!("node {i}: not a StartAnnouncement: {other:?}"),
+            })
+            .collect()
+    };
+    let announced = start_of(0, Direction::Tx);
+    assert!(!announced.is_empty(), "the leader recorded no announcement");
+    assert!(
+        announced.iter().all(|&s| s == announced[0]),
+        "{announced:?}"
+    );
+    for i in 1..=5u32 {
+        assert_eq!(start_of(i, Direction::Rx), [announced[0]], "agent {i}");
+    }
+
     for i in 1..=5u32 {
         let steps = control_steps(&dir.join(&format!("agent-{i}.mcap")), NAME, i);
         let last_step_ns = steps

@@ -7,9 +7,9 @@
 use common::sim::NoObserver;
 use coop_tests::{
     agent_pid, assert_edge_accounted, assert_files_complete, assert_nothing_left, bin,
-    coop_analyze, coop_launch, final_loop_stats, leader_endpoint, leader_pid, read_report,
-    repo_root, scenario_path, send_signal, serial, simulate, spawn, start_by_hand, wait_for,
-    wait_for_scenario_time, RunDir, Spawned,
+    check_with_external_reader, coop_analyze, coop_launch, final_loop_stats, leader_endpoint,
+    leader_pid, python, read_report, repo_root, scenario_path, send_signal, serial, simulate,
+    spawn, start_by_hand, wait_for, wait_for_scenario_time, RunDir, Spawned,
 };
 use runtime::process::{EdgeReport, Ended, ProcessReport};
 use runtime::record::{topics, Decoded, ProcessRole, Recording};
@@ -781,7 +781,69 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
             ls.overruns <= host_overruns + ls.ticks_run / 100,
             "agent {i}: {ls:?}; an unattacked agent overran {host_overruns} times"
         );
+        assert_refusals_recorded(&dir, i, e);
     }
+    // Every message of a victim's file, the refused ones too, decodes through its
+    // channel's schema in the external reader (they are on the `refused` channel, not on
+    // node 3's NodeState channel).
+    let victim = dir.join("agent-1.mcap");
+    assert_eq!(
+        check_with_external_reader(&[victim]),
+        usize::from(python().is_some())
+    );
+}
+
+/// Every payload agent `node` refused on arrival from node 3 (`edge`'s `rejected`) is in
+/// its file as it came, on its `refused` channel (but those its recorder's full queue lost,
+/// counted), and none on node 3's `NodeState` channel.
+fn assert_refusals_recorded(dir: &RunDir, node: u32, edge: &EdgeReport) {
+    let rec = Recording::read(dir.join(&format!("agent-{node}.mcap"))).expect("read MCAP");
+    let mut by_reason = std::collections::BTreeMap::<String, u64>::new();
+    for m in rec.messages_on(&topics::refused(NAME, node)) {
+        match m.decode() {
+            Ok(Decoded::RefusedPayload(r)) => {
+                assert_eq!((r.node, r.source), (node, 3), "{r:?}");
+                assert_eq!(r.key, format!("coop/{NAME}/3/state"));
+                assert!(r.payload.len() <= r.payload_size as usize, "{r:?}");
+                let name = r.reason.split(':').next().unwrap_or_default().to_owned();
+                *by_reason.entry(name).or_default() += 1;
+            }
+            other => panic!("agent {node}: a refused record that does not decode: {other:?}"),
+        }
+    }
+    let kept: u64 = by_reason.values().sum();
+    let refused: u64 = edge.rejected.values().sum();
+    let lost = rec.lost_records();
+    assert!(
+        kept <= refused && kept + lost >= refused,
+        "agent {node}: {kept} refused payloads recorded ({by_reason:?}), {refused} refused \
+         ({:?}), {lost} records lost",
+        edge.rejected
+    );
+    for (reason, &n) in &edge.rejected {
+        assert!(
+            by_reason.get(reason).copied().unwrap_or(0) + lost >= n,
+            "agent {node}: {reason}: {by_reason:?} against {:?}",
+            edge.rejected
+        );
+    }
+    // Node 3's channel holds what was accepted, every message a NodeState.
+    let key = format!("coop/{NAME}/3/state");
+    let on_key: Vec<_> = rec.messages_on(&key).collect();
+    let states = on_key
+        .iter()
+        .filter(|m| matches!(m.decode(), Ok(Decoded::NodeState(_))))
+        .count() as u64;
+    assert_eq!(
+        states,
+        on_key.len() as u64,
+        "agent {node}: node 3's channel"
+    );
+    assert!(
+        states <= edge.accepted && states + lost >= edge.accepted,
+        "agent {node}: {states} samples on node 3's channel, {} accepted",
+        edge.accepted
+    );
 }
 
 /// The reasons recorded for samples agent `node` refused from node 3.

@@ -125,9 +125,10 @@ pub struct RunData {
     pub file_end_ns: BTreeMap<u32, u64>,
     /// Log times of the `dropped_invalid` RxEvents of samples refused on arrival (by the
     /// receiver's transport, before its netem link), by receiver. An agent records every
-    /// payload it receives, a refused one too, with its arrival as publish time and the
-    /// event at the same instant: such a record is no reception (its seq may be forged or
-    /// from the future), so it is not in `rx`, and the sample never reached the link.
+    /// payload it refuses on its `refused` channel (files before that channel: on the key's
+    /// channel, with its arrival as publish time), the event at the same instant: such a
+    /// record is no reception (its seq may be forged or from the future), so it is not in
+    /// `rx`, and the sample never reached the link.
     pub refused_on_arrival: BTreeMap<u32, BTreeSet<u64>>,
 }
 
@@ -448,6 +449,16 @@ impl RunDataBuilder {
                         .is_none_or(|old| !old.is_final && (l.is_final || l.t >= old.t));
                     if keep {
                         self.loop_stats.insert(l.node, *l);
+                    }
+                }
+                // An arrival too (a refusal on arrival: see `refused_on_arrival`); files
+                // before the `refused` channel have it on the key's channel instead.
+                Decoded::RefusedPayload(_) => {
+                    if let Some(receiver) = node {
+                        self.arrivals
+                            .entry(receiver)
+                            .or_default()
+                            .insert(m.log_time);
                     }
                 }
                 Decoded::StartAnnouncement(_)

@@ -34,7 +34,16 @@ impl NodeState {
     /// `ros2msg` schema text: own fields, then each dependency after a `=` line.
     pub fn schema() -> String {
         format!(
-            "uint16 version\nbuiltin_interfaces/Time stamp\nuint32 node\nuint64 seq\nuint8 hops\nfloat64 q\nfloat64 t\nuint32 dim\nfloat64[] x\n\
+            "# One node's derivative stack, published every control period.\n\
+             uint16 version\n\
+             builtin_interfaces/Time stamp  # sender's wall clock at publication (0 in coop sim: see t)\n\
+             uint32 node                    # sender node (0 = leader)\n\
+             uint64 seq                     # sender's sequence number, one per published period\n\
+             uint8 hops                     # sender's live path from the leader, links (255: none)\n\
+             float64 q                      # sender's q_i of Lemma 3.1 over the live links\n\
+             float64 t                      # scenario time of the sample, s\n\
+             uint32 dim                     # components per derivative order\n\
+             float64[] x                    # derivative stack, row-major: x[k * dim + c]\n\
              ================================================================================\n\
              MSG: builtin_interfaces/Time\n{}",
             Time::SCHEMA

@@ -26,7 +26,12 @@ impl StartAnnouncement {
     /// `ros2msg` schema text.
     pub fn schema() -> String {
         format!(
-            "uint16 version\nbuiltin_interfaces/Time stamp\nbuiltin_interfaces/Time start\nstring scenario\nfloat64 duration_s\n\
+            "# The leader's announcement of a run's start, repeated until the run ends.\n\
+             uint16 version\n\
+             builtin_interfaces/Time stamp  # leader's wall clock at this put\n\
+             builtin_interfaces/Time start  # wall clock of t = 0\n\
+             string scenario                # scenario name\n\
+             float64 duration_s             # run length, s\n\
              ================================================================================\n\
              MSG: builtin_interfaces/Time\n{}",
             Time::SCHEMA

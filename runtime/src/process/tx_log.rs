@@ -3,8 +3,10 @@
 
 use crate::record::{Direction, MessageSchema, RecordHandle};
 use crate::transport::publisher::SentObserver;
+use crate::transport::start::AnnouncementObserver;
 use crate::transport::wall_clock_ns;
 use common::sample::Sample;
+use common::wire::StartAnnouncement;
 
 /// An observer for [`StatePublisher::spawn`](crate::transport::publisher::StatePublisher::spawn)
 /// that records each sent `NodeState` on channel `key`; `None` when not recording.
@@ -18,6 +20,24 @@ pub fn tx_logger(record: Option<RecordHandle>, key: String) -> Option<SentObserv
             MessageSchema::NODE_STATE,
             now,
             s.stamp_ns.max(0) as u64,
+            bytes.to_vec(),
+        );
+    }))
+}
+
+/// An observer for [`StartBeacon::spawn`](crate::transport::start::StartBeacon::spawn)
+/// that records each start announcement put on channel `key` (log time = when it was
+/// sent, publish time = its stamp); `None` when not recording.
+pub fn start_logger(record: Option<RecordHandle>, key: String) -> Option<AnnouncementObserver> {
+    let rec = record?;
+    Some(Box::new(move |a: &StartAnnouncement, bytes: &[u8]| {
+        let now = wall_clock_ns().max(0) as u64;
+        rec.message(
+            Direction::Tx,
+            key.as_str(),
+            MessageSchema::START_ANNOUNCEMENT,
+            now,
+            a.stamp.as_ns().max(0) as u64,
             bytes.to_vec(),
         );
     }))

@@ -9,8 +9,9 @@
 //! | the Zenoh key expression, e.g. `coop/ch5/3/state` (metadata `direction` = `tx`/`rx`) | `coop_msgs/msg/NodeState`, `coop_msgs/msg/StartAnnouncement` | wire payload sent or received, bytes exactly as on the wire |
 //! | `coop/<scenario>/<node>/control` | [`ControlStep`] | control step |
 //! | `coop/<scenario>/<node>/rx_events` | [`RxEvent`] | received message: its [`Fate`], netem delay, age when used |
+//! | `coop/<scenario>/<node>/refused` (agents) | [`RefusedPayload`] | received message refused on arrival: payload and attachment as received (not on the key's channel, whose schema it does not fit), beside its `dropped_invalid` [`RxEvent`] |
 //! | `coop/<scenario>/<node>/inputs` (agents) | [`LoopInput`] | input of the loop from outside the process: its start period, each sample taken from the arrival queue, each liveliness change (what `coop replay` feeds back) |
-//! | `coop/<scenario>/<node>/loop_stats` | [`LoopStats`] | periodic loop report, and a final one |
+//! | `coop/<scenario>/<node>/loop_stats` | [`LoopStats`] | the loop's report at the end of the run (`is_final`); a killed process has none |
 //! | `coop/<scenario>/<process>/recorder_stats` | [`RecorderStats`] | chunk interval, and one at close |
 //!
 //! plus the scenario TOML as the attachment `scenario.toml`, a `coop.process` metadata
@@ -76,7 +77,7 @@ mod writer;
 pub use config::{Clock, Compression, Overflow, ProcessRole, RecorderConfig, RecorderMeta};
 pub use messages::{
     ControlStep, DecodeError, EdgeRxStats, Fate, HistogramSummary, InputKind, LoopInput, LoopStats,
-    RecorderStats, RxEvent, RxReport, RxTotals, MAX_EDGES, RECORD_VERSION,
+    RecorderStats, RefusedPayload, RxEvent, RxReport, RxTotals, MAX_EDGES, RECORD_VERSION,
 };
 pub use reader::{Decoded, FileEnd, McapReader, RecordEvent, RecordedMessage, Recording};
 pub use recorder::{Direction, MessageSchema, RecordHandle, Recorder, StepSink};

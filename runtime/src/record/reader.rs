@@ -8,7 +8,7 @@
 //! [`Recording::read`] collects a file into memory; [`RecordedMessage::decode`] turns a
 //! payload into its coop type by schema name.
 
-use super::messages::{ControlStep, LoopInput, LoopStats, RecorderStats, RxEvent};
+use super::messages::{ControlStep, LoopInput, LoopStats, RecorderStats, RefusedPayload, RxEvent};
 use super::{lengths, RecordError};
 use common::sample::Sample;
 use common::wire::{NodeState, StartAnnouncement};
@@ -473,6 +473,8 @@ pub enum Decoded {
     ControlStep(ControlStep),
     /// A reception event.
     RxEvent(RxEvent),
+    /// A received message refused on arrival, as it came.
+    RefusedPayload(RefusedPayload),
     /// Loop statistics.
     LoopStats(Box<LoopStats>),
     /// Recorder statistics.
@@ -512,6 +514,9 @@ impl RecordedMessage {
             }
             RxEvent::SCHEMA_NAME => {
                 Decoded::RxEvent(RxEvent::decode(d).map_err(|e| bad(e.to_string()))?)
+            }
+            RefusedPayload::SCHEMA_NAME => {
+                Decoded::RefusedPayload(RefusedPayload::decode(d).map_err(|e| bad(e.to_string()))?)
             }
             LoopStats::SCHEMA_NAME => Decoded::LoopStats(Box::new(
                 LoopStats::decode(d).map_err(|e| bad(e.to_string()))?,

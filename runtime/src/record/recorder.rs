@@ -2,7 +2,7 @@
 //! it from the loop thread, [`RecordHandle`] from every other thread.
 
 use super::config::{Overflow, RecorderConfig, RecorderMeta};
-use super::messages::{LoopInput, LoopStats, RecorderStats, RxReport};
+use super::messages::{LoopInput, LoopStats, RecorderStats, RefusedPayload, RxReport};
 use super::writer::FileWriter;
 use super::RecordError;
 use common::telemetry::StepTelemetry;
@@ -85,6 +85,8 @@ pub(super) enum MessageRecord {
         report: RxReport,
         reason: String,
     },
+    /// Boxed, as `Stats`: its four strings and byte vectors would size every record.
+    Refused(Box<RefusedPayload>),
     /// Boxed: with its per-edge counts a LoopStats is 1.5 kB, which would size every
     /// record of the queue.
     Stats(Box<LoopStats>),
@@ -244,6 +246,14 @@ impl RecordHandle {
                 reason,
             },
         )
+    }
+
+    /// Records a received message refused on arrival, as it came, on
+    /// `coop/<scenario>/<refused.node>/refused` (its reason goes to `rx_events` too, through
+    /// [`Self::rx_event`]).
+    pub fn refused(&self, log_time_ns: u64, refused: RefusedPayload) -> bool {
+        self.shared
+            .push_message(log_time_ns, MessageRecord::Refused(Box::new(refused)))
     }
 
     /// Records loop statistics on `coop/<scenario>/<stats.node>/loop_stats`.

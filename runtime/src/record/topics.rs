@@ -17,6 +17,12 @@ pub fn rx_events(scenario: &str, node: u32) -> String {
     format!("coop/{scenario}/{node}/rx_events")
 }
 
+/// `coop/<scenario>/<node>/refused`: [`super::RefusedPayload`] for every message node
+/// `node` received and refused on arrival, bytes as received.
+pub fn refused(scenario: &str, node: u32) -> String {
+    format!("coop/{scenario}/{node}/refused")
+}
+
 /// `coop/<scenario>/<node>/inputs`: [`super::LoopInput`] of node `node`'s loop, what
 /// `coop replay` feeds back.
 pub fn inputs(scenario: &str, node: u32) -> String {
@@ -43,6 +49,7 @@ mod tests {
         assert_eq!(super::rx_events("ch5", 0), "coop/ch5/0/rx_events");
         assert_eq!(super::loop_stats("x", 2), "coop/x/2/loop_stats");
         assert_eq!(super::inputs("x", 2), "coop/x/2/inputs");
+        assert_eq!(super::refused("x", 4), "coop/x/4/refused");
         assert_eq!(
             super::recorder_stats("x", "sim"),
             "coop/x/sim/recorder_stats"

@@ -2,7 +2,9 @@
 //! queues, closes a chunk at every chunk interval and finishes the file at close.
 
 use super::config::{Clock, RecorderConfig, RecorderMeta};
-use super::messages::{ControlStep, LoopInput, LoopStats, RecorderStats, RxEvent, RECORD_VERSION};
+use super::messages::{
+    ControlStep, LoopInput, LoopStats, RecorderStats, RefusedPayload, RxEvent, RECORD_VERSION,
+};
 use super::recorder::{Direction, LoopRecord, MessageRecord, Shared};
 use super::{topics, wall_clock_ns, RecordError};
 use mcap::records::{MessageHeader, Metadata};
@@ -58,6 +60,9 @@ pub(super) struct FileWriter {
     /// Largest log time written so far (the virtual clock's "now").
     latest_log_ns: u64,
     stats: RecorderStats,
+    /// The head of each queue, taken and not yet written ([`Self::drain`]).
+    next_loop: Option<(u64, LoopRecord)>,
+    next_message: Option<(u64, MessageRecord)>,
 }
 
 impl FileWriter {
@@ -106,6 +111,8 @@ impl FileWriter {
                 version: RECORD_VERSION,
                 ..RecorderStats::default()
             },
+            next_loop: None,
+            next_message: None,
         };
         w.write_preamble(meta)
             .map_err(mcap_err(path, "write the preamble of"))?;
@@ -203,9 +210,12 @@ impl FileWriter {
         self.finish(shared)
     }
 
-    /// Writes up to [`BATCH`] records from each queue; returns how many were taken.
+    /// Writes up to 2 [`BATCH`] records from the two queues, oldest log time first (each
+    /// queue is in log-time order, nearly: the head of each is held until the other's is
+    /// known), so that chunks do not overlap in time for readers; returns how many were
+    /// taken. Without the merge the simulator's blocking producer let one queue run a
+    /// second of scenario time ahead of the other.
     fn drain(&mut self, shared: &Shared, failed: &mut Option<RecordError>) -> usize {
-        let mut taken = 0;
         self.stats.loop_queue_peak = self
             .stats
             .loop_queue_peak
@@ -214,38 +224,44 @@ impl FileWriter {
             .stats
             .message_queue_peak
             .max(shared.message_queue.len() as u32);
-        while taken < BATCH {
-            let Some((log, rec)) = shared.loop_queue.pop() else {
-                break;
+        let mut taken = 0;
+        while taken < 2 * BATCH {
+            if self.next_loop.is_none() {
+                self.next_loop = shared.loop_queue.pop();
+            }
+            if self.next_message.is_none() {
+                self.next_message = shared.message_queue.pop();
+            }
+            let loop_first = match (&self.next_loop, &self.next_message) {
+                (None, None) => break,
+                (Some((a, _)), Some((b, _))) => a <= b,
+                (held, _) => held.is_some(),
             };
             taken += 1;
-            if failed.is_some() {
-                shared.loop_dropped.fetch_add(1, Ordering::Relaxed);
-                continue;
-            }
-            match self.write_loop_record(log, &rec) {
-                Ok(()) => self.stats.loop_records_written += 1,
-                Err(e) => {
-                    shared.loop_dropped.fetch_add(1, Ordering::Relaxed);
-                    *failed = Some(e);
+            if loop_first {
+                let (log, rec) = self.next_loop.take().expect("held");
+                match failed.is_none().then(|| self.write_loop_record(log, &rec)) {
+                    Some(Ok(())) => self.stats.loop_records_written += 1,
+                    written => {
+                        shared.loop_dropped.fetch_add(1, Ordering::Relaxed);
+                        if let Some(Err(e)) = written {
+                            *failed = Some(e);
+                        }
+                    }
                 }
-            }
-        }
-        let loop_taken = taken;
-        while taken - loop_taken < BATCH {
-            let Some((log, rec)) = shared.message_queue.pop() else {
-                break;
-            };
-            taken += 1;
-            if failed.is_some() {
-                shared.messages_dropped.fetch_add(1, Ordering::Relaxed);
-                continue;
-            }
-            match self.write_message_record(log, rec) {
-                Ok(()) => self.stats.messages_written += 1,
-                Err(e) => {
-                    shared.messages_dropped.fetch_add(1, Ordering::Relaxed);
-                    *failed = Some(e);
+            } else {
+                let (log, rec) = self.next_message.take().expect("held");
+                match failed
+                    .is_none()
+                    .then(|| self.write_message_record(log, rec))
+                {
+                    Some(Ok(())) => self.stats.messages_written += 1,
+                    written => {
+                        shared.messages_dropped.fetch_add(1, Ordering::Relaxed);
+                        if let Some(Err(e)) = written {
+                            *failed = Some(e);
+                        }
+                    }
                 }
             }
         }
@@ -287,7 +303,7 @@ impl FileWriter {
                     Some(&ch) => ch,
                     None => {
                         let sid = self.schema_id(schema.name, schema.text)?;
-                        let mut meta = BTreeMap::new();
+                        let mut meta = qos_metadata();
                         meta.insert("direction".to_owned(), direction.name().to_owned());
                         let ch = self
                             .mcap
@@ -300,6 +316,11 @@ impl FileWriter {
                 self.write_bytes(ch, log, publish_time_ns, &data)
             }
             MessageRecord::Rx { report, reason } => self.write_rx(log, &report, &reason),
+            MessageRecord::Refused(r) => {
+                r.encode_into(&mut self.buf)
+                    .map_err(encode_err(RefusedPayload::SCHEMA_NAME))?;
+                self.write_own(OwnChannel::Refused, r.node, log)
+            }
             MessageRecord::Stats(s) => self.write_loop_stats(log, &s),
         }
     }
@@ -341,7 +362,9 @@ impl FileWriter {
             Some(ch) => ch,
             None => {
                 let topic = self.recorder_topic.clone();
-                let ch = self.channel_for(&topic, RecorderStats::SCHEMA_NAME)?;
+                let text: fn() -> String = || RecorderStats::SCHEMA.to_owned();
+                let schema = (RecorderStats::SCHEMA_NAME, text);
+                let ch = self.channel_for(&topic, schema)?;
                 self.recorder_channel = Some(ch);
                 ch
             }
@@ -411,18 +434,12 @@ impl FileWriter {
         Ok(id)
     }
 
-    /// A channel of one of the recorder's own message types, created on first use.
-    fn channel_for(&mut self, topic: &str, schema: &'static str) -> Result<u16, RecordError> {
-        let text: fn() -> String = match schema {
-            ControlStep::SCHEMA_NAME => || ControlStep::SCHEMA.to_owned(),
-            RxEvent::SCHEMA_NAME => || RxEvent::SCHEMA.to_owned(),
-            LoopStats::SCHEMA_NAME => LoopStats::schema,
-            LoopInput::SCHEMA_NAME => || LoopInput::SCHEMA.to_owned(),
-            _ => || RecorderStats::SCHEMA.to_owned(),
-        };
-        let sid = self.schema_id(schema, text)?;
+    /// A channel of one of the recorder's own message types (schema `name`, its text from
+    /// `text`), created on first use.
+    fn channel_for(&mut self, topic: &str, (name, text): OwnSchema) -> Result<u16, RecordError> {
+        let sid = self.schema_id(name, text)?;
         self.mcap
-            .add_channel(sid, topic, "cdr", &BTreeMap::new())
+            .add_channel(sid, topic, "cdr", &qos_metadata())
             .map_err(mcap_err(&self.path, "add a channel to"))
     }
 
@@ -431,11 +448,29 @@ impl FileWriter {
             return Ok(ch);
         }
         let scenario = &self.scenario;
-        let (topic, schema) = match kind {
-            OwnChannel::Control => (topics::control(scenario, node), ControlStep::SCHEMA_NAME),
-            OwnChannel::Rx => (topics::rx_events(scenario, node), RxEvent::SCHEMA_NAME),
-            OwnChannel::LoopStats => (topics::loop_stats(scenario, node), LoopStats::SCHEMA_NAME),
-            OwnChannel::Inputs => (topics::inputs(scenario, node), LoopInput::SCHEMA_NAME),
+        let (topic, schema): (String, OwnSchema) = match kind {
+            OwnChannel::Control => (
+                topics::control(scenario, node),
+                (ControlStep::SCHEMA_NAME, || ControlStep::SCHEMA.to_owned()),
+            ),
+            OwnChannel::Rx => (
+                topics::rx_events(scenario, node),
+                (RxEvent::SCHEMA_NAME, || RxEvent::SCHEMA.to_owned()),
+            ),
+            OwnChannel::LoopStats => (
+                topics::loop_stats(scenario, node),
+                (LoopStats::SCHEMA_NAME, LoopStats::schema),
+            ),
+            OwnChannel::Inputs => (
+                topics::inputs(scenario, node),
+                (LoopInput::SCHEMA_NAME, || LoopInput::SCHEMA.to_owned()),
+            ),
+            OwnChannel::Refused => (
+                topics::refused(scenario, node),
+                (RefusedPayload::SCHEMA_NAME, || {
+                    RefusedPayload::SCHEMA.to_owned()
+                }),
+            ),
         };
         let ch = self.channel_for(&topic, schema)?;
         self.own_channels.insert((kind, node), ch);
@@ -474,12 +509,23 @@ impl FileWriter {
     }
 }
 
+/// A schema of the recorder's own records: its name and a function giving its text.
+type OwnSchema = (&'static str, fn() -> String);
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum OwnChannel {
     Control,
     Rx,
     LoopStats,
     Inputs,
+    Refused,
+}
+
+/// Every channel's metadata: the `ros2` profile (the header's) requires
+/// `offered_qos_profiles`, the DDS QoS the messages were offered with (YAML, as rosbag2
+/// writes it). A Zenoh put has no DDS QoS to report, so it is empty.
+fn qos_metadata() -> BTreeMap<String, String> {
+    BTreeMap::from([("offered_qos_profiles".to_owned(), String::new())])
 }
 
 fn mcap_err(path: &Path, what: &'static str) -> impl FnOnce(mcap::McapError) -> RecordError {

@@ -136,6 +136,9 @@ fn judge(bytes: &[u8], scenario: &Scenario, duration_s: f64) -> Result<StartAnno
     Ok(a)
 }
 
+/// What [`StartBeacon::spawn`] calls after each put: the announcement and its exact bytes.
+pub type AnnouncementObserver = Box<dyn Fn(&StartAnnouncement, &[u8]) + Send>;
+
 /// The leader's thread repeating the start announcement.
 pub struct StartBeacon {
     stop: Arc<AtomicBool>,
@@ -149,13 +152,14 @@ impl StartBeacon {
     /// `period` until `start_ns`, then every 0.5 s (at most) until [`StartBeacon::stop`], so
     /// that a process that comes up late still learns the start and joins the run (its loop
     /// counts the ticks it missed as skipped). Each put carries a fresh
-    /// `stamp`. `duration_s` must be finite and positive and `period` non-zero.
+    /// `stamp`, and is handed with its bytes to `sent` (the recorder's, when recording).
+    /// `duration_s` must be finite and positive and `period` non-zero.
     pub fn spawn(
         session: &Session,
         scenario: &Scenario,
-        start_ns: i64,
-        duration_s: f64,
+        (start_ns, duration_s): (i64, f64),
         period: Duration,
+        sent_observer: Option<AnnouncementObserver>,
     ) -> Result<StartBeacon, TransportError> {
         // Written so that NaN fails it.
         if !(duration_s.is_finite() && duration_s > 0.0) {
@@ -190,9 +194,13 @@ impl StartBeacon {
                     while !stop.load(Ordering::Acquire) {
                         let now = wall_clock_ns();
                         let a = StartAnnouncement::new(now, start_ns, &name, duration_s);
-                        match publisher.put(a.encode()).wait() {
+                        let bytes = a.encode();
+                        match publisher.put(bytes.as_slice()).wait() {
                             Ok(()) => {
                                 sent.fetch_add(1, Ordering::Relaxed);
+                                if let Some(observe) = &sent_observer {
+                                    observe(&a, &bytes);
+                                }
                             }
                             Err(e) => {
                                 failures += 1;

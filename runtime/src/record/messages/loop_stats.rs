@@ -102,7 +102,8 @@ uint64 unused          # never read: in the slot or on the link at the end
     }
 }
 
-/// Loop statistics since the start of the run, reported periodically and once at the end.
+/// Loop statistics since the start of the run, recorded once at its end (`is_final`: a
+/// reader keeps the last report of a node when none is final).
 ///
 /// All-`Copy`, so the loop thread can hand it to the recorder without allocating.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]

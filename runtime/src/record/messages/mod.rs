@@ -15,6 +15,7 @@ mod histogram;
 mod loop_input;
 mod loop_stats;
 mod recorder_stats;
+mod refused_payload;
 mod rx_event;
 
 pub use control_step::ControlStep;
@@ -22,6 +23,7 @@ pub use histogram::HistogramSummary;
 pub use loop_input::{InputKind, LoopInput};
 pub use loop_stats::{EdgeRxStats, LoopStats, RxTotals, MAX_EDGES};
 pub use recorder_stats::RecorderStats;
+pub use refused_payload::RefusedPayload;
 pub use rx_event::{Fate, RxEvent, RxReport};
 
 /// Layout version of every message in this module (and of the file layout described in
