@@ -9,7 +9,7 @@ use common::telemetry::StepTelemetry;
 use common::wire::NodeState;
 use runtime::record::{
     Clock, Direction, EdgeRxStats, Fate, HistogramSummary, LoopStats, MessageSchema, ProcessRole,
-    Recorder, RecorderConfig, RecorderMeta, RefusedPayload, RxReport, RECORD_VERSION,
+    Recorder, RecorderConfig, RecorderMeta, Recording, RefusedPayload, RxReport, RECORD_VERSION,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -102,6 +102,19 @@ fn a_horizon_between_periods_is_analysed_over_the_periods_run() {
 fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     let dir = tmp("sim");
     let sim = sim_record(&dir, &[]);
+    // The file is in log-time order (the writer merges its two queues), so its chunks do
+    // not overlap: no message is more than 1 us (a time's rounding) behind one before it.
+    let rec = Recording::read(dir.join("run/sim.mcap")).unwrap();
+    let mut latest = 0;
+    for m in &rec.messages {
+        assert!(
+            m.log_time + 1_000 >= latest,
+            "{} at {} ns after {latest} ns",
+            m.topic(),
+            m.log_time
+        );
+        latest = latest.max(m.log_time);
+    }
     let out = dir.join("out");
     let stdout = ok(coop()
         .arg("analyze")
