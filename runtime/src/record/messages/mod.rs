@@ -76,6 +76,23 @@ pub(crate) fn encode_into<T: serde::Serialize>(
     cdr::serialize_into::<_, _, _, cdr::CdrLe>(&mut *buf, msg, cdr::Infinite)
 }
 
+/// [`decode`] of a message whose `count` strings start at body offset `at`: their lengths
+/// are checked against the payload first ([`common::wire::cdr_strings_fit`]), so that a
+/// forged length is refused before the decoder allocates it.
+pub(crate) fn decode_with_strings<T: serde::de::DeserializeOwned>(
+    what: &'static str,
+    bytes: &[u8],
+    (at, count): (usize, usize),
+    version: impl Fn(&T) -> u16,
+) -> Result<T, DecodeError> {
+    common::wire::cdr_strings_fit(bytes, at, count).map_err(|reason| DecodeError::Malformed {
+        what,
+        len: bytes.len(),
+        reason,
+    })?;
+    decode(what, bytes, version)
+}
+
 /// Decodes a CDR payload and checks that its leading `version` is [`RECORD_VERSION`].
 pub(crate) fn decode<T: serde::de::DeserializeOwned>(
     what: &'static str,

@@ -8,7 +8,7 @@
 //! beside the `dropped_invalid` `RxEvent` that says why, at the same log time. Every message
 //! of a file thus decodes through its channel's schema, and nothing received is lost.
 
-use super::{decode, encode_into, DecodeError, RECORD_VERSION};
+use super::{decode_with_strings, encode_into, DecodeError, RECORD_VERSION};
 use common::wire::{attachment, NodeState};
 use serde::{Deserialize, Serialize};
 
@@ -82,16 +82,11 @@ uint8[] attachment     # as received, cut to one byte more than a genuine one; e
 
     /// Decodes a payload and checks the version.
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
-        const WHAT: &str = "RefusedPayload";
-        // `version` (u16, padded), `node`, `source`: the two strings follow (checked
-        // before the decoder allocates them, see `cdr_strings_fit`); the byte sequences'
-        // lengths are bounded by what is left, as serde allocates them as it reads.
-        common::wire::cdr_strings_fit(bytes, 12, 2).map_err(|reason| DecodeError::Malformed {
-            what: WHAT,
-            len: bytes.len(),
-            reason,
-        })?;
-        decode(WHAT, bytes, |m: &RefusedPayload| m.version)
+        // After `version` (u16, padded), `node` and `source`: the two strings (the byte
+        // sequences' lengths are bounded by what is left, as serde allocates as it reads).
+        decode_with_strings("RefusedPayload", bytes, (12, 2), |m: &RefusedPayload| {
+            m.version
+        })
     }
 }
 

@@ -1,7 +1,7 @@
 //! `coop_msgs/msg/RxEvent`: what happened to one received message before the controller
 //! used it.
 
-use super::{decode, encode_into, DecodeError, RECORD_VERSION};
+use super::{decode_with_strings, encode_into, DecodeError, RECORD_VERSION};
 use common::node::inbox::{FateEvent, SampleFate};
 use serde::{Deserialize, Serialize};
 
@@ -193,13 +193,8 @@ uint32 payload_size    # bytes
     pub fn decode(bytes: &[u8]) -> Result<Self, DecodeError> {
         const WHAT: &str = "RxEvent";
         // `version` (u16, padded), `node`, `source`, `seq` (aligned to 8), `fate`: the two
-        // strings follow (checked first, see `cdr_strings_fit`).
-        common::wire::cdr_strings_fit(bytes, 25, 2).map_err(|reason| DecodeError::Malformed {
-            what: WHAT,
-            len: bytes.len(),
-            reason,
-        })?;
-        let m: RxEvent = decode(WHAT, bytes, |m: &RxEvent| m.version)?;
+        // strings follow.
+        let m: RxEvent = decode_with_strings(WHAT, bytes, (25, 2), |m: &RxEvent| m.version)?;
         if m.fate().is_none() {
             return Err(DecodeError::Invalid {
                 what: WHAT,
