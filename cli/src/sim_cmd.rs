@@ -286,7 +286,17 @@ fn simulate(scenario: &Scenario, args: &SimArgs) -> anyhow::Result<()> {
         Nlsr::Sampled => sim::NlsrMode::Sampled,
         Nlsr::Simultaneous => sim::NlsrMode::Simultaneous,
     };
-    let report = sim::run_report_with(scenario, mode, &mut observers)?;
+    let report = match sim::run_report_with(scenario, mode, &mut observers) {
+        Ok(report) => report,
+        Err(e) => {
+            // No summary of a run that did not finish: not an empty file either.
+            if let Some(path) = &args.summary_json {
+                drop(summary_file);
+                let _ = std::fs::remove_file(path);
+            }
+            return Err(e.into());
+        }
+    };
     let summary = &report.summary;
     if let (Some(c), Some(path)) = (&mut observers.csv, &args.csv) {
         if let Some(e) = c.error.take() {

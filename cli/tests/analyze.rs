@@ -175,10 +175,9 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
     assert_eq!(edges.len(), 8, "{edges:?}");
     for e in edges {
         assert!(e["fates"]["delivered"].as_u64().unwrap() > 3900, "{e}");
-        assert!(
-            e["netem"].is_null() && e["lost"].is_null() && e["missed"].is_null(),
-            "{e}"
-        );
+        for k in ["netem", "lost", "missed", "sent", "received", "rate_hz"] {
+            assert!(e[k].is_null(), "{k}: {e}");
+        }
         let age = e["age_used"]["max_ms"].as_f64().unwrap();
         assert!(age < 1e-3, "one step old at most in virtual time: {e}");
     }
@@ -305,6 +304,28 @@ fn compare_says_which_run_tracks_better() {
     let c = json(&out.join("compare.json"));
     assert_eq!(c["only_in"], serde_json::json!([[1, 3, 4, 5], []]));
     assert_eq!(c["agents"].as_array().unwrap().len(), 1);
+
+    // Against the same run cut short (a killed process's file): its tail is wherever the
+    // file stops, so no verdict, though its figures are lower.
+    let cut = tmp("cut_b");
+    std::fs::create_dir_all(&cut).unwrap();
+    let full = std::fs::read(a.join("run/sim.mcap")).unwrap();
+    std::fs::write(cut.join("sim.mcap"), &full[..full.len() / 2]).unwrap();
+    let out = a.join("cmp_cut");
+    let stdout = ok(coop()
+        .arg("analyze")
+        .arg("--compare")
+        .arg(a.join("run"))
+        .arg(&cut)
+        .arg("--out")
+        .arg(&out)
+        .arg("--no-plots")
+        .output()
+        .unwrap());
+    assert!(stdout.contains("B not complete"), "{stdout}");
+    let c = json(&out.join("compare.json"));
+    assert_eq!(c["better"], "incomplete");
+    assert_eq!(c["complete"], serde_json::json!([true, false]));
 }
 
 #[test]
@@ -463,10 +484,6 @@ fn write_two_process_run(dir: &Path) {
             let at = x.stamp_ns as u64 + LATENCY_NS;
             let why = "ahead_of_clock: seq 3 beyond 2";
             let bytes = NodeState::from_sample(&x).encode();
-            h.refused(
-                at,
-                RefusedPayload::of((1, 0), &topic(0), why.into(), &bytes, None),
-            );
             let report = RxReport {
                 node: 1,
                 source: 0,
@@ -476,7 +493,8 @@ fn write_two_process_run(dir: &Path) {
                 age_used_ns: -1,
                 payload_size: 100,
             };
-            h.rx_event(at, &report, why.into());
+            let refused = RefusedPayload::of((1, 0), &topic(0), why.into(), &bytes, None);
+            h.refused(at, &report, refused);
         }
         if k < STEPS {
             let mut tel = StepTelemetry::new(1, 2, 4);
@@ -692,6 +710,25 @@ fn a_two_process_run_gives_edge_and_process_figures() {
     assert!(stdout.contains("0->1"), "{stdout}");
     assert_eq!(png_size(&out.join("network.png")), figure_size(2));
 
+    // The sender's file cut (here only its summary and footer: every message is there):
+    // what it sent after the cut is unknown, so no sent or lost; the receptions stand.
+    let cut = dir.join("cut");
+    std::fs::create_dir_all(&cut).unwrap();
+    std::fs::copy(run.join("agent-1.mcap"), cut.join("agent-1.mcap")).unwrap();
+    let leader = std::fs::read(run.join("leader-0.mcap")).unwrap();
+    std::fs::write(cut.join("leader-0.mcap"), &leader[..leader.len() - 200]).unwrap();
+    let cut_out = dir.join("cut-out");
+    ok(coop()
+        .arg("analyze")
+        .arg(&cut)
+        .args(["--no-plots", "--out"])
+        .arg(&cut_out)
+        .output()
+        .unwrap());
+    let c = &json(&cut_out.join("summary.json"))["edges"][0];
+    assert!(c["sent"].is_null() && c["lost"].is_null(), "{c}");
+    assert_eq!(c["received"], STEPS);
+
     // A file named twice (the directory, and the file in it) is read once.
     let twice = dir.join("twice");
     ok(coop()
@@ -758,6 +795,8 @@ fn a_diverged_run_is_analysed_and_plotted() {
         ])
         .arg("--record")
         .arg(&rec)
+        .arg("--summary-json")
+        .arg(dir.join("summary.json"))
         .output()
         .unwrap();
     let stderr = String::from_utf8_lossy(&sim.stderr);
@@ -765,6 +804,8 @@ fn a_diverged_run_is_analysed_and_plotted() {
         !sim.status.success() && stderr.contains("diverged"),
         "{stderr}"
     );
+    // No summary of a run that did not finish (it was an empty file).
+    assert!(!dir.join("summary.json").exists());
     let plots = dir.join("out");
     ok(std::process::Command::new("timeout")
         .arg("120")

@@ -88,10 +88,13 @@ pub mod magnitude {
 }
 
 /// `x` right-aligned in `width` columns with `decimals` decimals, `-` for NaN (a figure
-/// that was not measured): the cells of the summary tables.
+/// that was not measured), in scientific notation from 1e6 on (a diverging run's figures
+/// would otherwise print in a hundred digits): the cells of the summary tables.
 pub fn cell(x: f64, width: usize, decimals: usize) -> String {
     if x.is_nan() {
         format!("{:>width$}", "-")
+    } else if x.abs() >= 1e6 && x.is_finite() {
+        format!("{x:>width$.3e}")
     } else {
         format!("{x:>width$.decimals$}")
     }
@@ -125,13 +128,13 @@ impl RunSummary {
         // A figure over no step is not 0: `-`.
         for a in self.agents.iter().map(AgentSummary::nan_if_unmeasured) {
             out += &format!(
-                "{:>5} {} {} {} {} {:>10.3}\n",
+                "{:>5} {} {} {} {} {}\n",
                 a.node,
                 cell(a.tracking_error_rms_tail, 14, 6),
                 cell(a.tracking_error_max_tail, 14, 6),
                 cell(a.sync_error_rms_tail, 14, 6),
                 cell(a.sync_error_max_tail, 14, 6),
-                a.u_max
+                cell(a.u_max, 10, 3)
             );
         }
         out

@@ -39,8 +39,12 @@ pub struct Comparison {
     /// Mean over the agents measured in both runs of the tail tracking RMS, A and B (NaN
     /// when there is none).
     pub mean_tracking_error_rms_tail: [f64; 2],
-    /// `"A"`, `"B"` or `"equal"` on that mean; `"unmeasured"` without one.
+    /// `"A"`, `"B"` or `"equal"` on that mean; `"unmeasured"` without one; `"incomplete"`
+    /// when either run's files were not all closed (its tail is wherever its files stop,
+    /// not the run's end: the per-agent figures stand, the verdict is withheld).
     pub better: &'static str,
+    /// Whether each run's files were all closed properly, A and B.
+    pub complete: [bool; 2],
 }
 
 fn better(a: f64, b: f64) -> &'static str {
@@ -93,7 +97,12 @@ pub fn compare(a: &Analysis, b: &Analysis) -> Comparison {
     };
     Comparison {
         runs: [a.run.label.clone(), b.run.label.clone()],
-        better: better(means[0], means[1]),
+        better: if a.run.complete() && b.run.complete() {
+            better(means[0], means[1])
+        } else {
+            "incomplete"
+        },
+        complete: [a.run.complete(), b.run.complete()],
         mean_tracking_error_rms_tail: means,
         agents,
         only_in: [only(a, b), only(b, a)],
@@ -117,14 +126,14 @@ pub fn table(c: &Comparison) -> String {
     );
     for a in &c.agents {
         out += &format!(
-            "{:>5} {} {} {} {} {:>12.3} {:>12.3} {:>7}\n",
+            "{:>5} {} {} {} {} {} {} {:>7}\n",
             a.node,
             cell(a.tracking_error_rms_tail[0], 14, 6),
             cell(a.tracking_error_rms_tail[1], 14, 6),
             cell(a.tracking_error_max_tail[0], 14, 6),
             cell(a.tracking_error_max_tail[1], 14, 6),
-            a.u_max[0],
-            a.u_max[1],
+            cell(a.u_max[0], 12, 3),
+            cell(a.u_max[1], 12, 3),
             a.better
         );
     }
@@ -143,6 +152,18 @@ pub fn table(c: &Comparison) -> String {
     out += &match c.better {
         "equal" => format!("A and B are equal: mean tail tracking RMS {ma:.6}\n"),
         "unmeasured" => "no agent has tracked tail steps in both runs: no verdict\n".to_owned(),
+        "incomplete" => {
+            let cut: Vec<&str> = ["A", "B"]
+                .into_iter()
+                .zip(c.complete)
+                .filter_map(|(r, done)| (!done).then_some(r))
+                .collect();
+            format!(
+                "{} not complete (files not closed: its tail is where they stop, not the run's \
+                 end): no verdict (mean tail tracking RMS A {ma:.6}, B {mb:.6})\n",
+                cut.join(" and ")
+            )
+        }
         w => {
             let (win, lose) = if w == "A" { (ma, mb) } else { (mb, ma) };
             format!(

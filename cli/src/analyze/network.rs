@@ -2,6 +2,7 @@
 //! fates and data age (from the agents' wall-clock files), and loop timing.
 
 use super::load::{Logged, RunData, Stamped};
+use common::node::inbox::SampleFate;
 use netem::DropReason;
 use runtime::record::{Fate, HistogramSummary, RxEvent};
 use serde::Serialize;
@@ -49,12 +50,15 @@ pub struct EdgeFigures {
     pub from: u32,
     /// Receiver node id.
     pub to: u32,
-    /// Distinct samples the receiver recorded (Rx), by sender sequence number.
-    pub received: u64,
+    /// Distinct samples the receiver recorded (Rx), by sender sequence number; `None` for
+    /// a simulated run (which records no receptions).
+    pub received: Option<u64>,
     /// Rx records repeating a sequence number already received.
     pub duplicates: u64,
-    /// Samples the sender recorded sending (Tx) up to the receiver file's last record;
-    /// `None` without the sender's file, or for a simulated run (which records no
+    /// Samples the sender recorded sending (Tx) up to the receiver file's last record, less
+    /// the edge's p99 latency (a sample sent later may have been in flight when the
+    /// receiver stopped); `None` without the sender's file, when that file was cut (what
+    /// it sent after the cut is unknown), or for a simulated run (which records no
     /// receptions).
     pub sent: Option<u64>,
     /// Of those, never recorded by the receiver (lost between the two recorders).
@@ -66,8 +70,9 @@ pub struct EdgeFigures {
     /// too. `None` without that record (a simulated run has none).
     pub missed: Option<u64>,
     /// Receive rate over the span of the receptions of samples with `t > 0`, Hz (the
-    /// initial state, published ahead of the start, is left out).
-    pub rate_hz: f64,
+    /// initial state, published ahead of the start, is left out); `None` with fewer than
+    /// two such receptions (a simulated run has none).
+    pub rate_hz: Option<f64>,
     /// Receiver's log time minus the sender's stamp, ms (includes clock offset between
     /// hosts).
     pub latency: Option<Distribution>,
@@ -96,8 +101,9 @@ pub struct NetemFigures {
     pub added_delay_mean_ms: Option<f64>,
     /// Fraction of the samples offered to the link (distinct sequence numbers that
     /// reached it) that its loss model dropped: what `loss` configures. Drops for other
-    /// reasons (outage, rate, queue, topology) are in the edge's fates by reason.
-    pub measured_loss: f64,
+    /// reasons (outage, rate, queue, topology) are in the edge's fates by reason. `None`
+    /// when no sample reached the link.
+    pub measured_loss: Option<f64>,
 }
 
 impl NetemFigures {
@@ -117,9 +123,14 @@ impl NetemFigures {
             .map(|e| e.seq)
             .collect();
         let dropped = lost.len();
+        // What the link released: not what it dropped, nor what it still held at the end.
+        let in_flight = SampleFate::UnusedAtEnd { in_flight: true }.reason();
         let delays: Vec<i64> = on_link
             .iter()
-            .filter(|e| e.fate() != Some(Fate::DroppedNetem))
+            .filter(|e| {
+                e.fate() != Some(Fate::DroppedNetem)
+                    && !(e.fate() == Some(Fate::UnusedAtEnd) && e.reason == in_flight)
+            })
             .map(|e| e.netem_delay_ns)
             .collect();
         let mean = (!delays.is_empty())
@@ -130,11 +141,7 @@ impl NetemFigures {
             loss: losses.of(&cfg.loss),
             added_delay: Distribution::of_ns(delays),
             added_delay_mean_ms: mean,
-            measured_loss: if offered.is_empty() {
-                0.0
-            } else {
-                dropped as f64 / offered.len() as f64
-            },
+            measured_loss: (!offered.is_empty()).then(|| dropped as f64 / offered.len() as f64),
         }
     }
 }
@@ -177,11 +184,25 @@ fn edge(run: &RunData, from: u32, to: u32, losses: &mut MeanLosses) -> EdgeFigur
             duplicates += 1;
         }
     }
-    let end = run.file_end_ns.get(&to).copied().unwrap_or(u64::MAX);
+    let latency = Distribution::of_ns(rx.iter().map(Stamped::latency_ns).collect());
+    // A sample sent within the edge's p99 latency of the receiver file's last record may
+    // have been in flight when the receiver stopped: not counted as sent (nor lost).
+    let margin_ns = latency
+        .as_ref()
+        .map_or(0, |d| (d.p99_ms.max(0.0) * 1e6) as u64);
+    let end = run
+        .file_end_ns
+        .get(&to)
+        .map_or(u64::MAX, |&e| e.saturating_sub(margin_ns));
     // The simulator records what nodes send and what their inboxes decide, not the
-    // receptions: sent/lost compare two processes' files.
+    // receptions: sent/lost compare two processes' files. A sender's cut file does not
+    // say what it sent after the cut.
     let simulated = run.files.iter().any(|f| f.role == "sim");
-    let (sent, lost) = match run.tx.get(&from).filter(|_| !simulated) {
+    let sender_cut = run
+        .files
+        .iter()
+        .any(|f| f.node == Some(from) && !f.complete);
+    let (sent, lost) = match run.tx.get(&from).filter(|_| !simulated && !sender_cut) {
         Some(tx) => {
             let sent: Vec<u64> = tx
                 .iter()
@@ -205,12 +226,7 @@ fn edge(run: &RunData, from: u32, to: u32, losses: &mut MeanLosses) -> EdgeFigur
         (Some(a), Some(b)) if b > a => (b - a) as f64 * 1e-9,
         _ => 0.0,
     };
-    let rate_hz = if span_s > 0.0 {
-        (running().count() as f64 - 1.0) / span_s
-    } else {
-        0.0
-    };
-    let latency = Distribution::of_ns(rx.iter().map(Stamped::latency_ns).collect());
+    let rate_hz = (span_s > 0.0).then(|| (running().count() as f64 - 1.0) / span_s);
     let mut fates = BTreeMap::new();
     let mut ages = Vec::new();
     let logged: Vec<&Logged<RxEvent>> = run
@@ -239,7 +255,7 @@ fn edge(run: &RunData, from: u32, to: u32, losses: &mut MeanLosses) -> EdgeFigur
     EdgeFigures {
         from,
         to,
-        received: seqs.len() as u64,
+        received: (!simulated).then_some(seqs.len() as u64),
         duplicates,
         sent,
         lost,
@@ -381,7 +397,7 @@ mod tests {
             &on_link,
             &mut super::MeanLosses::default(),
         );
-        assert_eq!(f.measured_loss, 0.25);
+        assert_eq!(f.measured_loss, Some(0.25));
     }
 
     #[test]

@@ -452,10 +452,16 @@ pub fn write_all(a: &Analysis, out: &Path) -> anyhow::Result<Vec<(String, (u32, 
         format!("{name}: positions against the leader"),
         states,
     )?;
+    // In a formation an agent tracks the leader plus its offset (ANALYZE.md).
+    let err = if a.run.scenario.has_formation() {
+        "x_i - o_i - x_0"
+    } else {
+        "x_i - x_0"
+    };
     figure(
         "tracking.png",
-        format!("{name}: tracking errors x_i - x_0"),
-        per_component(a, "tracking error", "x_i - x_0", |s, k, c| {
+        format!("{name}: tracking errors {err}"),
+        per_component(a, "tracking error", err, |s, k, c| {
             s.tracking[k].map(|x| x[c])
         }),
     )?;
@@ -650,9 +656,11 @@ fn network_panels(a: &Analysis) -> Vec<Panel> {
     ]
 }
 
-/// The comparison figure: `|x_i - x_0|` of two runs, one panel per agent, log scale.
+/// The comparison figure: `|x_i - x_0|` of two runs, one panel per agent of either run,
+/// log scale.
 pub fn write_compare(a: &Analysis, b: &Analysis, out: &Path) -> anyhow::Result<(u32, u32)> {
-    let nodes: Vec<u32> = a.agents.iter().map(|s| s.node).collect();
+    let nodes: std::collections::BTreeSet<u32> =
+        a.agents.iter().chain(&b.agents).map(|s| s.node).collect();
     let panels = nodes
         .iter()
         .map(|&node| {

@@ -261,11 +261,17 @@ pub fn tables(a: &Analysis) -> String {
         );
     }
     out += &s.run.table();
+    // To the microsecond (0.3 * 100 is 30.000000000000004), never rounded to a wrong
+    // statement (a tail of 0.01 % is not "0 %").
+    let micro = |x: f64| (x * 1e6).round() / 1e6;
     out += &format!(
-        "tail: last {:.0} % (t >= {:.3} s)\n",
-        s.tail_fraction * 100.0,
-        s.tail_start_s
+        "tail: last {} % (t >= {} s)\n",
+        micro(s.tail_fraction * 100.0),
+        micro(s.tail_start_s)
     );
+    if s.run.agents.iter().all(|a| a.tail_steps == 0) {
+        out += "WARNING: the tail holds no step of any agent (a tail fraction shorter than                 a period): its figures are not measured\n";
+    }
     out += &format!(
         "{:>5} {:>12} {:>12} {:>12} {:>12} {:>14}\n",
         "node", "peak_track", "threshold", "settling_s", "u_rms", "int_u2_dt"
@@ -338,13 +344,13 @@ pub fn tables(a: &Analysis) -> String {
         for e in &s.edges {
             let fates: Vec<String> = e.fates.iter().map(|(k, v)| format!("{k}={v}")).collect();
             out += &format!(
-                "{:>6} {:>8} {:>8} {:>7} {:>7} {:>8.1} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  {}\n",
+                "{:>6} {:>8} {:>8} {:>7} {:>7} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}  {}\n",
                 format!("{}->{}", e.from, e.to),
                 e.sent.map_or("-".into(), |v| v.to_string()),
-                e.received,
+                e.received.map_or("-".into(), |v| v.to_string()),
                 e.lost.map_or("-".into(), |v| v.to_string()),
                 e.missed.map_or("-".into(), |v| v.to_string()),
-                e.rate_hz,
+                e.rate_hz.map_or("-".into(), |v| format!("{v:.1}")),
                 opt_ms(&e.latency, |d| d.p50_ms),
                 opt_ms(&e.latency, |d| d.p90_ms),
                 opt_ms(&e.latency, |d| d.p99_ms),
@@ -367,7 +373,7 @@ pub fn tables(a: &Analysis) -> String {
             );
             for (e, n) in impaired {
                 out += &format!(
-                    "{:>6} {:>9.3} {:>9.3} {:>8.4} {:>10} {:>10} {:>10} {:>9.4}\n",
+                    "{:>6} {:>9.3} {:>9.3} {:>8.4} {:>10} {:>10} {:>10} {:>9}\n",
                     format!("{}->{}", e.from, e.to),
                     n.delay_ms,
                     n.jitter_ms,
@@ -376,7 +382,7 @@ pub fn tables(a: &Analysis) -> String {
                         .map_or("-".into(), |m| format!("{m:.3}")),
                     opt_ms(&n.added_delay, |d| d.p50_ms),
                     opt_ms(&n.added_delay, |d| d.p99_ms),
-                    n.measured_loss
+                    n.measured_loss.map_or("-".into(), |l| format!("{l:.4}"))
                 );
             }
         }
