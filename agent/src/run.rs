@@ -93,14 +93,23 @@ pub fn run(
             stage: Arc::clone(&stage) as Arc<dyn RxStage>,
         })
         .collect();
+    // Each edge's key, shared by its records (an accepted sample came on its edge's key).
+    let edge_keys: Vec<(u32, Arc<str>)> = sources
+        .iter()
+        .map(|&j| (j, Arc::from(keys::state(key_scn, j))))
+        .collect();
     let observer: Option<Observer> = record.clone().map(|rec| {
         Arc::new(move |ev: &runtime::transport::subscriber::RxEvent<'_>| {
             let log_ns = ev.rx_wall_ns.max(0) as u64;
             match ev.fate {
                 RxFate::Accepted(s) => {
+                    let key = edge_keys
+                        .iter()
+                        .find(|(j, _)| *j == ev.source)
+                        .map_or_else(|| Arc::from(ev.key), |(_, k)| Arc::clone(k));
                     rec.message(
                         Direction::Rx,
-                        ev.key,
+                        key,
                         MessageSchema::NODE_STATE,
                         log_ns,
                         s.stamp_ns.max(0) as u64,
@@ -109,7 +118,7 @@ pub fn run(
                 }
                 // Not a NodeState: kept as it came on the node's `refused` channel (cut when
                 // longer than any NodeState; the full size is in both records), its reason
-                // in `rx_events` at the same log time.
+                // in `rx_events` at the same log time, one record for both.
                 RxFate::Rejected { reason, detail } => {
                     let why = format!("{}: {detail}", reason.name());
                     let payload_size = ev.payload.len().try_into().unwrap_or(u32::MAX);
@@ -123,10 +132,8 @@ pub fn run(
                         payload_size,
                     };
                     let kept = (id, ev.source);
-                    let refused =
-                        RefusedPayload::of(kept, ev.key, why.clone(), ev.payload, ev.attachment);
-                    rec.refused(log_ns, refused);
-                    rec.rx_event(log_ns, &report, why);
+                    let refused = RefusedPayload::of(kept, ev.key, why, ev.payload, ev.attachment);
+                    rec.refused(log_ns, &report, refused);
                 }
             }
         }) as Observer
@@ -149,6 +156,8 @@ pub fn run(
     let timeout = args.wait_timeout();
     let roster = liveliness::Roster::declare(session, key_scn)?;
     let waited = wait_unless_stopped(stop, timeout, |t| roster.wait_for(&peers, t))?;
+    // Its set of the ids seen would grow with any token a peer declares: done with.
+    drop(roster);
     let announcement = match waited {
         Some(()) => {
             let start = StartWait::declare(session, key_scn, scenario.spec.time.duration_s)?;

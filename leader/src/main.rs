@@ -86,6 +86,8 @@ fn run(
     let all_alive = wait_unless_stopped(stop, common.wait_timeout(), |t| {
         roster.wait_for(&followers, t)
     })?;
+    // Its set of the ids seen would grow with any token a peer declares: done with.
+    drop(roster);
     if all_alive.is_none() {
         return Ok(None);
     }

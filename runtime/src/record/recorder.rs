@@ -85,8 +85,10 @@ pub(super) enum MessageRecord {
         report: RxReport,
         reason: String,
     },
-    /// Boxed, as `Stats`: its four strings and byte vectors would size every record.
-    Refused(Box<RefusedPayload>),
+    /// A refusal on arrival: its `RxEvent` and the payload, in one record so that both
+    /// are kept or neither. Boxed, as `Stats`: its strings and byte vectors would size
+    /// every record.
+    Refused(Box<(RxReport, RefusedPayload)>),
     /// Boxed: with its per-edge counts a LoopStats is 1.5 kB, which would size every
     /// record of the queue.
     Stats(Box<LoopStats>),
@@ -248,12 +250,15 @@ impl RecordHandle {
         )
     }
 
-    /// Records a received message refused on arrival, as it came, on
-    /// `coop/<scenario>/<refused.node>/refused` (its reason goes to `rx_events` too, through
-    /// [`Self::rx_event`]).
-    pub fn refused(&self, log_time_ns: u64, refused: RefusedPayload) -> bool {
-        self.shared
-            .push_message(log_time_ns, MessageRecord::Refused(Box::new(refused)))
+    /// Records a received message refused on arrival: as it came on
+    /// `coop/<scenario>/<refused.node>/refused`, and `report` (with the refusal's reason)
+    /// on `rx_events`, both from one queue slot, so that a full queue loses both or
+    /// neither.
+    pub fn refused(&self, log_time_ns: u64, report: &RxReport, refused: RefusedPayload) -> bool {
+        self.shared.push_message(
+            log_time_ns,
+            MessageRecord::Refused(Box::new((*report, refused))),
+        )
     }
 
     /// Records loop statistics on `coop/<scenario>/<stats.node>/loop_stats`.

@@ -316,10 +316,13 @@ impl FileWriter {
                 self.write_bytes(ch, log, publish_time_ns, &data)
             }
             MessageRecord::Rx { report, reason } => self.write_rx(log, &report, &reason),
-            MessageRecord::Refused(r) => {
-                r.encode_into(&mut self.buf)
+            MessageRecord::Refused(refusal) => {
+                let (report, payload) = &*refusal;
+                payload
+                    .encode_into(&mut self.buf)
                     .map_err(encode_err(RefusedPayload::SCHEMA_NAME))?;
-                self.write_own(OwnChannel::Refused, r.node, log)
+                self.write_own(OwnChannel::Refused, payload.node, log)?;
+                self.write_rx(log, report, &payload.reason)
             }
             MessageRecord::Stats(s) => self.write_loop_stats(log, &s),
         }

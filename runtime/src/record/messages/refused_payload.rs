@@ -23,7 +23,8 @@ pub struct RefusedPayload {
     pub source: u32,
     /// Zenoh key expression it arrived on.
     pub key: String,
-    /// Why it was refused: the reason name, `: `, the detail (as in its `RxEvent`).
+    /// Why it was refused: the reason name, `: `, the detail (as in its `RxEvent`; both
+    /// cut to 1024 bytes, as is `key`).
     pub reason: String,
     /// Payload length as received, bytes (`payload` may be cut, see [`Self::of`]).
     pub payload_size: u32,
@@ -32,6 +33,19 @@ pub struct RefusedPayload {
     /// The Zenoh attachment as received, cut to one byte more than a genuine one; empty
     /// when there was none.
     pub attachment: Vec<u8>,
+}
+
+/// The most of the key or the reason a record keeps, bytes: a Zenoh key is bounded, but
+/// a reason quotes what arrived, and nothing received may fill memory through a recorder.
+const MAX_TEXT: usize = 1024;
+
+/// `text` cut to at most `max` bytes, at a character boundary.
+fn cut_text(text: &str, max: usize) -> &str {
+    let mut end = text.len().min(max);
+    while !text.is_char_boundary(end) {
+        end -= 1;
+    }
+    &text[..end]
 }
 
 impl RefusedPayload {
@@ -67,8 +81,8 @@ uint8[] attachment     # as received, cut to one byte more than a genuine one; e
             version: RECORD_VERSION,
             node,
             source,
-            key: key.to_owned(),
-            reason,
+            key: cut_text(key, MAX_TEXT).to_owned(),
+            reason: cut_text(&reason, MAX_TEXT).to_owned(),
             payload_size: payload.len().try_into().unwrap_or(u32::MAX),
             payload: NodeState::recordable(payload).to_vec(),
             attachment: att[..att.len().min(attachment::LEN + 1)].to_vec(),
@@ -117,6 +131,11 @@ mod tests {
         assert_eq!(RefusedPayload::decode(&buf).unwrap(), r);
         let none = RefusedPayload::of((1, 0), "k", String::new(), b"", None);
         assert!(none.attachment.is_empty() && none.payload.is_empty());
+        // Texts are kept to MAX_TEXT bytes, cut at a character boundary.
+        let long = "é".repeat(MAX_TEXT);
+        let r = RefusedPayload::of((1, 0), &long, long.clone(), b"", None);
+        assert!(r.key.len() <= MAX_TEXT && r.key.len() >= MAX_TEXT - 1);
+        assert!(r.reason.chars().all(|c| c == 'é') && r.reason.len() <= MAX_TEXT);
     }
 
     #[test]
