@@ -3,7 +3,8 @@
 //! must not allocate (real-time rule). A counting global allocator with a per-thread
 //! counter checks it over 1000 steps of a chapter-5 two-link node and of chapter-3 nodes
 //! (neuro-adaptive BCF on the example 3.4.1 followers, and pinned consensus), fed through
-//! the same neighbour slots as the simulator.
+//! the same neighbour slots as the simulator, and over 1000 periods of every follower and
+//! the leader of every shipped scenario as an agent runs them.
 
 use common::controllers::{Neighbour, Neighbourhood};
 use common::node::follower::Follower;
@@ -77,6 +78,8 @@ const STEPS: u64 = 1000;
 struct Counts {
     step: u64,
     sample: u64,
+    /// The leader's advance and sample (every process replicates the reference).
+    leader: u64,
     steps_run: u64,
 }
 
@@ -106,13 +109,16 @@ fn count_node_allocations(scenario: &Scenario) -> Counts {
     let mut counts = Counts {
         step: 0,
         sample: 0,
+        leader: 0,
         steps_run: 0,
     };
     for k in 0..STEPS {
         let t = k as f64 * dt;
+        let (n, reference) = allocations_during(|| leader.sample());
+        counts.leader += n;
         let leader_link = Neighbour {
             weight: 0.0,
-            sample: leader.sample(),
+            sample: reference,
         };
         for (i, node) in nodes.iter_mut().enumerate() {
             for (slot, &(j, _)) in inboxes[i].iter_mut().zip(&sources[i]) {
@@ -136,7 +142,8 @@ fn count_node_allocations(scenario: &Scenario) -> Counts {
             assert!(s.is_finite(), "node {} diverged at t = {t}: {s:?}", s.node);
             *slot = s;
         }
-        leader.advance(dt);
+        let (n, ()) = allocations_during(|| leader.advance(dt));
+        counts.leader += n;
         counts.steps_run += 1;
     }
     counts
@@ -146,11 +153,81 @@ fn assert_allocation_free(scenario: &Scenario) {
     let c = count_node_allocations(scenario);
     assert_eq!(c.steps_run, STEPS);
     assert_eq!(
-        (c.step, c.sample),
-        (0, 0),
-        "{}: heap allocations in Node::step, Node::sample over {STEPS} steps",
+        (c.step, c.sample, c.leader),
+        (0, 0, 0),
+        "{}: heap allocations in Node::step, Node::sample, the leader's advance and sample \
+         over {STEPS} steps",
         scenario.spec.name
     );
+}
+
+/// Every shipped scenario (every model, law, leader, formation and fleet among them):
+/// each follower's periods as an agent runs them ([`TickedFollower`]: the inbox with the
+/// scenario's formation, topology and links, the law, the plant), fed its in-neighbours'
+/// and (pinned) the leader's samples, and the leader's reference, without allocating.
+#[test]
+fn every_shipped_scenario_runs_its_periods_without_allocating() {
+    use common::node::ticked::TickedFollower;
+    let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "toml"))
+        .collect();
+    files.sort();
+    assert!(files.len() >= 12, "{files:?}");
+    for path in files {
+        let s = Scenario::load(&path, &[]).unwrap_or_else(|e| panic!("{e}"));
+        let (graph, dt) = (s.graph(), s.spec.time.control_dt_s);
+        let mut leader = s.build_leader();
+        let mut followers: Vec<TickedFollower> = (1..=graph.n() as u32)
+            .map(|i| TickedFollower::new(&s, i).unwrap_or_else(|e| panic!("{e}")))
+            .collect();
+        let sources: Vec<Vec<u32>> = (1..=graph.n() as u32)
+            .map(|i| {
+                let mut from: Vec<u32> = graph.in_neighbours(i).iter().map(|&(j, _)| j).collect();
+                if graph.pin(i) > 0.0 {
+                    from.push(0);
+                }
+                from
+            })
+            .collect();
+        let mut published: Vec<Sample> = followers
+            .iter()
+            .map(|f| *f.follower().published())
+            .collect();
+        let mut total = 0;
+        for k in 0..STEPS {
+            let (n, ()) = allocations_during(|| leader.advance(dt));
+            total += n;
+            let (n, reference) = allocations_during(|| leader.sample());
+            total += n;
+            let now_s = k as f64 * dt + 0.15 * dt;
+            for (f, from) in followers.iter_mut().zip(&sources) {
+                let (n, ()) = allocations_during(|| {
+                    let mut sink = |_: &FateEvent| {};
+                    for &j in from {
+                        let x = if j == 0 {
+                            &reference
+                        } else {
+                            &published[j as usize - 1]
+                        };
+                        f.offer(x, 100, now_s - 0.1 * dt, &mut sink);
+                    }
+                    f.read(now_s, |_| true, &mut sink);
+                    f.step(k, now_s, |tel| {
+                        black_box(tel);
+                    })
+                    .unwrap_or_else(|e| panic!("{}: {e}", s.spec.name));
+                });
+                total += n;
+            }
+            for (slot, f) in published.iter_mut().zip(&followers) {
+                *slot = *f.follower().published();
+            }
+        }
+        assert_eq!(total, 0, "{}: heap allocations in its periods", s.spec.name);
+    }
 }
 
 /// The counter is live: an allocation made on purpose is seen, and so is a growth.
