@@ -173,7 +173,13 @@ impl SimObserver for McapObserver {
             return;
         };
         let ns = scenario_time_ns(s.t);
-        let data = NodeState::from_sample(s).encode();
+        // Stamped with the file's clock, scenario time (the simulator's samples carry 0):
+        // a viewer shows the message at its time, not in 1970.
+        let stamped = Sample {
+            stamp_ns: ns as i64,
+            ..*s
+        };
+        let data = NodeState::from_sample(&stamped).encode();
         let topic = Arc::clone(topic);
         if !self.handle.message(
             Direction::Tx,

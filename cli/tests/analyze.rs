@@ -114,6 +114,10 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
             m.log_time
         );
         latest = latest.max(m.log_time);
+        // A state is stamped with the file's clock, scenario time.
+        if let Ok(runtime::record::Decoded::NodeState(x)) = m.decode() {
+            assert_eq!(x.stamp_ns as u64, m.log_time, "{}", m.topic());
+        }
     }
     let out = dir.join("out");
     let stdout = ok(coop()

@@ -443,10 +443,12 @@ impl RunDataBuilder {
                     value: e,
                 }),
                 Decoded::LoopStats(l) => {
-                    let keep = self
-                        .loop_stats
-                        .get(&l.node)
-                        .is_none_or(|old| !old.is_final && (l.is_final || l.t >= old.t));
+                    // The latest report of the node (of its last incarnation, when it
+                    // was restarted and more than one wrote a final one); at the same
+                    // time, a final one.
+                    let keep = self.loop_stats.get(&l.node).is_none_or(|old| {
+                        l.t > old.t || (l.t == old.t && (l.is_final || !old.is_final))
+                    });
                     if keep {
                         self.loop_stats.insert(l.node, *l);
                     }

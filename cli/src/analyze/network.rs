@@ -73,8 +73,8 @@ pub struct EdgeFigures {
     /// initial state, published ahead of the start, is left out); `None` with fewer than
     /// two such receptions (a simulated run has none).
     pub rate_hz: Option<f64>,
-    /// Receiver's log time minus the sender's stamp, ms (includes clock offset between
-    /// hosts).
+    /// Receiver's log time minus the sender's stamp, ms, of the samples with `t > 0`
+    /// (includes clock offset between hosts).
     pub latency: Option<Distribution>,
     /// RxEvent count by fate name (`delivered`, `dropped_netem`, ...).
     pub fates: BTreeMap<String, u64>,
@@ -184,7 +184,14 @@ fn edge(run: &RunData, from: u32, to: u32, losses: &mut MeanLosses) -> EdgeFigur
             duplicates += 1;
         }
     }
-    let latency = Distribution::of_ns(rx.iter().map(Stamped::latency_ns).collect());
+    // Over the run's samples, as the rate: the initial state, published ahead of the start
+    // while the routes come up, says nothing of the run's network.
+    let latency = Distribution::of_ns(
+        rx.iter()
+            .filter(|r| r.sample.t > 0.0)
+            .map(Stamped::latency_ns)
+            .collect(),
+    );
     // A sample sent within the edge's p99 latency of the receiver file's last record may
     // have been in flight when the receiver stopped: not counted as sent (nor lost).
     let margin_ns = latency

@@ -36,7 +36,7 @@ impl NodeState {
         format!(
             "# One node's derivative stack, published every control period.\n\
              uint16 version\n\
-             builtin_interfaces/Time stamp  # sender's wall clock at publication (0 in coop sim: see t)\n\
+             builtin_interfaces/Time stamp  # sender's wall clock at publication (coop sim: scenario time)\n\
              uint32 node                    # sender node (0 = leader)\n\
              uint64 seq                     # sender's sequence number, one per published period\n\
              uint8 hops                     # sender's live path from the leader, links (255: none)\n\
