@@ -24,7 +24,8 @@ pub struct Sample {
     pub seq: u64,
     /// Scenario time the sample refers to, s.
     pub t: f64,
-    /// Sender's wall clock when it published, ns since the UNIX epoch (0 in the simulator; `coop sim --record` stamps its files with scenario time).
+    /// Sender's wall clock when it published, ns since the UNIX epoch (0 in the simulator;
+    /// `coop sim --record` stamps its files with scenario time).
     pub stamp_ns: i64,
     /// Components per derivative order (<= [`MAX_DIM`]).
     pub dim: u8,
