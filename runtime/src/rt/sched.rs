@@ -156,8 +156,28 @@ pub fn set_fifo(priority: i32) -> Grant {
     }
 }
 
-/// `mlockall(MCL_CURRENT | MCL_FUTURE)` for the whole process.
+/// `mlockall(MCL_CURRENT | MCL_FUTURE)` for the whole process. Refused, without trying,
+/// under a finite `RLIMIT_MEMLOCK` without `CAP_IPC_LOCK`: `MCL_FUTURE` would make every
+/// allocation past the limit fail, and a failed allocation aborts the process mid-run.
 pub fn lock_all_memory() -> Grant {
+    let mut limit = libc::rlimit {
+        rlim_cur: 0,
+        rlim_max: 0,
+    };
+    // SAFETY: getrlimit writes into the rlimit it is given.
+    let got = unsafe { libc::getrlimit(libc::RLIMIT_MEMLOCK, &mut limit) } == 0;
+    if got && !future_locks_safe(limit.rlim_cur, has_cap_ipc_lock) {
+        return Grant::refused(
+            libc::ENOMEM,
+            format!(
+                "RLIMIT_MEMLOCK is {} bytes, and without CAP_IPC_LOCK locking future \
+                 allocations would make each one past it fail (aborting the process): \
+                 memory left unlocked; `ulimit -l unlimited`, or `<user> - memlock unlimited` \
+                 in /etc/security/limits.conf, to lock it",
+                limit.rlim_cur
+            ),
+        );
+    }
     // SAFETY: mlockall takes only flags.
     if unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) } == 0 {
         return Grant::Granted;
@@ -170,6 +190,25 @@ pub fn lock_all_memory() -> Grant {
          /etc/security/limits.conf; in docker use --cap-add=IPC_LOCK --ulimit memlock=-1"
             .into(),
     )
+}
+
+/// Whether locking future allocations cannot make them fail: no limit (`RLIM_INFINITY`),
+/// or `CAP_IPC_LOCK` (asked only under a limit), which lifts it.
+fn future_locks_safe(limit: libc::rlim_t, cap_ipc_lock: impl FnOnce() -> bool) -> bool {
+    limit == libc::RLIM_INFINITY || cap_ipc_lock()
+}
+
+/// Whether the process holds `CAP_IPC_LOCK` (bit 14 of `CapEff` in `/proc/self/status`),
+/// which lifts `RLIMIT_MEMLOCK`.
+fn has_cap_ipc_lock() -> bool {
+    const CAP_IPC_LOCK: u32 = 14;
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|status| {
+            let hex = status.lines().find_map(|l| l.strip_prefix("CapEff:"))?;
+            u64::from_str_radix(hex.trim(), 16).ok()
+        })
+        .is_some_and(|caps| caps & (1 << CAP_IPC_LOCK) != 0)
 }
 
 /// Timer slack of the calling thread set to 1 ns (`prctl(PR_SET_TIMERSLACK)`). Linux lets
@@ -273,6 +312,18 @@ pub fn pin_current_thread(cpu: usize) -> Grant {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Memory is locked for the future only where no allocation can fail for it.
+    #[test]
+    fn future_locking_needs_no_limit_or_the_capability() {
+        assert!(future_locks_safe(libc::RLIM_INFINITY, || panic!(
+            "not asked"
+        )));
+        assert!(future_locks_safe(8 << 20, || true));
+        assert!(!future_locks_safe(8 << 20, || false));
+        // The capability is read without failing (whatever this machine grants).
+        let _ = has_cap_ipc_lock();
+    }
 
     #[test]
     fn a_report_is_produced_whether_or_not_privileges_are_granted() {
