@@ -93,23 +93,14 @@ pub fn run(
             stage: Arc::clone(&stage) as Arc<dyn RxStage>,
         })
         .collect();
-    // Each edge's key, shared by its records (an accepted sample came on its edge's key).
-    let edge_keys: Vec<(u32, Arc<str>)> = sources
-        .iter()
-        .map(|&j| (j, Arc::from(keys::state(key_scn, j))))
-        .collect();
     let observer: Option<Observer> = record.clone().map(|rec| {
         Arc::new(move |ev: &runtime::transport::subscriber::RxEvent<'_>| {
             let log_ns = ev.rx_wall_ns.max(0) as u64;
             match ev.fate {
                 RxFate::Accepted(s) => {
-                    let key = edge_keys
-                        .iter()
-                        .find(|(j, _)| *j == ev.source)
-                        .map_or_else(|| Arc::from(ev.key), |(_, k)| Arc::clone(k));
                     rec.message(
                         Direction::Rx,
-                        key,
+                        Arc::clone(ev.edge_key),
                         MessageSchema::NODE_STATE,
                         log_ns,
                         s.stamp_ns.max(0) as u64,

@@ -130,6 +130,21 @@ fn sim_recording_analyses_to_the_sim_summary_with_plots() {
         .unwrap());
     assert!(stdout.contains("complete"), "{stdout}");
     assert!(!stdout.contains("INCOMPLETE"), "{stdout}");
+    assert!(stdout.contains("tail: last 25 % (t >= 3 s)"), "{stdout}");
+    // A tail shorter than a period holds no step: said, not rounded to "0 %".
+    let short = ok(coop()
+        .arg("analyze")
+        .arg(dir.join("run"))
+        .args(["--tail-fraction", "0.0001", "--no-plots", "--out"])
+        .arg(dir.join("short"))
+        .output()
+        .unwrap());
+    for line in [
+        "tail: last 0.01 % (t >= 3.9996 s)",
+        "WARNING: the tail holds no step of any agent (a tail fraction shorter than a period)",
+    ] {
+        assert!(short.contains(line), "{line}:\n{short}");
+    }
     let got = json(&out.join("summary.json"));
     assert_eq!(got["scenario"], sim["scenario"]);
     assert_eq!(got["duration_s"], sim["duration_s"]);

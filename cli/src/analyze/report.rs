@@ -270,7 +270,8 @@ pub fn tables(a: &Analysis) -> String {
         micro(s.tail_start_s)
     );
     if s.run.agents.iter().all(|a| a.tail_steps == 0) {
-        out += "WARNING: the tail holds no step of any agent (a tail fraction shorter than                 a period): its figures are not measured\n";
+        out += "WARNING: the tail holds no step of any agent (a tail fraction shorter than \
+                a period): its figures are not measured\n";
     }
     out += &format!(
         "{:>5} {:>12} {:>12} {:>12} {:>12} {:>14}\n",

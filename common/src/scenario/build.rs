@@ -47,8 +47,7 @@ impl Family {
     /// Wire size of a state sample of this shape, bytes (every node of a scenario
     /// publishes the one shape): what netem's byte rate and the fate records count.
     pub fn sample_bytes(&self) -> usize {
-        let shape = crate::sample::Sample::zeros(0, self.dim(), self.orders());
-        crate::wire::NodeState::from_sample(&shape).encode().len()
+        crate::wire::NodeState::encoded_len(self.dim() * self.orders())
     }
 
     /// The family of a model.

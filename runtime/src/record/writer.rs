@@ -5,7 +5,7 @@ use super::config::{Clock, RecorderConfig, RecorderMeta};
 use super::messages::{
     ControlStep, LoopInput, LoopStats, RecorderStats, RefusedPayload, RxEvent, RECORD_VERSION,
 };
-use super::recorder::{Direction, LoopRecord, MessageRecord, Shared};
+use super::recorder::{Direction, LoopRecord, MessageRecord, MessageSchema, Shared};
 use super::{topics, wall_clock_ns, RecordError};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, WriteOptions};
@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::Ordering;
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
 use std::thread;
 use std::time::{Duration, Instant};
@@ -240,29 +240,16 @@ impl FileWriter {
             taken += 1;
             if loop_first {
                 let (log, rec) = self.next_loop.take().expect("held");
-                match failed.is_none().then(|| self.write_loop_record(log, &rec)) {
-                    Some(Ok(())) => self.stats.loop_records_written += 1,
-                    written => {
-                        shared.loop_dropped.fetch_add(1, Ordering::Relaxed);
-                        if let Some(Err(e)) = written {
-                            *failed = Some(e);
-                        }
-                    }
-                }
+                let written = failed.is_none().then(|| self.write_loop_record(log, &rec));
+                let counts = (&mut self.stats.loop_records_written, &shared.loop_dropped);
+                tally(written, counts, failed);
             } else {
                 let (log, rec) = self.next_message.take().expect("held");
-                match failed
+                let written = failed
                     .is_none()
-                    .then(|| self.write_message_record(log, rec))
-                {
-                    Some(Ok(())) => self.stats.messages_written += 1,
-                    written => {
-                        shared.messages_dropped.fetch_add(1, Ordering::Relaxed);
-                        if let Some(Err(e)) = written {
-                            *failed = Some(e);
-                        }
-                    }
-                }
+                    .then(|| self.write_message_record(log, rec));
+                let counts = (&mut self.stats.messages_written, &shared.messages_dropped);
+                tally(written, counts, failed);
             }
         }
         taken
@@ -302,13 +289,8 @@ impl FileWriter {
                 let ch = match self.wire_channels.get(&(direction, Arc::clone(&topic))) {
                     Some(&ch) => ch,
                     None => {
-                        let sid = self.schema_id(schema.name, schema.text)?;
-                        let mut meta = qos_metadata();
-                        meta.insert("direction".to_owned(), direction.name().to_owned());
-                        let ch = self
-                            .mcap
-                            .add_channel(sid, &topic, "cdr", &meta)
-                            .map_err(mcap_err(&self.path, "add a channel to"))?;
+                        let direction_meta = ("direction", direction.name());
+                        let ch = self.add_channel(&topic, schema, Some(direction_meta))?;
                         self.wire_channels.insert((direction, topic), ch);
                         ch
                     }
@@ -365,9 +347,11 @@ impl FileWriter {
             Some(ch) => ch,
             None => {
                 let topic = self.recorder_topic.clone();
-                let text: fn() -> String = || RecorderStats::SCHEMA.to_owned();
-                let schema = (RecorderStats::SCHEMA_NAME, text);
-                let ch = self.channel_for(&topic, schema)?;
+                let schema = MessageSchema {
+                    name: RecorderStats::SCHEMA_NAME,
+                    text: || RecorderStats::SCHEMA.to_owned(),
+                };
+                let ch = self.add_channel(&topic, schema, None)?;
                 self.recorder_channel = Some(ch);
                 ch
             }
@@ -437,12 +421,21 @@ impl FileWriter {
         Ok(id)
     }
 
-    /// A channel of one of the recorder's own message types (schema `name`, its text from
-    /// `text`), created on first use.
-    fn channel_for(&mut self, topic: &str, (name, text): OwnSchema) -> Result<u16, RecordError> {
-        let sid = self.schema_id(name, text)?;
+    /// Adds a `cdr` channel on `topic` with `schema` (added on first use) and the metadata
+    /// every channel has ([`qos_metadata`]), plus `extra`.
+    fn add_channel(
+        &mut self,
+        topic: &str,
+        schema: MessageSchema,
+        extra: Option<(&str, &str)>,
+    ) -> Result<u16, RecordError> {
+        let sid = self.schema_id(schema.name, schema.text)?;
+        let mut meta = qos_metadata();
+        if let Some((k, v)) = extra {
+            meta.insert(k.to_owned(), v.to_owned());
+        }
         self.mcap
-            .add_channel(sid, topic, "cdr", &qos_metadata())
+            .add_channel(sid, topic, "cdr", &meta)
             .map_err(mcap_err(&self.path, "add a channel to"))
     }
 
@@ -451,31 +444,32 @@ impl FileWriter {
             return Ok(ch);
         }
         let scenario = &self.scenario;
-        let (topic, schema): (String, OwnSchema) = match kind {
+        let own = |name, text| MessageSchema { name, text };
+        let (topic, schema) = match kind {
             OwnChannel::Control => (
                 topics::control(scenario, node),
-                (ControlStep::SCHEMA_NAME, || ControlStep::SCHEMA.to_owned()),
+                own(ControlStep::SCHEMA_NAME, || ControlStep::SCHEMA.to_owned()),
             ),
             OwnChannel::Rx => (
                 topics::rx_events(scenario, node),
-                (RxEvent::SCHEMA_NAME, || RxEvent::SCHEMA.to_owned()),
+                own(RxEvent::SCHEMA_NAME, || RxEvent::SCHEMA.to_owned()),
             ),
             OwnChannel::LoopStats => (
                 topics::loop_stats(scenario, node),
-                (LoopStats::SCHEMA_NAME, LoopStats::schema),
+                own(LoopStats::SCHEMA_NAME, LoopStats::schema),
             ),
             OwnChannel::Inputs => (
                 topics::inputs(scenario, node),
-                (LoopInput::SCHEMA_NAME, || LoopInput::SCHEMA.to_owned()),
+                own(LoopInput::SCHEMA_NAME, || LoopInput::SCHEMA.to_owned()),
             ),
             OwnChannel::Refused => (
                 topics::refused(scenario, node),
-                (RefusedPayload::SCHEMA_NAME, || {
+                own(RefusedPayload::SCHEMA_NAME, || {
                     RefusedPayload::SCHEMA.to_owned()
                 }),
             ),
         };
-        let ch = self.channel_for(&topic, schema)?;
+        let ch = self.add_channel(&topic, schema, None)?;
         self.own_channels.insert((kind, node), ch);
         Ok(ch)
     }
@@ -512,8 +506,24 @@ impl FileWriter {
     }
 }
 
-/// A schema of the recorder's own records: its name and a function giving its text.
-type OwnSchema = (&'static str, fn() -> String);
+/// Counts one record taken from a queue: written (`Some(Ok)`), or lost (not tried after a
+/// failure, `None`, or failing now, which becomes the writer's failure).
+fn tally(
+    written: Option<Result<(), RecordError>>,
+    (ok, dropped): (&mut u64, &AtomicU64),
+    failed: &mut Option<RecordError>,
+) {
+    match written {
+        Some(Ok(())) => *ok += 1,
+        Some(Err(e)) => {
+            dropped.fetch_add(1, Ordering::Relaxed);
+            *failed = Some(e);
+        }
+        None => {
+            dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 enum OwnChannel {

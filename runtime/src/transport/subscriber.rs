@@ -136,6 +136,9 @@ pub enum Fate<'a> {
 pub struct RxEvent<'a> {
     /// Source node of the edge whose subscriber received it.
     pub source: u32,
+    /// The edge's key expression, shared: what an accepted sample came on (a recorder's
+    /// channel name, without a copy per sample).
+    pub edge_key: &'a Arc<str>,
     /// The sample's key expression.
     pub key: &'a str,
     /// Wall clock at arrival, ns since the UNIX epoch.
@@ -358,7 +361,7 @@ impl Inbox {
             let key = keys::state(scenario, edge.source);
             let edge_stats = Arc::new(EdgeStats::new(edge.source));
             let receiver = EdgeReceiver {
-                key: key.clone(),
+                key: Arc::from(key.as_str()),
                 source: edge.source,
                 shape,
                 max_abs_state: max_abs_state.unwrap_or(f64::INFINITY),
@@ -404,7 +407,7 @@ impl Inbox {
 
 /// What the callback of one edge's subscriber holds.
 struct EdgeReceiver {
-    key: String,
+    key: Arc<str>,
     source: u32,
     /// `(dim, orders)` of the samples the edge carries.
     shape: (usize, usize),
@@ -444,6 +447,7 @@ impl EdgeReceiver {
         if let Some(observer) = &self.observer {
             observer(&RxEvent {
                 source: self.source,
+                edge_key: &self.key,
                 key,
                 rx_wall_ns,
                 payload: &payload,
