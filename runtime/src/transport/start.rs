@@ -152,7 +152,8 @@ impl StartBeacon {
     /// `period` until `start_ns`, then every 0.5 s (at most) until [`StartBeacon::stop`], so
     /// that a process that comes up late still learns the start and joins the run (its loop
     /// counts the ticks it missed as skipped). Each put carries a fresh
-    /// `stamp`, and is handed with its bytes to `sent` (the recorder's, when recording).
+    /// `stamp`, and is handed with its bytes to `sent_observer` (the recorder's, when
+    /// recording).
     /// `duration_s` must be finite and positive and `period` non-zero.
     pub fn spawn(
         session: &Session,
