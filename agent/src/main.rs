@@ -20,6 +20,12 @@ struct AgentArgs {
     node: u32,
 }
 
+/// Counts each thread's heap allocations, so that the report shows what the loop thread
+/// allocated (`loop_stats.allocations`: 0 by the real-time rule).
+#[global_allocator]
+static ALLOCATOR: runtime::rt::allocations::CountingAllocator =
+    runtime::rt::allocations::CountingAllocator;
+
 /// Exit status for bad input (scenario, node id).
 const EXIT_BAD_INPUT: u8 = 2;
 

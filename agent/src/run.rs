@@ -14,7 +14,6 @@
 //! change of a sender), so that `coop replay` runs it again on exactly them.
 
 use anyhow::Context;
-use common::node::follower::Follower;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
@@ -40,16 +39,14 @@ use std::sync::{Arc, Mutex};
 /// 256 periods.
 const ARRIVALS_PER_EDGE: usize = 256;
 
-/// What the loop hands back when it ends.
+/// What the loop hands back when it ends: its follower and the ages of the samples its
+/// steps used, as the run left them, with where and how it ended. The main thread builds
+/// the reports from them (which allocates: the loop thread does not).
 struct LoopOutcome {
-    summary: common::metrics::AgentSummary,
-    leader_path: common::network_report::NodeReport,
+    follower: TickedFollower,
+    ages: Box<AgeStats>,
     t_end_s: f64,
     ended: Ended,
-    /// The inbox's counts per edge, by source.
-    fates: Vec<(u32, common::network_report::EdgeReport)>,
-    /// Age of the live neighbours' samples at each step, all edges together, ns.
-    age: runtime::rt::histogram::HistogramSummary,
 }
 
 /// Runs follower `id` of `scenario` to the end of the run or a signal.
@@ -213,7 +210,8 @@ pub fn run(
     // Wire size of a state sample (the shape never changes), for the fate records.
     let sample_bytes = scenario.family().sample_bytes() as u32;
     let scenario_s = move |wall_ns: i64| scenario_seconds(wall_ns, start_ns);
-    let mut ages = Box::new(AgeStats::new(sources.len())?);
+    // The loop's own state, handed to the main thread at the end ([`finish`]).
+    let mut held = Some((follower, Box::new(AgeStats::new(sources.len())?)));
     let mut slow_step = args.faults.slow_step();
     let gauge = StepGauge::default();
     // The incoming edges as the loop sees them, for the live statistics (`coop top`), and
@@ -227,6 +225,9 @@ pub fn run(
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
         move |tick| {
+            let Some((follower, ages)) = held.as_mut() else {
+                return Flow::Stop;
+            };
             // The period this tick executes: its own, or the run's last when overruns
             // skipped the ticks before the horizon (its step carries the plant there);
             // none once the plant is at the horizon.
@@ -268,14 +269,8 @@ pub fn run(
             };
             if let Some(ended) = ended {
                 let t_end = follower.plant_time();
-                finish(
-                    &loop_watch,
-                    follower.follower_mut(),
-                    &ages,
-                    &outcome_w,
-                    (t_end, now_s, ended),
-                    &mut sink,
-                );
+                let end = (t_end, now_s, ended);
+                finish(&loop_watch, &mut held, &outcome_w, end, &mut sink);
                 return Flow::Stop;
             }
             // A follower that vanishes drops out at once; the leader's last sample is kept
@@ -320,8 +315,7 @@ pub fn run(
             if follower.step(index, now_s, log).is_err() {
                 // Reported as the run's end; the state it reached is in the log.
                 let end = (t, now_s, Ended::Diverged);
-                let follower = follower.follower_mut();
-                finish(&loop_watch, follower, &ages, &outcome_w, end, &mut sink);
+                finish(&loop_watch, &mut held, &outcome_w, end, &mut sink);
                 return Flow::Stop;
             }
             if let Some(slow) = &mut slow_step {
@@ -340,11 +334,30 @@ pub fn run(
     )?;
     let host = host.finish();
     let (published, publish_dropped) = state_out.shutdown();
-    let outcome = outcome
+    let LoopOutcome {
+        follower,
+        ages,
+        t_end_s,
+        ended,
+    } = outcome
         .lock()
         .expect("outcome lock")
         .take()
         .context("the loop ended without an outcome")?;
+    let follower = follower.follower();
+    let fates: Vec<_> = follower
+        .inbox()
+        .edges()
+        .iter()
+        .chain(follower.inbox().leader())
+        .map(|e| (e.source(), common::network_report::EdgeReport::of(id, e)))
+        .collect();
+    let mut age = Histogram::new();
+    for k in 0..ages.len() {
+        if let Some(h) = ages.age(k) {
+            age.merge(h);
+        }
+    }
 
     // No more arrivals for the loop: what reached the queue after its last drain is
     // recorded and counted as lost there, and what arrives from now on is refused by the
@@ -372,8 +385,7 @@ pub fn run(
             out_of_order: e.out_of_order(),
             queue_dropped: stage.dropped_from(e.source()),
             left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
-            fates: outcome
-                .fates
+            fates: fates
                 .iter()
                 .find(|(s, _)| *s == e.source())
                 .map(|(_, f)| f.clone())
@@ -384,19 +396,19 @@ pub fn run(
         role: ProcessRole::Agent,
         node: id,
         scenario: scenario.spec.name.clone(),
-        ended: outcome.ended,
-        t_end_s: outcome.t_end_s,
-        summary: Some(outcome.summary),
+        ended,
+        t_end_s,
+        summary: Some(follower.summary()),
         loop_stats: stats.snapshot(runtime::rt::clock::monotonic_now_ns()),
         published,
         publish_dropped,
         rx_queue_dropped: stage.dropped(),
         record_dropped: 0,
         edges,
-        leader_path: Some(outcome.leader_path),
+        leader_path: Some(follower.leader_path()),
         host,
     };
-    let report = process.close(args, report, (&stats, outcome.age))?;
+    let report = process.close(args, report, (&stats, age.summary()))?;
     Ok(Some(report))
 }
 
@@ -404,41 +416,28 @@ pub fn run(
 /// goes is ending its own run, not lost: closing only once the loop thread was joined left
 /// a window of up to a main-thread poll in which neighbours finishing at the same
 /// deadline counted as losses), every sample still unread or on a link gets its fate,
-/// and the outcome (summary, per-edge counts) is handed to the main thread. Allocates
-/// (the outcome), once.
+/// and the loop's state moves into `outcome` for the main thread, with the run's end
+/// `(t, now_s, ended)`: `t` where the plant is (s), `now_s` the scenario time of the
+/// fates (s). Allocation-free, as every tick (the report is built by the main thread).
 fn finish(
     watch: &NeighbourWatch,
-    follower: &mut Follower,
-    ages: &AgeStats,
+    held: &mut Option<(TickedFollower, Box<AgeStats>)>,
     outcome: &Mutex<Option<LoopOutcome>>,
     (t, now_s, ended): (f64, f64, Ended),
     sink: &mut dyn FnMut(&FateEvent),
 ) {
+    let Some((mut follower, ages)) = held.take() else {
+        return;
+    };
     watch.close();
-    follower.inbox_mut().finish(now_s, sink);
-    let to = follower.id();
-    let inbox = follower.inbox();
-    let fates = inbox
-        .edges()
-        .iter()
-        .chain(inbox.leader())
-        .map(|e| (e.source(), common::network_report::EdgeReport::of(to, e)))
-        .collect();
-    let mut age = Histogram::new();
-    for k in 0..ages.len() {
-        if let Some(h) = ages.age(k) {
-            age.merge(h);
-        }
-    }
+    follower.follower_mut().inbox_mut().finish(now_s, sink);
     *outcome
         .lock()
         .unwrap_or_else(std::sync::PoisonError::into_inner) = Some(LoopOutcome {
-        summary: follower.summary(),
-        leader_path: follower.leader_path(),
+        follower,
+        ages,
         t_end_s: t,
         ended,
-        fates,
-        age: age.summary(),
     });
 }
 

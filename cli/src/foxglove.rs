@@ -69,7 +69,8 @@ pub const LIVE_STATS_SCHEMA: &str = r##"{
         "last_index": { "type": "integer" },
         "lateness": { "$ref": "#/$defs/histogram" },
         "compute": { "$ref": "#/$defs/histogram" },
-        "period_jitter": { "$ref": "#/$defs/histogram" }
+        "period_jitter": { "$ref": "#/$defs/histogram" },
+        "allocations": { "type": ["integer", "null"], "description": "heap allocations of the loop thread since its first tick (0 by the real-time rule; null: not counted)" }
       }
     }
   },

@@ -12,7 +12,6 @@ mod mixed_fleet;
 mod netem_scenario;
 mod network_runs;
 mod nlsr;
-mod no_alloc;
 mod published;
 mod support;
 mod switching;

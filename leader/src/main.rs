@@ -30,6 +30,12 @@ struct LeaderArgs {
     start_delay_ms: u64,
 }
 
+/// Counts each thread's heap allocations, so that the report shows what the loop thread
+/// allocated (`loop_stats.allocations`: 0 by the real-time rule).
+#[global_allocator]
+static ALLOCATOR: runtime::rt::allocations::CountingAllocator =
+    runtime::rt::allocations::CountingAllocator;
+
 fn main() -> ExitCode {
     runtime::process::init_logging();
     let args = LeaderArgs::parse();

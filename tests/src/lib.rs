@@ -451,6 +451,24 @@ pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
     ProcessReport::read(dir, role, node).unwrap_or_else(|e| panic!("{e:#}"))
 }
 
+/// The real-time rule, as the processes of a run in `dir` counted it (their counting
+/// allocator, `runtime::rt::allocations`): the loop threads of the leader and of agents
+/// `1..=agents` made no heap allocation from their first tick to their end.
+pub fn assert_loops_never_allocated(dir: &Path, agents: u32) {
+    let reports = std::iter::once(read_report(dir, ProcessRole::Leader, 0))
+        .chain((1..=agents).map(|i| read_report(dir, ProcessRole::Agent, i)));
+    for r in reports {
+        assert_eq!(
+            r.loop_stats.allocations,
+            Some(0),
+            "{:?} {}: heap allocations on the loop thread over {} ticks",
+            r.role,
+            r.node,
+            r.loop_stats.ticks_run
+        );
+    }
+}
+
 /// Nothing lost silently on one edge of an agent's report (`who` names it in the
 /// message): every sample received was accepted or rejected with a reason, and every one
 /// accepted reached the loop's inbox or is counted lost on the way (`queue_dropped`).

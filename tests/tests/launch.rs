@@ -293,6 +293,8 @@ fn agrees_with_the_simulator(ran: &Ran, name: &str) {
         );
     }
 
+    coop_tests::assert_loops_never_allocated(ran.dir.path(), rt.len() as u32);
+
     // Trajectories: q_i(t) from the agents' ControlStep records against the simulator's
     // CSV at the same step. Measured max |q_rt - q_sim| over the run: 1e-4 to 7e-4 rad on
     // a quiet machine (the ~1 ms network delay against the simulator's exactly one step,

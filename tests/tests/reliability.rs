@@ -721,6 +721,8 @@ fn a_hostile_publisher_is_refused_counted_and_harmless() {
         .map(|r| r.loop_stats.overruns)
         .max()
         .unwrap_or(0);
+    // Nor does the attack make a loop allocate.
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     for (r, i) in reports.iter().zip(1u32..) {
         let s = r.summary.as_ref().unwrap();
         let ls = &r.loop_stats;

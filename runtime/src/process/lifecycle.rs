@@ -138,6 +138,12 @@ impl Process {
         mut report: ProcessReport,
         (stats, neighbour_age): (&crate::rt::LoopStats, HistogramSummary),
     ) -> anyhow::Result<ProcessReport> {
+        if let Some(n) = stats.allocations.filter(|&n| n > 0) {
+            tracing::warn!(
+                "the loop thread allocated {n} times while it ran (real-time rule: never; \
+                 netem corruption re-encodes each corrupted sample, the one known exception)"
+            );
+        }
         if let Some(rec) = &self.record {
             let mut ls = LoopStats::from_loop(
                 self.node,

@@ -11,8 +11,11 @@
 //! - [`sleep_policy::SleepPolicy`], [`sched`] and [`clock`]: how the thread waits, what it asks
 //!   the OS for, and the time base;
 //! - [`steal::StealMonitor`]: the host's steal time beside the loop, to tell a stalled VM
-//!   from a slow step.
+//!   from a slow step;
+//! - [`allocations`]: heap allocations counted per thread, so that a process reports what
+//!   its loop thread allocated (nothing, by the rule above).
 
+pub mod allocations;
 pub mod clock;
 pub mod handoff;
 pub mod histogram;

@@ -39,6 +39,7 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
+use super::allocations;
 use super::clock::{monotonic_now_ns, sleep_until};
 use super::histogram::{Histogram, HistogramSummary};
 use super::sched::{
@@ -182,6 +183,11 @@ pub struct LoopStats {
     pub realtime: RealtimeReport,
     /// Why the loop ended (`None` while running).
     pub stop: Option<StopReason>,
+    /// Heap allocations the loop thread made from its first tick on (the real-time rule:
+    /// 0), brought up to date once per second and at the end; `None` where the process
+    /// does not count them (its global allocator is not
+    /// [`super::allocations::CountingAllocator`], as in the tests).
+    pub allocations: Option<u64>,
 }
 
 /// Fixed-size copy of a loop's statistics, published once per second (and at the end) for
@@ -204,6 +210,9 @@ pub struct LoopStatsSnapshot {
     pub compute: HistogramSummary,
     /// Period jitter digest, ns.
     pub period_jitter: HistogramSummary,
+    /// See [`LoopStats::allocations`] (absent from reports written before it existed).
+    #[serde(default)]
+    pub allocations: Option<u64>,
 }
 
 impl LoopStats {
@@ -218,6 +227,7 @@ impl LoopStats {
             period_jitter: Histogram::new(),
             realtime,
             stop: None,
+            allocations: None,
         }
     }
 
@@ -232,6 +242,7 @@ impl LoopStats {
             lateness: self.lateness.summary(),
             compute: self.compute.summary(),
             period_jitter: self.period_jitter.summary(),
+            allocations: self.allocations,
         }
     }
 }
@@ -522,7 +533,8 @@ where
         realtime.cpu = Some(cpu);
         realtime.cpu_pinning = pin_current_thread(cpu);
     }
-    let stats = LoopStats::new(realtime.clone());
+    let mut stats = LoopStats::new(realtime.clone());
+    stats.allocations = allocations::counting().then_some(0);
     // The receiver lives until `spawn_loop` has received this, which it waits for.
     let _ = ready.send(realtime);
     tick_loop(&cfg, body, shared, &Monotonic, stats)
@@ -551,6 +563,12 @@ where
     let mut deadline = start + index * period;
     let mut previous_woke: Option<u64> = None;
     let mut next_snapshot = 0;
+    let allocations_before = allocations::this_thread();
+    let count_allocations = |stats: &mut LoopStats| {
+        if let Some(n) = &mut stats.allocations {
+            *n = allocations::this_thread() - allocations_before;
+        }
+    };
 
     // Wait for the start in slices, honouring `stop` and `start_now`; the tick's wait
     // phase does the last one. `start_now` moves the first deadline (and the grid) to now.
@@ -629,6 +647,7 @@ where
             skipped_before = 0;
         }
         if end >= next_snapshot {
+            count_allocations(&mut stats);
             shared.snapshot.write(stats.snapshot(end));
             next_snapshot = end + SNAPSHOT_INTERVAL_NS;
         }
@@ -640,6 +659,7 @@ where
         }
     };
     stats.stop = Some(reason);
+    count_allocations(&mut stats);
     shared.snapshot.write(stats.snapshot(clock.now_ns()));
     stats
 }
@@ -1084,6 +1104,8 @@ mod tests {
         let stats = handle.join().unwrap();
         assert_eq!(snapshot.ticks_run, 3);
         assert_eq!(snapshot.lateness, stats.lateness.summary());
+        // This test binary's allocator counts nothing: not counted, rather than 0.
+        assert_eq!((snapshot.allocations, stats.allocations), (None, None));
     }
 
     #[test]

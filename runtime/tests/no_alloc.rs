@@ -1,7 +1,7 @@
 //! After construction, stepping and sampling a node never touches the heap: the loop
 //! thread of an agent runs `Node::step` and `Node::sample` once per control period and
-//! must not allocate (real-time rule). A counting global allocator with a per-thread
-//! counter checks it over 1000 steps of a chapter-5 two-link node and of chapter-3 nodes
+//! must not allocate (real-time rule). The agent's counting global allocator
+//! (`runtime::rt::allocations`, a per-thread counter) checks it over 1000 steps of a chapter-5 two-link node and of chapter-3 nodes
 //! (neuro-adaptive BCF on the example 3.4.1 followers, and pinned consensus), fed through
 //! the same neighbour slots as the simulator, and over 1000 periods of every follower and
 //! the leader of every shipped scenario as an agent runs them.
@@ -12,63 +12,13 @@ use common::node::inbox::FateEvent;
 use common::node::Node;
 use common::sample::Sample;
 use common::scenario::Scenario;
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
+use runtime::rt::allocations::{counting, during as allocations_during, CountingAllocator};
 use std::hint::black_box;
 use std::path::PathBuf;
 
-thread_local! {
-    /// Heap allocations (alloc, alloc_zeroed, realloc) made by this thread so far. A
-    /// `const` initialised `Cell` has no destructor, so touching it never allocates.
-    static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
-}
-
-/// The system allocator, counting every allocation in the calling thread's counter.
-struct CountingAllocator;
-
-fn count_one() {
-    // `try_with`: during thread teardown the slot may be gone; such allocations are not
-    // inside any measured region.
-    let _ = ALLOCATIONS.try_with(|n| n.set(n.get() + 1));
-}
-
-// SAFETY: every method forwards to `System` with the caller's arguments unchanged, so the
-// `GlobalAlloc` contract is `System`'s; the counter is a thread-local `Cell`, which is
-// neither allocated nor shared between threads.
-unsafe impl GlobalAlloc for CountingAllocator {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded unchanged, see above.
-        unsafe { System.alloc(layout) }
-    }
-
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded unchanged, see above.
-        unsafe { System.alloc_zeroed(layout) }
-    }
-
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        count_one();
-        // SAFETY: forwarded unchanged, see above.
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        // SAFETY: forwarded unchanged, see above.
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
+/// The agent's and leader's allocator (runtime::rt::allocations), counting per thread.
 #[global_allocator]
 static ALLOCATOR: CountingAllocator = CountingAllocator;
-
-/// Allocations made by this thread while `f` runs.
-fn allocations_during<R>(f: impl FnOnce() -> R) -> (u64, R) {
-    let before = ALLOCATIONS.with(Cell::get);
-    let r = f();
-    (ALLOCATIONS.with(Cell::get) - before, r)
-}
 
 const STEPS: u64 = 1000;
 
@@ -233,6 +183,7 @@ fn every_shipped_scenario_runs_its_periods_without_allocating() {
 /// The counter is live: an allocation made on purpose is seen, and so is a growth.
 #[test]
 fn the_counter_sees_allocations() {
+    assert!(counting(), "the counting allocator is installed");
     let (n, v) = allocations_during(|| black_box(Vec::<f64>::with_capacity(16)));
     assert_eq!(n, 1);
     let (n, _) = allocations_during(|| {
@@ -446,4 +397,33 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
     }
     assert_eq!(steps, STEPS - STEPS / 7);
     assert_eq!(total, 0, "heap allocations in a ticked follower's periods");
+}
+
+/// A real loop thread ([`runtime::rt::spawn_loop`]) reports what its ticks allocated, as an
+/// agent's report does (`loop_stats.allocations`): nothing for a body that does not
+/// allocate, each allocation of one that does (its setup, which may, not counted).
+#[test]
+fn a_loop_reports_the_allocations_of_its_ticks() {
+    use runtime::rt::{spawn_loop, Flow, LoopConfig, Tick};
+    let run = |allocating_tick: Option<u64>| {
+        let cfg = LoopConfig {
+            max_ticks: Some(20),
+            ..LoopConfig::new("alloc-loop", 1_000_000)
+        };
+        let mut ticks = 0;
+        let handle = spawn_loop(cfg, move |_: &Tick| {
+            ticks += 1;
+            if Some(ticks) == allocating_tick {
+                black_box(Box::new(ticks));
+            }
+            Flow::Continue
+        })
+        .unwrap();
+        let stats = handle.join().unwrap();
+        assert_eq!(stats.ticks_run, 20);
+        assert_eq!(stats.snapshot(0).allocations, stats.allocations);
+        stats.allocations
+    };
+    assert_eq!(run(None), Some(0));
+    assert_eq!(run(Some(7)), Some(1));
 }
