@@ -103,6 +103,7 @@ fn agents_hear_only_in_neighbours_and_reject_foreign_publishers() {
         out.text()
     );
 
+    coop_tests::assert_loops_never_allocated(dir.path(), graph.n() as u32);
     for i in 1..=graph.n() as u32 {
         let report = read_report(dir.path(), ProcessRole::Agent, i);
         assert_eq!(report.ended, Ended::Completed, "agent {i}");

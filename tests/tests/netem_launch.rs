@@ -80,6 +80,8 @@ fn netem_on_one_edge_is_applied_measured_and_drawn_as_in_the_simulator() {
     let out = coop_launch(SCENARIO, DURATION_S, &dir, &["--set", IMPAIRMENT])
         .wait(Duration::from_secs(120));
     assert!(out.status.success(), "coop launch failed:\n{}", out.text());
+    // Delays, drops and reordering are the loop's inbox work: still no allocation.
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
 
     // `coop analyze` from the files alone: the configured impairment next to the measured.
     let (text, analysis) = coop_analyze(&dir);
@@ -203,6 +205,7 @@ fn agents_that_lose_their_path_to_the_leader_report_it_as_the_simulator_does() {
         timeout.into(),
     ];
     let sim = simulate(SCENARIO, &overrides, &mut NoObserver);
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     for i in 1..=5u32 {
         let report = read_report(dir.path(), ProcessRole::Agent, i);
         let real = report

@@ -53,6 +53,8 @@ fn an_overloaded_loop_counts_its_overruns_skips_and_stays_on_its_deadlines() {
         &[format!("time.duration_s={duration_s}")],
         &mut NoObserver,
     );
+    // Overruns and the skipped ticks' longer steps allocate nothing either.
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         let ls = &r.loop_stats;
@@ -206,6 +208,7 @@ fn assert_ended_by_a_signal_at_t0(dir: &RunDir) {
     }
     let leader = read_report(dir.path(), ProcessRole::Leader, 0);
     assert_eq!((leader.ended, leader.t_end_s), (Ended::Signal, 0.0));
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     assert_files_complete(dir, 6);
 }
 
@@ -441,6 +444,9 @@ fn a_killed_agent_is_restarted_rejoins_and_resynchronises() {
     // beacon (up to 0.5 s, 256 arrivals a queue holds): its queues lost none on the way
     // in but what came after its last step (0 and 1 in two runs).
     assert!(report.rx_queue_dropped < 64, "{report:?}");
+    // Its loop joined the run under way (the reference caught up period by period) and its
+    // neighbours' loops saw it go and come back: no allocation in any of them.
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     // The neighbours ran on their live links meanwhile, bounded.
     for i in [1u32, 5] {
         let e = tracking(&dir.join(&format!("agent-{i}.mcap")), i);
@@ -497,6 +503,9 @@ fn a_lost_leader_is_held_then_resumed_when_it_returns() {
     eprintln!("leader killed at t = 3 s (about), resumed at t = {resumed_t:.3} s");
     assert!(resumed_t > 3.0 && resumed_t < 8.0, "{resumed_t}");
     let sim = simulate(SCENARIO, &["time.duration_s=12".into()], &mut NoObserver);
+    // The agents held the reference through the loss, and the restarted leader's loop
+    // rejoined: none of it allocates.
+    coop_tests::assert_loops_never_allocated(dir.path(), 5);
     for i in 1..=5u32 {
         let r = read_report(dir.path(), ProcessRole::Agent, i);
         let s = r.summary.as_ref().expect("summary");

@@ -186,7 +186,7 @@ pub struct LoopStats {
     /// Heap allocations the loop thread made from its first tick on (the real-time rule:
     /// 0), brought up to date once per second and at the end; `None` where the process
     /// does not count them (its global allocator is not
-    /// [`super::allocations::CountingAllocator`], as in the tests).
+    /// [`super::allocations::CountingAllocator`], as in runtime's unit tests).
     pub allocations: Option<u64>,
 }
 
@@ -563,12 +563,6 @@ where
     let mut deadline = start + index * period;
     let mut previous_woke: Option<u64> = None;
     let mut next_snapshot = 0;
-    let allocations_before = allocations::this_thread();
-    let count_allocations = |stats: &mut LoopStats| {
-        if let Some(n) = &mut stats.allocations {
-            *n = allocations::this_thread() - allocations_before;
-        }
-    };
 
     // Wait for the start in slices, honouring `stop` and `start_now`; the tick's wait
     // phase does the last one. `start_now` moves the first deadline (and the grid) to now.
@@ -584,6 +578,12 @@ where
         clock.sleep_until(now + START_SLICE_NS);
     }
 
+    let allocations_before = allocations::this_thread();
+    let count_allocations = |stats: &mut LoopStats| {
+        if let Some(n) = &mut stats.allocations {
+            *n = allocations::this_thread() - allocations_before;
+        }
+    };
     let reason = loop {
         if shared.stop.load(Ordering::Acquire) {
             break StopReason::Requested;
