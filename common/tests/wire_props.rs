@@ -4,7 +4,9 @@
 //! a bit flipped anywhere.
 
 use common::sample::{Sample, MAX_DIM, MAX_ORDER};
-use common::wire::{check_state, NodeState, StartAnnouncement, StateReject, Time};
+use common::wire::{
+    check_state, check_state_reason, NodeState, StartAnnouncement, StateReject, Time,
+};
 use proptest::prelude::*;
 
 /// Any sample the senders can publish: shapes within the limits, finite values, stamps
@@ -96,6 +98,138 @@ proptest! {
             Err((reason, detail)) => prop_assert!(
                 StateReject::ALL.contains(&reason) && !detail.is_empty()
             ),
+        }
+    }
+}
+
+/// The verdict of the receive checks as they were written on the `cdr` crate's
+/// deserialiser (before the heap-free reader, stop 29): the oracle the reader is held to.
+fn cdr_verdict(
+    bytes: &[u8],
+    source: u32,
+    (dim, orders): (usize, usize),
+) -> Result<Sample, StateReject> {
+    const WIRE_VERSION: u16 = common::wire::WIRE_VERSION;
+    if let [0, 1, 0, 0, v0, v1, ..] = *bytes {
+        if u16::from_le_bytes([v0, v1]) != WIRE_VERSION {
+            return Err(StateReject::Version);
+        }
+    }
+    if bytes.len() > NodeState::MAX_ENCODED_LEN {
+        return Err(StateReject::Malformed);
+    }
+    let m: NodeState = cdr::deserialize(bytes).map_err(|_| StateReject::Malformed)?;
+    if bytes.len() != NodeState::encoded_len(m.x.len()) {
+        return Err(StateReject::Malformed);
+    }
+    if m.version != WIRE_VERSION {
+        return Err(StateReject::Version);
+    }
+    let non_finite = !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite());
+    let invalid = if non_finite {
+        StateReject::NonFinite
+    } else {
+        StateReject::Shape
+    };
+    let d = m.dim as usize;
+    if d == 0 || d > MAX_DIM {
+        return Err(invalid);
+    }
+    if !m.x.len().is_multiple_of(d) || m.x.len() / d > MAX_ORDER || m.x.is_empty() {
+        return Err(invalid);
+    }
+    if non_finite {
+        return Err(invalid);
+    }
+    let mut s = Sample::zeros(m.node, d, m.x.len() / d);
+    (s.seq, s.hops, s.q, s.t, s.stamp_ns) = (m.seq, m.hops, m.q, m.t, m.stamp.as_ns());
+    for (i, v) in m.x.iter().enumerate() {
+        s.x[i / d][i % d] = *v;
+    }
+    if s.node != source {
+        return Err(StateReject::NodeMismatch);
+    }
+    if (d, s.orders as usize) != (dim, orders) {
+        return Err(StateReject::Shape);
+    }
+    if s.q < 0.0 {
+        return Err(StateReject::Implausible);
+    }
+    Ok(s)
+}
+
+/// The heap-free reader's verdict, as the subscriber (`check_state`) and the loop's
+/// inbox (`check_state_reason`) give it.
+fn verdicts(bytes: &[u8], source: u32, shape: (usize, usize)) -> [Result<Sample, StateReject>; 2] {
+    [
+        check_state(bytes, source, shape).map_err(|(reason, _)| reason),
+        check_state_reason(bytes, source, shape),
+    ]
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(300))]
+
+    /// Every single-bit flip of a valid state, at every bit of it (what netem corruption
+    /// does), is judged as the `cdr` crate's decoder judged it, sample and reason alike;
+    /// and the stack encoding the inbox flips is the wire's own, byte for byte.
+    #[test]
+    fn every_bit_flip_gets_the_cdr_decoders_verdict(s in sample(), other_edge in any::<bool>()) {
+        let bytes = NodeState::from_sample(&s).encode();
+        let mut wire = [0; NodeState::MAX_ENCODED_LEN];
+        let len = NodeState::encode_sample_into(&s, &mut wire);
+        prop_assert_eq!(&wire[..len], &bytes[..]);
+        // The edge's own shape, or another (the flip then must also fail the shape check).
+        let shape = if other_edge {
+            ((s.dim as usize % MAX_DIM) + 1, s.orders as usize)
+        } else {
+            (s.dim as usize, s.orders as usize)
+        };
+        for b in 0..bytes.len() * 8 {
+            let mut flipped = bytes.clone();
+            flipped[b / 8] ^= 1 << (b % 8);
+            let want = cdr_verdict(&flipped, s.node, shape);
+            for got in verdicts(&flipped, s.node, shape) {
+                prop_assert_eq!(&got, &want, "bit {} of {} bytes", b, bytes.len());
+            }
+        }
+    }
+
+    /// Arbitrary bytes, with or without a CDR header of either byte order in front, cut
+    /// valid states, big-endian and parameter-list encodings and states with a tail: the
+    /// same verdict as the `cdr` crate's decoder.
+    #[test]
+    fn any_payload_gets_the_cdr_decoders_verdict(
+        s in sample(),
+        noise in proptest::collection::vec(any::<u8>(), 0..260),
+        header in 0..4u8,
+        cut in any::<prop::sample::Index>(),
+    ) {
+        let shape = (s.dim as usize, s.orders as usize);
+        let bytes = NodeState::from_sample(&s).encode();
+        let be = cdr::serialize::<_, _, cdr::CdrBe>(&NodeState::from_sample(&s), cdr::Infinite).unwrap();
+        let mut headed = vec![0, header, 0, 0];
+        headed.extend_from_slice(&noise);
+        let mut tailed = bytes.clone();
+        tailed.extend_from_slice(&noise);
+        // The parameter-list kinds (2: big-endian, 3: little-endian) of the same bytes,
+        // which the `cdr` crate reads as plain CDR.
+        let (mut pl_be, mut pl_le) = (be.clone(), bytes.clone());
+        (pl_be[1], pl_le[1]) = (2, 3);
+        let payloads = [
+            noise.clone(),
+            headed,
+            bytes[..cut.index(bytes.len())].to_vec(),
+            be,
+            pl_be,
+            pl_le,
+            tailed,
+        ];
+        for p in &payloads {
+            let want = cdr_verdict(p, s.node, shape);
+            for got in verdicts(p, s.node, shape) {
+                prop_assert_eq!(&got, &want, "{:?}", p);
+            }
         }
     }
 }

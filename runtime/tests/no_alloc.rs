@@ -291,16 +291,17 @@ gains = [1.0, 2.0]
 /// The delay is short because extrapolation over longer ages destabilises ch5 (measured:
 /// with processing delay it diverges within 0.3 s from 5 ms on; README, "Network impairment
 /// in the scenario").
-/// Corruption is left out: a corrupted message is re-encoded to flip its bit, which
-/// allocates (documented on `Inbox::refresh`).
+/// Corruption too: a corrupted message is re-encoded on the stack, its bit flipped and
+/// judged without the heap (`check_state_reason`), refused or used (a flipped exponent
+/// beyond `max_abs_state` refused as implausible, as an experiment with corruption sets it).
 #[test]
 fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenarios/ch5_manipulators.toml");
     let overrides = [
-        "netem.default={delay_ms=2.0,jitter_ms=1.0,loss={model=\"bernoulli\",p=0.1},duplicate=0.05}",
+        "netem.default={delay_ms=2.0,jitter_ms=1.0,loss={model=\"bernoulli\",p=0.1},duplicate=0.05,corrupt=0.05}",
         "netem.edges=[{from=0,to=1,outages=[{start_s=0.3,end_s=0.6}]}]",
         "netem.switches=[{at_s=0.5,edge={from=2,to=3},up=false}]",
-        "robustness={stale=\"extrapolate\",link_timeout_s=0.1,processing_delay=true}",
+        "robustness={stale=\"extrapolate\",link_timeout_s=0.1,processing_delay=true,max_abs_state=100.0}",
     ]
     .map(String::from);
     let s = Scenario::load(&path, &overrides).unwrap_or_else(|e| panic!("{e}"));
@@ -353,6 +354,25 @@ fn ch5_nodes_with_netem_inboxes_offer_refresh_and_step_without_allocating() {
         .map(|e| e.counts().dropped.iter().sum::<u64>())
         .sum();
     assert!(lost > 0, "netem was on the path");
+    // What only a flipped bit produces here: a payload that is no longer a sample of its
+    // sender (malformed, another version, shape or node, a non-finite value).
+    use common::wire::StateReject::{Malformed, NodeMismatch, NonFinite, Shape, Version};
+    let (corrupted, refused) = followers
+        .iter()
+        .flat_map(|f| f.inbox().edges().iter().chain(f.inbox().leader()))
+        .map(|e| {
+            let r = &e.counts().rejected;
+            let by_flip = [Malformed, Version, Shape, NonFinite, NodeMismatch];
+            (
+                e.counts().corrupted,
+                by_flip.map(|k| r[k.index()]).iter().sum::<u64>(),
+            )
+        })
+        .fold((0, 0), |(c, r), (dc, dr)| (c + dc, r + dr));
+    assert!(
+        corrupted > 0 && refused > 0 && refused < corrupted,
+        "corrupted samples judged, some refused, some used: {corrupted} corrupted, {refused} refused"
+    );
 }
 
 /// An agent's period ([`common::node::ticked::TickedFollower`], what the agent loop and

@@ -3,8 +3,8 @@
 //!
 //! One [`Inbox`] per follower, used by the simulator (virtual time) and by the agent
 //! loop (real time) alike: no threads, no clock (time is the caller's `now_s`, scenario
-//! seconds), and no allocation after [`Inbox::new`] except when a corrupted message is
-//! re-encoded to flip its bit (see [`Inbox::refresh`]). The data path it holds is
+//! seconds), and no allocation after [`Inbox::new`] (a corrupted message is re-encoded
+//! on the stack to flip its bit: see [`Inbox::refresh`]). The data path it holds is
 //! `sender publishes -> offer -> netem link (optional) -> poll -> validation -> slot ->
 //! refresh -> Neighbourhood`, with every sample's fate counted per edge ([`EdgeCounts`])
 //! and reported, one [`FateEvent`] per sample, to the caller's sink (the recorder).
@@ -21,7 +21,7 @@ use crate::controllers::{Neighbour, Neighbourhood};
 use crate::sample::{Sample, MAX_DIM, MAX_ORDER, NO_LEADER_PATH};
 use crate::topology::WeightSwitch;
 use crate::wire::{
-    check_magnitude, check_seq, check_state, check_time, seq_horizon, NodeState, StateReject,
+    check_magnitude, check_seq, check_state_reason, check_time, seq_horizon, NodeState, StateReject,
 };
 use netem::{ConfigError, DropReason, EdgeConfig, EdgeId, JitterDist, Link, NetemConfig, Verdict};
 use serde::{Deserialize, Serialize};
@@ -784,10 +784,11 @@ impl Inbox {
     /// laws form `d_i + b_i` and the NLSR (5.8) over the live links only.
     ///
     /// A message netem corrupted is encoded as the CDR `NodeState` it would be on the
-    /// wire, its bit flipped, and decoded with the runtime's validation: refused ones are
-    /// counted under their [`StateReject`], accepted ones (the flip still decodes) are used as
-    /// a real network would. This path allocates (the wire encoding), once per corrupted
-    /// message. Every fate decided here (used, superseded, stale, rejected) goes to `sink`.
+    /// wire (into a buffer on the stack), its bit flipped, and judged by the runtime's
+    /// validation ([`crate::wire::check_state_reason`], the subscriber's verdict without
+    /// its words or the heap): refused ones are counted under their [`StateReject`],
+    /// accepted ones (the flip still decodes) are used as a real network would. Every fate
+    /// decided here (used, superseded, stale, rejected) goes to `sink`.
     pub fn refresh(
         &mut self,
         now_s: f64,
@@ -928,9 +929,11 @@ fn drain(e: &mut InEdge, now_s: f64, (node, dim, orders): (u32, usize, usize), s
             None => Ok(d.item),
             Some(flip) => {
                 e.counts.corrupted += 1;
-                let mut bytes = NodeState::from_sample(&d.item).encode();
-                flip.apply(&mut bytes);
-                check_state(&bytes, e.source, (dim, orders)).map_err(|(reason, _)| reason)
+                let mut wire = [0; NodeState::MAX_ENCODED_LEN];
+                let len = NodeState::encode_sample_into(&d.item, &mut wire);
+                let bytes = &mut wire[..len];
+                flip.apply(bytes);
+                check_state_reason(bytes, e.source, (dim, orders))
             }
         };
         match sample {

@@ -1,9 +1,11 @@
 //! The checks every receiver applies to a `NodeState` payload from a known sender, in one
 //! place: the runtime's subscriber (after its transport checks: key, attachment) and the
-//! simulator's inbox (for corrupted messages) both call [`check_state`]; both refuse a
+//! simulator's and the agent's inbox (for corrupted messages, without the heap:
+//! [`check_state_reason`]) give the same verdict on the same bytes; both refuse a
 //! sequence number from beyond the receiver's clock with [`check_seq`].
 
-use super::{NodeState, WireError};
+use super::node_state::Fault;
+use super::NodeState;
 use crate::sample::Sample;
 
 /// Why a state payload from a known sender was refused.
@@ -136,55 +138,94 @@ pub fn check_time(t: f64, seq: u64, now_s: f64, period_s: f64) -> Result<(), Sta
 pub fn check_state(
     bytes: &[u8],
     source: u32,
-    (dim, orders): (usize, usize),
+    shape: (usize, usize),
 ) -> Result<Sample, (StateReject, String)> {
-    let sample = NodeState::decode_sample(bytes).map_err(|e| {
-        let reason = match &e {
-            WireError::Malformed { .. } => StateReject::Malformed,
-            WireError::Version { .. } => StateReject::Version,
-            WireError::Invalid { .. } if has_non_finite(bytes) => StateReject::NonFinite,
-            WireError::Invalid { .. } => StateReject::Shape,
-        };
-        (reason, e.to_string())
-    })?;
-    if sample.node != source {
-        return Err((
-            StateReject::NodeMismatch,
-            format!(
-                "payload claims node {} on the key of node {source}",
-                sample.node
+    verdict(bytes, source, shape).map_err(|r| (r.reason(), r.detail(bytes.len())))
+}
+
+/// [`check_state`]'s verdict without its detail, and without the heap: what the real-time
+/// loop runs on a sample netem corrupted (its inbox), the same reason for the same bytes.
+pub fn check_state_reason(
+    bytes: &[u8],
+    source: u32,
+    shape: (usize, usize),
+) -> Result<Sample, StateReject> {
+    verdict(bytes, source, shape).map_err(|r| r.reason())
+}
+
+/// Why [`verdict`] refused a payload, before it is worded.
+enum Refusal {
+    /// Not a usable `NodeState` at all.
+    Wire(Fault),
+    /// The node id inside it (`claimed`) is not the sender's.
+    NodeMismatch { claimed: u32, source: u32 },
+    /// `(orders, dim)` of the payload, `(dim, orders)` of the edge.
+    Shape { got: (u8, u8), edge: (usize, usize) },
+    /// A negative `q` of Lemma 3.1.
+    NegativeQ(f64),
+}
+
+impl Refusal {
+    fn reason(&self) -> StateReject {
+        match self {
+            Refusal::Wire(Fault::Malformed(_)) => StateReject::Malformed,
+            Refusal::Wire(Fault::Version(_)) => StateReject::Version,
+            Refusal::Wire(Fault::Invalid { non_finite, .. }) => {
+                if *non_finite {
+                    StateReject::NonFinite
+                } else {
+                    StateReject::Shape
+                }
+            }
+            Refusal::NodeMismatch { .. } => StateReject::NodeMismatch,
+            Refusal::Shape { .. } => StateReject::Shape,
+            Refusal::NegativeQ(_) => StateReject::Implausible,
+        }
+    }
+
+    /// The human-readable detail, for a payload of `len` bytes.
+    fn detail(&self, len: usize) -> String {
+        match *self {
+            Refusal::Wire(f) => f.wire_error(len).to_string(),
+            Refusal::NodeMismatch { claimed, source } => {
+                format!("payload claims node {claimed} on the key of node {source}")
+            }
+            Refusal::Shape {
+                got: (orders, dim),
+                edge: (edge_dim, edge_orders),
+            } => format!(
+                "{orders} orders of {dim} components, this edge carries {edge_orders} of {edge_dim}"
             ),
-        ));
+            Refusal::NegativeQ(q) => {
+                format!("q = {q} is negative; Lemma 3.1's q is positive (0: no path)")
+            }
+        }
+    }
+}
+
+/// The checks of [`check_state`], in its order, without the heap.
+fn verdict(bytes: &[u8], source: u32, (dim, orders): (usize, usize)) -> Result<Sample, Refusal> {
+    let sample = NodeState::parse(bytes).map_err(Refusal::Wire)?;
+    if sample.node != source {
+        return Err(Refusal::NodeMismatch {
+            claimed: sample.node,
+            source,
+        });
     }
     if (sample.dim as usize, sample.orders as usize) != (dim, orders) {
-        return Err((
-            StateReject::Shape,
-            format!(
-                "{} orders of {} components, this edge carries {orders} of {dim}",
-                sample.orders, sample.dim
-            ),
-        ));
+        return Err(Refusal::Shape {
+            got: (sample.orders, sample.dim),
+            edge: (dim, orders),
+        });
     }
     // Lemma 3.1's q = (L+B)^-1 1 is positive, and a node without a path publishes 0. A
     // negative q_j could cancel the 1 of the receiver's Jacobi step (1 + a_ij q_j ~ 0)
     // and make its p_i = 1/q_i, which scales the tuning laws (3.31-3.32), unbounded;
     // with every q_j >= 0, p_i <= d_i + b_i.
     if sample.q < 0.0 {
-        return Err((
-            StateReject::Implausible,
-            format!(
-                "q = {} is negative; Lemma 3.1's q is positive (0: no path)",
-                sample.q
-            ),
-        ));
+        return Err(Refusal::NegativeQ(sample.q));
     }
     Ok(sample)
-}
-
-/// Whether a payload `decode_sample` found invalid carries a NaN or infinite value.
-fn has_non_finite(bytes: &[u8]) -> bool {
-    cdr::deserialize::<NodeState>(bytes)
-        .is_ok_and(|m| !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite()))
 }
 
 #[cfg(test)]

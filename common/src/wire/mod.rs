@@ -12,7 +12,8 @@ mod start;
 mod time;
 
 pub use check::{
-    check_magnitude, check_seq, check_state, check_time, seq_horizon, StateReject, SEQ_LEAD_S,
+    check_magnitude, check_seq, check_state, check_state_reason, check_time, seq_horizon,
+    StateReject, SEQ_LEAD_S,
 };
 pub use node_state::NodeState;
 pub use start::StartAnnouncement;

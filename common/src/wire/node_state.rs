@@ -1,6 +1,6 @@
 //! `coop_msgs/NodeState`: one node's derivative stack, published every control period.
 
-use super::{decode, encode, Time, WireError, WIRE_VERSION};
+use super::{encode, Time, WireError, WIRE_VERSION};
 use crate::sample::{Sample, MAX_DIM, MAX_ORDER};
 use serde::{Deserialize, Serialize};
 
@@ -89,74 +89,267 @@ impl NodeState {
     }
 
     /// Decodes and validates a payload into a [`Sample`]: wrong version, impossible shape
-    /// or non-finite values are errors, never panics.
+    /// or non-finite values are errors, never panics. Reads the CDR in place
+    /// ([`NodeState::parse`]): the heap is touched only to word an error.
     pub fn decode_sample(bytes: &[u8]) -> Result<Sample, WireError> {
-        const WHAT: &str = "NodeState";
-        let malformed = |reason: String| WireError::Malformed {
-            what: WHAT,
-            len: bytes.len(),
-            reason,
-        };
-        // The version first where it can be read before decoding (after the CDR_LE header
-        // coop writes), so that a sender of another version is told apart from garbage
-        // however its layout differs; in another byte order, after decoding.
+        Self::parse(bytes).map_err(|f| f.wire_error(bytes.len()))
+    }
+
+    /// [`NodeState::decode_sample`] without the heap: what the loop thread runs on a
+    /// sample netem corrupted ([`crate::wire::check_state_reason`]). The checks, in order:
+    /// a version other than [`WIRE_VERSION`] readable after coop's CDR_LE header; a
+    /// payload longer than any NodeState; the CDR of the fields as the `cdr` crate reads
+    /// it (the second header byte 0 or 2 for big-endian, 1 or 3 for little-endian, the
+    /// first and the options ignored; primitives aligned on their size from the end of
+    /// the header, padding not checked; the end of input inside a field is malformed);
+    /// no bytes after the message; the version; the shape; finite values.
+    pub(crate) fn parse(bytes: &[u8]) -> Result<Sample, Fault> {
         if let [0, 1, 0, 0, v0, v1, ..] = *bytes {
             let version = u16::from_le_bytes([v0, v1]);
             if version != WIRE_VERSION {
-                return Err(WireError::Version {
-                    what: WHAT,
-                    got: version,
-                });
+                return Err(Fault::Version(version));
             }
         }
-        // Before decoding: a payload longer than any genuine one would be decoded (and
-        // allocated) whole first.
         if bytes.len() > Self::MAX_ENCODED_LEN {
-            return Err(malformed(format!(
-                "longer than any NodeState ({} bytes)",
-                Self::MAX_ENCODED_LEN
-            )));
+            return Err(Fault::Malformed(Malformed::TooLong));
         }
-        let m: NodeState = decode(WHAT, bytes)?;
-        // The CDR decoder ignores bytes after the message: a payload with a tail is not
-        // one a sender encoded.
-        if bytes.len() != Self::encoded_len(m.x.len()) {
-            return Err(malformed(format!(
-                "a NodeState of {} values is {} bytes",
-                m.x.len(),
-                Self::encoded_len(m.x.len())
-            )));
+        let f = Fields::read(bytes)?;
+        if bytes.len() != Self::encoded_len(f.values) {
+            return Err(Fault::Malformed(Malformed::Tail { values: f.values }));
         }
-        if m.version != WIRE_VERSION {
-            return Err(WireError::Version {
-                what: WHAT,
-                got: m.version,
-            });
+        if f.version != WIRE_VERSION {
+            return Err(Fault::Version(f.version));
         }
-        let invalid = |reason: String| WireError::Invalid { what: WHAT, reason };
-        let dim = m.dim as usize;
+        let x = &f.x[..f.values];
+        let non_finite = !f.t.is_finite() || !f.q.is_finite() || x.iter().any(|v| !v.is_finite());
+        let invalid = |kind| Err(Fault::Invalid { kind, non_finite });
+        let dim = f.dim as usize;
         if dim == 0 || dim > MAX_DIM {
-            return Err(invalid(format!("dim {dim} outside 1..={MAX_DIM}")));
+            return invalid(Invalid::Dim(f.dim));
         }
-        if !m.x.len().is_multiple_of(dim) || m.x.len() / dim > MAX_ORDER || m.x.is_empty() {
-            return Err(invalid(format!(
-                "{} values do not form 1..={MAX_ORDER} orders of {dim}",
-                m.x.len()
-            )));
+        if !f.values.is_multiple_of(dim) || f.values / dim > MAX_ORDER || f.values == 0 {
+            let values = f.values;
+            return invalid(Invalid::Orders { values, dim });
         }
-        if !m.t.is_finite() || !m.q.is_finite() || m.x.iter().any(|v| !v.is_finite()) {
-            return Err(invalid(format!("non-finite value from node {}", m.node)));
+        if non_finite {
+            return invalid(Invalid::NonFinite { node: f.node });
         }
-        let mut s = Sample::zeros(m.node, dim, m.x.len() / dim);
-        s.seq = m.seq;
-        s.hops = m.hops;
-        s.q = m.q;
-        s.t = m.t;
-        s.stamp_ns = m.stamp.as_ns();
-        for (i, v) in m.x.iter().enumerate() {
+        let mut s = Sample::zeros(f.node, dim, f.values / dim);
+        s.seq = f.seq;
+        s.hops = f.hops;
+        s.q = f.q;
+        s.t = f.t;
+        s.stamp_ns = f.stamp.as_ns();
+        for (i, v) in x.iter().enumerate() {
             s.x[i / dim][i % dim] = *v;
         }
         Ok(s)
+    }
+
+    /// The CDR_LE bytes of `s` as [`NodeState::from_sample`] and [`NodeState::encode`]
+    /// give them (the same bytes, padding zero), written into `out` without the heap;
+    /// returns their length, [`NodeState::encoded_len`] of the sample's values.
+    pub fn encode_sample_into(s: &Sample, out: &mut [u8; Self::MAX_ENCODED_LEN]) -> usize {
+        out[..4].copy_from_slice(&[0, 1, 0, 0]);
+        let mut w = Cursor { at: 0 };
+        let stamp = Time::from_ns(s.stamp_ns);
+        w.put(out, WIRE_VERSION.to_le_bytes());
+        w.put(out, stamp.sec.to_le_bytes());
+        w.put(out, stamp.nanosec.to_le_bytes());
+        w.put(out, s.node.to_le_bytes());
+        w.put(out, s.seq.to_le_bytes());
+        w.put(out, [s.hops]);
+        w.put(out, s.q.to_le_bytes());
+        w.put(out, s.t.to_le_bytes());
+        w.put(out, u32::from(s.dim).to_le_bytes());
+        w.put(out, (s.dim as u32 * s.orders as u32).to_le_bytes());
+        for v in s.flat() {
+            w.put(out, v.to_le_bytes());
+        }
+        HEADER + w.at
+    }
+}
+
+/// Bytes of the CDR encapsulation header (representation id, options).
+const HEADER: usize = 4;
+
+/// Values a `NodeState` no longer than [`NodeState::MAX_ENCODED_LEN`] can carry.
+const MAX_VALUES: usize = MAX_DIM * MAX_ORDER;
+
+/// A position in the CDR body (from the end of the header), moved on by each primitive
+/// of `N` bytes after the padding that aligns it on `N`, as the `cdr` crate does.
+struct Cursor {
+    at: usize,
+}
+
+impl Cursor {
+    /// Where the next primitive of `N` bytes starts in the whole payload, after padding.
+    fn align<const N: usize>(&mut self) -> usize {
+        self.at = self.at.next_multiple_of(N);
+        let start = HEADER + self.at;
+        self.at += N;
+        start
+    }
+
+    /// The next primitive of `N` bytes of `bytes`; [`Malformed::Truncated`] where the
+    /// input ends first.
+    fn take<const N: usize>(&mut self, bytes: &[u8]) -> Result<[u8; N], Fault> {
+        let start = self.align::<N>();
+        bytes
+            .get(start..start + N)
+            .and_then(|b| b.try_into().ok())
+            .ok_or(Fault::Malformed(Malformed::Truncated))
+    }
+
+    /// Writes the next primitive into `out` (padding left as it is: zero).
+    fn put<const N: usize>(&mut self, out: &mut [u8], v: [u8; N]) {
+        let start = self.align::<N>();
+        out[start..start + N].copy_from_slice(&v);
+    }
+}
+
+/// The fields of a CDR `NodeState` as read from a payload, before any check of what they
+/// hold; `x` in a fixed array (its first `values` entries).
+struct Fields {
+    version: u16,
+    stamp: Time,
+    node: u32,
+    seq: u64,
+    hops: u8,
+    q: f64,
+    t: f64,
+    dim: u32,
+    values: usize,
+    x: [f64; MAX_VALUES],
+}
+
+impl Fields {
+    /// Reads the fields in either byte order; `bytes` is at most
+    /// [`NodeState::MAX_ENCODED_LEN`] long, so a declared count of values beyond
+    /// [`MAX_VALUES`] runs out of input.
+    fn read(bytes: &[u8]) -> Result<Fields, Fault> {
+        let header = bytes
+            .get(..HEADER)
+            .ok_or(Fault::Malformed(Malformed::Truncated))?;
+        let le = match header[1] {
+            0 | 2 => false,
+            1 | 3 => true,
+            other => return Err(Fault::Malformed(Malformed::Encapsulation(other))),
+        };
+        let mut r = Cursor { at: 0 };
+        macro_rules! read {
+            ($t:ty) => {{
+                let b = r.take::<{ std::mem::size_of::<$t>() }>(bytes)?;
+                if le {
+                    <$t>::from_le_bytes(b)
+                } else {
+                    <$t>::from_be_bytes(b)
+                }
+            }};
+        }
+        let version = read!(u16);
+        let stamp = Time {
+            sec: read!(i32),
+            nanosec: read!(u32),
+        };
+        let (node, seq, hops) = (read!(u32), read!(u64), read!(u8));
+        let (q, t, dim) = (read!(f64), read!(f64), read!(u32));
+        let values = read!(u32) as usize;
+        let mut x = [0.0; MAX_VALUES];
+        for slot in x.iter_mut().take(values) {
+            *slot = read!(f64);
+        }
+        if values > MAX_VALUES {
+            // More than the longest payload can hold: the input ends inside them.
+            return Err(Fault::Malformed(Malformed::Truncated));
+        }
+        Ok(Fields {
+            version,
+            stamp,
+            node,
+            seq,
+            hops,
+            q,
+            t,
+            dim,
+            values,
+            x,
+        })
+    }
+}
+
+/// Why a payload is not a usable `NodeState`, found without the heap; worded only when
+/// asked ([`Fault::wire_error`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Fault {
+    /// Not the CDR of a `NodeState`.
+    Malformed(Malformed),
+    /// A `NodeState` of this wire version.
+    Version(u16),
+    /// Decodes, but holds an impossible shape or a non-finite value; `non_finite` when
+    /// any of `t`, `q`, `x` is NaN or infinite, whichever check failed.
+    Invalid { kind: Invalid, non_finite: bool },
+}
+
+/// Why a payload is not the CDR of a `NodeState`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Malformed {
+    /// Longer than any `NodeState`.
+    TooLong,
+    /// Ends inside a field.
+    Truncated,
+    /// An encapsulation kind that is not CDR (its second header byte).
+    Encapsulation(u8),
+    /// Bytes after a message of `values` values.
+    Tail { values: usize },
+}
+
+/// What makes a decoded `NodeState` unusable.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(crate) enum Invalid {
+    /// Components per order outside `1..=MAX_DIM`.
+    Dim(u32),
+    /// A count of values that is not `1..=MAX_ORDER` orders of `dim`.
+    Orders { values: usize, dim: usize },
+    /// A NaN or infinite value, from `node`.
+    NonFinite { node: u32 },
+}
+
+impl Fault {
+    /// The error, worded, of a payload of `len` bytes.
+    pub(crate) fn wire_error(self, len: usize) -> WireError {
+        const WHAT: &str = "NodeState";
+        match self {
+            Fault::Version(got) => WireError::Version { what: WHAT, got },
+            Fault::Malformed(m) => WireError::Malformed {
+                what: WHAT,
+                len,
+                reason: match m {
+                    Malformed::TooLong => format!(
+                        "longer than any NodeState ({} bytes)",
+                        NodeState::MAX_ENCODED_LEN
+                    ),
+                    Malformed::Truncated => "the payload ends inside a field".into(),
+                    Malformed::Encapsulation(b) => {
+                        format!("encapsulation kind {b} is not CDR (0 to 3)")
+                    }
+                    Malformed::Tail { values } => format!(
+                        "a NodeState of {values} values is {} bytes",
+                        NodeState::encoded_len(values)
+                    ),
+                },
+            },
+            Fault::Invalid { kind, .. } => WireError::Invalid {
+                what: WHAT,
+                reason: match kind {
+                    Invalid::Dim(dim) => format!("dim {dim} outside 1..={MAX_DIM}"),
+                    Invalid::Orders { values, dim } => {
+                        format!("{values} values do not form 1..={MAX_ORDER} orders of {dim}")
+                    }
+                    Invalid::NonFinite { node } => format!("non-finite value from node {node}"),
+                },
+            },
+        }
     }
 }
 

@@ -140,8 +140,7 @@ impl Process {
     ) -> anyhow::Result<ProcessReport> {
         if let Some(n) = stats.allocations.filter(|&n| n > 0) {
             tracing::warn!(
-                "the loop thread allocated {n} times while it ran (real-time rule: never; \
-                 netem corruption re-encodes each corrupted sample, the one known exception)"
+                "the loop thread allocated {n} times while it ran (real-time rule: never)"
             );
         }
         if let Some(rec) = &self.record {
