@@ -5,7 +5,7 @@
 
 use common::sample::{Sample, MAX_DIM, MAX_ORDER};
 use common::wire::{
-    check_state, check_state_reason, NodeState, StartAnnouncement, StateReject, Time,
+    check_state, check_state_reason, NodeState, StartAnnouncement, StateReject, Time, WIRE_VERSION,
 };
 use proptest::prelude::*;
 
@@ -109,7 +109,6 @@ fn cdr_verdict(
     source: u32,
     (dim, orders): (usize, usize),
 ) -> Result<Sample, StateReject> {
-    const WIRE_VERSION: u16 = common::wire::WIRE_VERSION;
     if let [0, 1, 0, 0, v0, v1, ..] = *bytes {
         if u16::from_le_bytes([v0, v1]) != WIRE_VERSION {
             return Err(StateReject::Version);
@@ -176,7 +175,8 @@ proptest! {
     #[test]
     fn every_bit_flip_gets_the_cdr_decoders_verdict(s in sample(), other_edge in any::<bool>()) {
         let bytes = NodeState::from_sample(&s).encode();
-        let mut wire = [0; NodeState::MAX_ENCODED_LEN];
+        // A buffer holding anything before (the padding is not left to chance).
+        let mut wire = [0xa5; NodeState::MAX_ENCODED_LEN];
         let len = NodeState::encode_sample_into(&s, &mut wire);
         prop_assert_eq!(&wire[..len], &bytes[..]);
         // The edge's own shape, or another (the flip then must also fail the shape check).
@@ -230,6 +230,91 @@ proptest! {
             for got in verdicts(p, s.node, shape) {
                 prop_assert_eq!(&got, &want, "{:?}", p);
             }
+        }
+    }
+}
+
+/// A value of any kind a corrupted or forged field can hold.
+fn any_value() -> impl Strategy<Value = f64> {
+    prop_oneof![
+        -10.0..10.0f64,
+        any::<f64>(),
+        Just(f64::NAN),
+        Just(f64::INFINITY),
+        Just(-f64::INFINITY),
+        Just(-1.0),
+    ]
+}
+
+/// Any `NodeState` a sender could put on the wire, genuine or not: any version (mostly
+/// this one), any stamp, `dim` and number of values (0 to 30, past the longest), NaN,
+/// infinite and negative values, in any of the four encapsulations the `cdr` crate reads.
+fn any_node_state() -> impl Strategy<Value = Vec<u8>> {
+    (
+        prop_oneof![3 => Just(WIRE_VERSION), 1 => any::<u16>()],
+        (
+            any::<i32>(),
+            any::<u32>(),
+            0..8u32,
+            any::<u64>(),
+            any::<u8>(),
+        ),
+        (any_value(), any_value(), 0..9u32),
+        proptest::collection::vec(any_value(), 0..30),
+        0..4u8,
+    )
+        .prop_map(
+            |(version, (sec, nanosec, node, seq, hops), (q, t, dim), x, kind)| {
+                let m = NodeState {
+                    version,
+                    stamp: Time { sec, nanosec },
+                    node,
+                    seq,
+                    hops,
+                    q,
+                    t,
+                    dim,
+                    x,
+                };
+                let mut bytes = if kind % 2 == 1 {
+                    cdr::serialize::<_, _, cdr::CdrLe>(&m, cdr::Infinite)
+                } else {
+                    cdr::serialize::<_, _, cdr::CdrBe>(&m, cdr::Infinite)
+                }
+                .unwrap();
+                bytes[1] = kind;
+                bytes
+            },
+        )
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(3000))]
+
+    /// Whatever a `NodeState` holds (a version, shape, count or value that is refused, in
+    /// either byte order), whole or with one bit flipped, judged from its own node's key
+    /// on an edge of its own shape or of another: the `cdr` crate's decoder's verdict.
+    #[test]
+    fn any_node_state_gets_the_cdr_decoders_verdict(
+        bytes in any_node_state(),
+        flip in proptest::option::of(any::<prop::sample::Index>()),
+        edge in prop_oneof![Just(None), (1..=MAX_DIM, 1..=MAX_ORDER).prop_map(Some)],
+        other_key in any::<bool>(),
+    ) {
+        let mut bytes = bytes;
+        if let Some(bit) = flip {
+            let b = bit.index(bytes.len() * 8);
+            bytes[b / 8] ^= 1 << (b % 8);
+        }
+        let claimed = cdr::deserialize::<NodeState>(&bytes).map_or(1, |m| m.node);
+        let source = claimed + u32::from(other_key);
+        let own = cdr::deserialize::<NodeState>(&bytes)
+            .map(|m| (m.dim.max(1) as usize, m.x.len() / m.dim.max(1) as usize))
+            .unwrap_or((2, 3));
+        let shape = edge.unwrap_or(own);
+        let want = cdr_verdict(&bytes, source, shape);
+        for got in verdicts(&bytes, source, shape) {
+            prop_assert_eq!(&got, &want);
         }
     }
 }

@@ -1,25 +1,19 @@
 //! Any bytes as a state or start message, as a receiver sees them: `check_state` for the
-//! shapes of the shipped scenarios, and `StartAnnouncement::decode`. Never a panic; the
-//! loop's heap-free verdict (`check_state_reason`) is the subscriber's; a state that
-//! passes re-encodes, on the heap or on the stack alike, to a payload that passes to the
-//! same sample.
+//! shapes of the shipped scenarios, and `StartAnnouncement::decode`. Never a panic; a
+//! state that passes re-encodes, on the heap or on the stack (what the loop's inbox
+//! flips for netem corruption) alike, to a payload that passes to the same sample.
 #![no_main]
 
-use common::wire::{check_state, check_state_reason, NodeState, StartAnnouncement};
+use common::wire::{check_state, NodeState, StartAnnouncement};
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
     // On the key of the node it claims to be, so that a valid state gets past the id check.
     let source = NodeState::decode_sample(data).map_or(1, |s| s.node);
     for shape in [(1, 1), (1, 2), (2, 2), (2, 3), (6, 2)] {
-        let verdict = check_state(data, source, shape);
-        assert_eq!(
-            check_state_reason(data, source, shape),
-            verdict.clone().map_err(|(reason, _)| reason)
-        );
-        if let Ok(s) = verdict {
+        if let Ok(s) = check_state(data, source, shape) {
             let bytes = NodeState::from_sample(&s).encode();
-            let mut wire = [0; NodeState::MAX_ENCODED_LEN];
+            let mut wire = [0xa5; NodeState::MAX_ENCODED_LEN];
             let len = NodeState::encode_sample_into(&s, &mut wire);
             assert_eq!(&wire[..len], &bytes[..]);
             let again = check_state(&bytes, source, shape)

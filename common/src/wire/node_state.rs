@@ -150,6 +150,8 @@ impl NodeState {
     /// give them (the same bytes, padding zero), written into `out` without the heap;
     /// returns their length, [`NodeState::encoded_len`] of the sample's values.
     pub fn encode_sample_into(s: &Sample, out: &mut [u8; Self::MAX_ENCODED_LEN]) -> usize {
+        // The padding between fields is not written below: zero, whatever the buffer held.
+        out.fill(0);
         out[..4].copy_from_slice(&[0, 1, 0, 0]);
         let mut w = Cursor { at: 0 };
         let stamp = Time::from_ns(s.stamp_ns);
@@ -201,7 +203,7 @@ impl Cursor {
             .ok_or(Fault::Malformed(Malformed::Truncated))
     }
 
-    /// Writes the next primitive into `out` (padding left as it is: zero).
+    /// Writes the next primitive into `out` (the padding before it left as it is).
     fn put<const N: usize>(&mut self, out: &mut [u8], v: [u8; N]) {
         let start = self.align::<N>();
         out[start..start + N].copy_from_slice(&v);
