@@ -97,6 +97,28 @@ fn a_state_bound_refuses_what_corruption_makes_implausible() {
         low.len() == 1 && low[0].contains("max_abs_state = 0.5 is below what the leader publishes"),
         "{low:?}"
     );
+    // Corruption without the bound is loaded with a warning naming the edge; with it, not.
+    let unbounded = load("ch5_manipulators.toml", &[corrupt])
+        .unwrap()
+        .warnings();
+    assert!(
+        unbounded.len() == 1
+            && unbounded[0].starts_with(
+                "netem corrupts the samples of 2->3 and robustness.max_abs_state is not set: a \
+                 bit flipped"
+            ),
+        "{unbounded:?}"
+    );
+    let all = "netem.default={corrupt=0.01}";
+    let every = load("ch5_manipulators.toml", &[all]).unwrap().warnings();
+    assert!(
+        every.len() == 1 && every[0].contains("of 0->1, 0->4, 1->2, 2->3, 2->4, 3->1 and 2 more"),
+        "{every:?}"
+    );
+    assert!(load("ch5_manipulators.toml", &[corrupt, bound])
+        .unwrap()
+        .warnings()
+        .is_empty());
     let short = ["time.duration_s=5"];
     assert_eq!(
         run(&short).unwrap().summary,

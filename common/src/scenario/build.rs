@@ -151,8 +151,9 @@ impl Scenario {
     }
 
     /// What loading found worth a warning but not a refusal: phases of the switching
-    /// schedule without a spanning tree rooted at the leader, and a
-    /// `robustness.max_abs_state` that the leader's own samples pass.
+    /// schedule without a spanning tree rooted at the leader, a
+    /// `robustness.max_abs_state` that the leader's own samples pass, netem corruption
+    /// without that bound, and times that are likely not what was meant.
     pub fn warnings(&self) -> Vec<String> {
         let mut out: Vec<String> = self
             .topology()
@@ -167,6 +168,7 @@ impl Scenario {
             })
             .collect();
         out.extend(self.state_bound_warning());
+        out.extend(self.corruption_warning());
         out.extend(self.time_warnings());
         out
     }
@@ -209,6 +211,37 @@ impl Scenario {
             }
         }
         out
+    }
+
+    /// Netem corrupting the samples of some edge while `robustness.max_abs_state` is not
+    /// set: most flipped bits are refused, but one in a value's exponent decodes to a
+    /// finite, huge state that validation takes, and a law that uses it diverges (README,
+    /// "Corruption and the state bound").
+    fn corruption_warning(&self) -> Option<String> {
+        let netem = self.spec.netem.as_ref()?;
+        if self.spec.robustness.max_abs_state.is_some() {
+            return None;
+        }
+        let corrupting: Vec<String> = super::validate::netem_edges(&self.spec)
+            .into_iter()
+            .filter(|&e| netem.edge_config(e).corrupt > 0.0)
+            .map(|e| e.to_string())
+            .collect();
+        if corrupting.is_empty() {
+            return None;
+        }
+        const SHOWN: usize = 6;
+        let more = match corrupting.len().saturating_sub(SHOWN) {
+            0 => String::new(),
+            n => format!(" and {n} more"),
+        };
+        Some(format!(
+            "netem corrupts the samples of {}{more} and robustness.max_abs_state is not set: \
+             a bit flipped in a value's exponent decodes to a finite, huge state that \
+             validation takes, and a law that uses it diverges; set the bound above the \
+             largest state of the run (README, \"Corruption and the state bound\")",
+            corrupting[..corrupting.len().min(SHOWN)].join(", ")
+        ))
     }
 
     /// `robustness.max_abs_state` below the largest value the leader publishes over the

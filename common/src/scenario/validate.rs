@@ -717,6 +717,24 @@ fn check_schedule(s: &ScenarioSpec) -> Result<Vec<(f64, Digraph)>, ScenarioError
 /// The `[netem]` section: netem's own checks (ranges, one rule per edge), every rule and
 /// switch on an edge of the graph or a leader pin (`0 -> i`), and every switch inside the
 /// horizon. Field paths are netem's (`netem.edges[0] (1->2).loss.p`).
+/// Every edge and leader pin of the graph and of its switching schedule, each once, in
+/// order: the edges a `[netem]` section may name.
+pub(super) fn netem_edges(s: &ScenarioSpec) -> Vec<netem::EdgeId> {
+    let phases = std::iter::once((&s.graph.edges, &s.graph.pins))
+        .chain(s.graph.schedule.iter().map(|p| (&p.edges, &p.pins)));
+    let mut edges: Vec<netem::EdgeId> = phases
+        .flat_map(|(edges, pins)| {
+            edges
+                .iter()
+                .map(|e| netem::EdgeId::new(e.from, e.to))
+                .chain(pins.iter().map(|p| netem::EdgeId::new(0, p.node)))
+        })
+        .collect();
+    edges.sort_by_key(|e| (e.from, e.to));
+    edges.dedup();
+    edges
+}
+
 fn check_netem(s: &ScenarioSpec) -> Check {
     let Some(cfg) = &s.netem else {
         return Ok(());
@@ -728,19 +746,7 @@ fn check_netem(s: &ScenarioSpec) -> Check {
         )
     };
     cfg.validate().map_err(fail)?;
-    // Every edge and pin of the graph and of its switching schedule.
-    let phases = std::iter::once((&s.graph.edges, &s.graph.pins))
-        .chain(s.graph.schedule.iter().map(|p| (&p.edges, &p.pins)));
-    let mut topology: Vec<netem::EdgeId> = phases
-        .flat_map(|(edges, pins)| {
-            edges
-                .iter()
-                .map(|e| netem::EdgeId::new(e.from, e.to))
-                .chain(pins.iter().map(|p| netem::EdgeId::new(0, p.node)))
-        })
-        .collect();
-    topology.sort_by_key(|e| (e.from, e.to));
-    topology.dedup();
+    let topology = netem_edges(s);
     cfg.check_edges(&topology).map_err(|e| {
         let known: Vec<String> = topology.iter().map(ToString::to_string).collect();
         let mut err = fail(e);
