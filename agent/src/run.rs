@@ -345,13 +345,13 @@ pub fn run(
         .take()
         .context("the loop ended without an outcome")?;
     let follower = follower.follower();
-    let fates: Vec<_> = follower
-        .inbox()
-        .edges()
-        .iter()
-        .chain(follower.inbox().leader())
-        .map(|e| (e.source(), common::network_report::EdgeReport::of(id, e)))
-        .collect();
+    let inbox_edges = || {
+        follower
+            .inbox()
+            .edges()
+            .iter()
+            .chain(follower.inbox().leader())
+    };
     let mut age = Histogram::new();
     for k in 0..ages.len() {
         if let Some(h) = ages.age(k) {
@@ -385,10 +385,9 @@ pub fn run(
             out_of_order: e.out_of_order(),
             queue_dropped: stage.dropped_from(e.source()),
             left: watch.neighbour(e.source()).map_or(0, |l| l.losses()),
-            fates: fates
-                .iter()
-                .find(|(s, _)| *s == e.source())
-                .map(|(_, f)| f.clone())
+            fates: inbox_edges()
+                .find(|f| f.source() == e.source())
+                .map(|f| common::network_report::EdgeReport::of(id, f))
                 .unwrap_or_default(),
         })
         .collect();
