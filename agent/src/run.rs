@@ -17,11 +17,12 @@ use anyhow::Context;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use runtime::process::live::{EdgeGauges, StepGauge};
+use runtime::process::live::{EdgeGauges, RxGauge, StepGauge};
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
     Direction, Fate, InputKind, LoopInput, MessageSchema, ProcessRole, RefusedPayload, RxReport,
+    RxTotals,
 };
 use runtime::rt::handoff::Handoff;
 use runtime::rt::histogram::Histogram;
@@ -221,6 +222,8 @@ pub fn run(
     let transport_edges = inbox.stats().to_vec();
     let loop_edges = Arc::clone(&edge_gauges);
     let loop_gauge = gauge.clone();
+    let rx_gauge = RxGauge::default();
+    let (loop_rx, loop_stage) = (rx_gauge.clone(), Arc::clone(&stage));
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -303,6 +306,18 @@ pub fn run(
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
                 loop_edges.set(k, age, e.counts().lost() + transport_edges[k].missed());
             }
+            // The receive totals of the tick whose statistics the loop publishes next (the
+            // periodic LoopStats record), counted as the final record counts them.
+            if tick.snapshot_due {
+                let mut totals = RxTotals {
+                    queue: loop_stage.dropped(),
+                    ..RxTotals::default()
+                };
+                for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
+                    totals.add_edge(&e.counts(), transport_edges[k].rejected_total());
+                }
+                loop_rx.set(tick.index, totals);
+            }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).
             // Phase "log" inside: the step record goes to the recorder as it is made.
@@ -328,8 +343,8 @@ pub fn run(
     )?;
     let stats = process.wait_for_loop(
         handle,
-        (dt, Some(&gauge), Some(&edge_gauges)),
-        &state_out,
+        (dt, Some(&gauge), Some(&edge_gauges), &rx_gauge),
+        (&state_out, &host),
         || arrivals.dropped(),
     )?;
     let host = host.finish();

@@ -549,6 +549,7 @@ fn write_two_process_run(dir: &Path) {
         neighbour_age_ns: h0,
         steal_ns: 30_000_000,
         steal_max_per_s_ns: 20_000_000,
+        allocations: 2,
         ..LoopStats::default()
     };
     // The gap the agent's transport counted for LOST_SEQ, on the edge from the leader.
@@ -726,6 +727,11 @@ fn a_two_process_run_gives_edge_and_process_figures() {
         (Some(30.0), Some(20.0))
     );
     assert_eq!(p["compute"]["p99_ms"], 0.05);
+    assert_eq!(p["allocations"], 2);
+    assert!(
+        stdout.contains("WARNING: node 1's loop thread allocated 2 times"),
+        "{stdout}"
+    );
     assert!(stdout.contains("0->1"), "{stdout}");
     assert_eq!(png_size(&out.join("network.png")), figure_size(2));
 

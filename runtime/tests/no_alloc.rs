@@ -12,6 +12,7 @@ use common::node::inbox::FateEvent;
 use common::node::Node;
 use common::sample::Sample;
 use common::scenario::Scenario;
+use runtime::record::{LoopStats, RxTotals};
 use runtime::rt::allocations::{counting, during as allocations_during, CountingAllocator};
 use std::hint::black_box;
 use std::path::PathBuf;
@@ -420,8 +421,9 @@ fn ticked_followers_skip_ticks_deterministically_without_allocating() {
 }
 
 /// A real loop thread ([`runtime::rt::spawn_loop`]) reports what its ticks allocated, as an
-/// agent's report does (`loop_stats.allocations`): nothing for a body that does not
-/// allocate, each allocation of one that does (its setup, which may, not counted).
+/// agent's report does (`loop_stats.allocations`) and its MCAP `LoopStats` record:
+/// nothing for a body that does not allocate, each allocation of one that does (its
+/// setup, which may, not counted).
 #[test]
 fn a_loop_reports_the_allocations_of_its_ticks() {
     use runtime::rt::{spawn_loop, Flow, LoopConfig, Tick};
@@ -442,8 +444,11 @@ fn a_loop_reports_the_allocations_of_its_ticks() {
         let stats = handle.join().unwrap();
         assert_eq!(stats.ticks_run, 20);
         assert_eq!(stats.snapshot(0).allocations, stats.allocations);
-        stats.allocations
+        let steal = runtime::rt::steal::StealStats::default();
+        let snap = stats.snapshot(0);
+        let record = LoopStats::from_loop(1, 0.02, true, &snap, &RxTotals::default(), &steal);
+        (stats.allocations, record.allocations)
     };
-    assert_eq!(run(None), Some(0));
-    assert_eq!(run(Some(7)), Some(1));
+    assert_eq!(run(None), (Some(0), 0));
+    assert_eq!(run(Some(7)), (Some(1), 1));
 }

@@ -17,7 +17,8 @@ summary statistics; for an unfinished file ``NonSeekingReader.iter_decoded_messa
 same messages before it stops.
 
 Prints JSON: {file: {"complete", "stopped", "channels": {topic: count}, "messages",
-"schemas", "attachments", "metadata"}}.
+"schemas", "attachments", "metadata", "loop_stats": {topic: {"is_final", "ticks",
+"overruns", "allocations"} of the topic's last coop_msgs/msg/LoopStats}}}.
 """
 
 import json
@@ -33,6 +34,10 @@ from mcap.records import (
 from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 
+# The loop's own statistics: the fields of each topic's last one that the report carries.
+LOOP_STATS = "coop_msgs/msg/LoopStats"
+LOOP_FIELDS = ("is_final", "ticks", "overruns", "allocations")
+
 # What a truncated stream raises when it runs out of bytes mid-record.
 TRUNCATION_ERRORS = (McapError, EOFError, struct.error, ValueError)
 
@@ -47,6 +52,7 @@ def stream_file(path):
     schemas, channels = {}, {}
     counts = Counter()
     metadata, attachments = [], []
+    loop_stats = {}
     complete, stopped, in_summary, profile = False, None, False, None
     with open(path, "rb") as f:
         try:
@@ -82,13 +88,15 @@ def stream_file(path):
                             f"({channel.message_encoding}, {schema and schema.encoding})"
                         )
                     try:
-                        decoder(record.data)
+                        decoded = decoder(record.data)
                     except Exception as e:  # any decoder failure is fatal
                         raise DecodeFailure(
                             f"{channel.topic} seq {record.sequence} "
                             f"({schema.name}): {type(e).__name__}: {e}"
                         ) from e
                     counts[channel.topic] += 1
+                    if schema.name == LOOP_STATS:
+                        loop_stats[channel.topic] = {f: getattr(decoded, f) for f in LOOP_FIELDS}
                 elif isinstance(record, Metadata):
                     metadata.append({"name": record.name, "values": dict(record.metadata)})
                 elif isinstance(record, Attachment):
@@ -111,6 +119,7 @@ def stream_file(path):
         "schemas": sorted({s.name for s in schemas.values()}),
         "attachments": attachments,
         "metadata": metadata,
+        "loop_stats": loop_stats,
     }
 
 

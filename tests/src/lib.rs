@@ -467,6 +467,24 @@ pub fn assert_loops_never_allocated(dir: &Path, agents: u32) {
             r.loop_stats.ticks_run
         );
     }
+    // And on the record: every LoopStats of every log of the run says 0.
+    for f in mcap_files(dir) {
+        let rec = Recording::read(&f).unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
+        let topics = rec.counts_by_topic().into_keys();
+        for topic in topics.filter(|t| t.ends_with("/loop_stats")) {
+            for m in rec.messages_on(&topic) {
+                if let Ok(Decoded::LoopStats(l)) = m.decode() {
+                    assert_eq!(
+                        l.allocations,
+                        0,
+                        "{}: node {}'s LoopStats",
+                        f.display(),
+                        l.node
+                    );
+                }
+            }
+        }
+    }
 }
 
 /// Nothing lost silently on one edge of an agent's report (`who` names it in the
@@ -577,6 +595,30 @@ pub fn check_with_external_reader(files: &[PathBuf]) -> usize {
             ext["complete"].as_bool(),
             Some(ours.is_complete()),
             "{}: completeness",
+            f.display()
+        );
+        // The loop's own statistics as both readers decode them (the last per topic).
+        let mut loops = serde_json::Map::new();
+        let topics = ours.counts_by_topic().into_keys();
+        for topic in topics.filter(|t| t.ends_with("/loop_stats")) {
+            let last = ours.messages_on(&topic).filter_map(|m| match m.decode() {
+                Ok(Decoded::LoopStats(l)) => Some(l),
+                _ => None,
+            });
+            if let Some(l) = last.last() {
+                let fields = serde_json::json!({
+                    "is_final": l.is_final,
+                    "ticks": l.ticks,
+                    "overruns": l.overruns,
+                    "allocations": l.allocations,
+                });
+                loops.insert(topic, fields);
+            }
+        }
+        assert_eq!(
+            ext["loop_stats"],
+            serde_json::Value::Object(loops),
+            "{}: LoopStats, external vs coop reader",
             f.display()
         );
     }

@@ -244,10 +244,33 @@ fn a_sigkilled_agent_keeps_what_it_had_flushed() {
         "a step logged at {latest_ns} ns, after the agent was dead ({dead_ns} ns)"
     );
 
-    // The external reader agrees on everything before the cut.
+    // Its loop's figures up to its last recorded second: the periodic, non-final
+    // LoopStats (no final one), the last at least a second into the run.
+    let topic = runtime::record::topics::loop_stats(NAME, 2);
+    let stats: Vec<_> = rec
+        .messages_on(&topic)
+        .filter_map(|m| match m.decode() {
+            Ok(Decoded::LoopStats(l)) => Some(*l),
+            _ => None,
+        })
+        .collect();
+    let last = stats.last().expect("the killed agent's periodic LoopStats");
+    assert!(stats.iter().all(|l| !l.is_final), "{stats:?}");
+    assert!(
+        last.t >= 1.0 && last.ticks >= 1000 && last.rx_delivered > 0,
+        "{last:?}"
+    );
+    assert_eq!(last.allocations, 0, "{last:?}");
+    assert!(
+        stats.windows(2).all(|w| w[0].ticks <= w[1].ticks),
+        "{stats:?}"
+    );
+
+    // The external reader agrees on everything before the cut (the last LoopStats too).
     check_with_external_reader(&mcap_files(dir.path()));
 
-    // `coop analyze` reads the run, says the file is incomplete, and analyses the rest.
+    // `coop analyze` reads the run, says the file is incomplete, and analyses the rest,
+    // with the killed agent's loop from its last periodic report.
     let (text, _) = coop_analyze(&dir);
     let line = text
         .lines()
@@ -257,4 +280,11 @@ fn a_sigkilled_agent_keeps_what_it_had_flushed() {
         line.contains("INCOMPLETE"),
         "analyze must flag the killed agent's file: {line}"
     );
+    let row: Vec<&str> = text
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .find(|cols| cols.len() == 12 && cols[0] == "2" && cols[1] == "false")
+        .unwrap_or_else(|| panic!("analyze's process row of node 2, not final:\n{text}"))
+        .to_vec();
+    assert_eq!(row[2], last.ticks.to_string(), "{text}");
 }

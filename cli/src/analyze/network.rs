@@ -342,6 +342,9 @@ pub struct ProcessFigures {
     pub steal_ms: f64,
     /// The largest steal time within one second of the run, ms.
     pub steal_max_per_s_ms: f64,
+    /// Heap allocations of the loop thread from its first tick to the report (the
+    /// real-time rule: 0); `None` where the process did not count them.
+    pub allocations: Option<u64>,
 }
 
 /// Figures of every node that reported loop statistics.
@@ -366,6 +369,7 @@ pub fn processes(run: &RunData) -> Vec<ProcessFigures> {
             neighbour_age: (&l.neighbour_age_ns).into(),
             steal_ms: l.steal_ns as f64 * 1e-6,
             steal_max_per_s_ms: l.steal_max_per_s_ns as f64 * 1e-6,
+            allocations: u64::try_from(l.allocations).ok(),
         })
         .collect()
 }

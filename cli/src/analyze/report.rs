@@ -390,7 +390,7 @@ pub fn tables(a: &Analysis) -> String {
     }
     if !s.processes.is_empty() {
         out += &format!(
-            "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10} {:>9} {:>11}\n",
+            "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10} {:>10} {:>10} {:>10} {:>9} {:>11} {:>7}\n",
             "node",
             "final",
             "ticks",
@@ -401,11 +401,12 @@ pub fn tables(a: &Analysis) -> String {
             "comp_p99",
             "comp_max",
             "steal",
-            "steal_max/s"
+            "steal_max/s",
+            "allocs"
         );
         for p in &s.processes {
             out += &format!(
-                "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>9.1} {:>11.1}\n",
+                "{:>5} {:>6} {:>8} {:>8} {:>8} {:>10.3} {:>10.3} {:>10.3} {:>10.3} {:>9.1} {:>11.1} {:>7}\n",
                 p.node,
                 p.is_final,
                 p.ticks,
@@ -416,11 +417,23 @@ pub fn tables(a: &Analysis) -> String {
                 p.compute.p99_ms,
                 p.compute.max_ms,
                 p.steal_ms,
-                p.steal_max_per_s_ms
+                p.steal_max_per_s_ms,
+                p.allocations.map_or("-".into(), |n| n.to_string())
             );
         }
         out += "(lateness, compute and the host's steal time in ms; steal is machine-wide: \
-                overruns with steal are a stalled host, without it a slow step)\n";
+                overruns with steal are a stalled host, without it a slow step; allocs: heap \
+                allocations of the loop thread, - where not counted)\n";
+        let allocated = s
+            .processes
+            .iter()
+            .filter_map(|p| Some((p.node, p.allocations?)));
+        for (node, n) in allocated.filter(|&(_, n)| n > 0) {
+            out += &format!(
+                "WARNING: node {node}'s loop thread allocated {n} times while it ran \
+                 (real-time rule: never)\n"
+            );
+        }
     }
     out
 }

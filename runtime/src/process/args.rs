@@ -6,7 +6,7 @@ use crate::record::{Clock, ProcessRole, Recorder, RecorderConfig, RecorderMeta};
 use crate::rt::sample_age::MAX_NEIGHBOURS;
 use crate::rt::sched::{CpuLatencyHold, Grant};
 use crate::rt::sleep_policy::SleepPolicy;
-use crate::rt::steal::StealMonitor;
+use crate::rt::steal::{StealMonitor, StealStats};
 use crate::rt::throttling::RtThrottling;
 use crate::rt::LoopConfig;
 use crate::transport::publisher::PublishOptions;
@@ -138,6 +138,11 @@ pub struct LoopHost {
 }
 
 impl LoopHost {
+    /// The host's steal time so far (the monitor's whole intervals).
+    pub fn steal(&self) -> StealStats {
+        self.steal.now()
+    }
+
     /// Stops the steal monitor and drops the CPU-latency request; returns what the report
     /// carries: the steal time of the run, the request's bound (us) with its grant, and
     /// the real-time throttling read at the start.

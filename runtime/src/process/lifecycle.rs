@@ -7,7 +7,8 @@
 //! peers or announcing the start, the loop body, the report's contents) stays in the
 //! binaries.
 
-use crate::process::live::{self, EdgeGauges, LiveStats, StepGauge};
+use crate::process::args::LoopHost;
+use crate::process::live::{self, EdgeGauges, LiveStats, RxGauge, StepGauge};
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
 use crate::record::{
@@ -97,12 +98,18 @@ impl Process {
     /// every second meanwhile ([`live::publish_until_done`]): the scenario time at `dt` s
     /// per tick, the error and input norms of `gauge` and the incoming edges of `edges`
     /// (agents), the drops of `out`'s queue and `more_dropped` (an agent's receive queue);
-    /// and an agent's control steps from `gauge` at 20 Hz.
+    /// and an agent's control steps from `gauge` at 20 Hz. Each of the loop's snapshots
+    /// (about one a second) also goes on the record as a non-final [`LoopStats`], with the
+    /// receive totals the loop stored in `rx` at the same tick (on the ticks announced
+    /// [`crate::rt::Tick::snapshot_due`]), the publisher's drops and `host`'s steal time so
+    /// far, and without
+    /// the per-edge counts of the final one: a process killed before its end leaves its
+    /// loop's figures up to its last second.
     pub fn wait_for_loop(
         &self,
         handle: crate::rt::LoopHandle,
-        (dt, gauge, edges): (f64, Option<&StepGauge>, Option<&EdgeGauges>),
-        out: &StateOut,
+        (dt, gauge, edges, rx): (f64, Option<&StepGauge>, Option<&EdgeGauges>, &RxGauge),
+        (out, host): (&StateOut, &LoopHost),
         more_dropped: impl Fn() -> u64,
     ) -> anyhow::Result<crate::rt::LoopStats> {
         let stats = |snap: &crate::rt::LoopStatsSnapshot| {
@@ -118,12 +125,29 @@ impl Process {
                 edges: edges.map(EdgeGauges::snapshot).unwrap_or_default(),
             }
         };
+        let record = |snap: &crate::rt::LoopStatsSnapshot| {
+            let Some(rec) = &self.record else {
+                return true;
+            };
+            // None: the loop has stored a later tick's totals (its next snapshot is that
+            // tick's), or the snapshot is not of a tick announced due (the loop's last).
+            let Some(totals) = rx.at(snap.last_index) else {
+                return false;
+            };
+            let t = snap.last_index as f64 * dt;
+            let mut ls = LoopStats::from_loop(self.node, t, false, snap, &totals, &host.steal());
+            ls.publish_dropped = out.dropped();
+            // A full recorder queue refuses it (counted in the file's dropped records): the
+            // next one, and the final one, follow.
+            let _ = rec.loop_stats(wall_clock_ns().max(0) as u64, &ls);
+            true
+        };
         live::publish_until_done(
             &self.session,
             (&self.key, self.node),
             (handle, &self.stop),
             gauge,
-            stats,
+            (stats, record),
         )
         .map_err(|e| anyhow::anyhow!("loop thread: {e}"))
     }
@@ -148,7 +172,7 @@ impl Process {
                 self.node,
                 report.t_end_s,
                 true,
-                stats,
+                &stats.snapshot(0),
                 &rx_totals(&report),
                 &report.host.steal,
             );
@@ -222,6 +246,11 @@ impl StateOut {
     /// A handle for the loop thread.
     pub fn tx(&self) -> StateTx {
         StateTx(Arc::clone(&self.queue))
+    }
+
+    /// Own samples not sent so far: refused by the queue, or put and failed.
+    pub fn dropped(&self) -> u64 {
+        self.queue.dropped() + self.publisher.stats().failed()
     }
 
     /// Stops the publisher after it sent what is queued: `(published, dropped)`, the

@@ -8,7 +8,7 @@
 //! latest-value slot ([`StepGauge`]).
 
 use crate::process::signals::StopFlag;
-use crate::record::ControlStep;
+use crate::record::{ControlStep, RxTotals};
 use crate::rt::slot::Slot;
 use crate::rt::ticker::LoopPanicked;
 use crate::rt::{LoopHandle, LoopStats, LoopStatsSnapshot};
@@ -115,6 +115,34 @@ impl EdgeGauges {
     }
 }
 
+/// The loop thread's end of its receive totals, for the record's periodic `LoopStats`:
+/// written on the ticks whose statistics become the loop's snapshot
+/// ([`crate::rt::Tick::snapshot_due`]), with the tick's index, so that a record's receive
+/// counts and its loop figures are those of one tick. A latest-value [`Slot`] (one copy,
+/// no allocation, its writers' mutex only ever taken by the loop thread).
+#[derive(Clone)]
+pub struct RxGauge(Arc<Slot<(u64, RxTotals)>>);
+
+impl Default for RxGauge {
+    fn default() -> Self {
+        RxGauge(Arc::new(Slot::new((u64::MAX, RxTotals::default()))))
+    }
+}
+
+impl RxGauge {
+    /// Stores the totals as of tick `index`. Allocation-free.
+    pub fn set(&self, index: u64, totals: RxTotals) {
+        self.0.write((index, totals));
+    }
+
+    /// The totals as of tick `index`, if the latest stored are that tick's (`None`: none
+    /// yet, or the loop has stored a later tick's since).
+    pub fn at(&self, index: u64) -> Option<RxTotals> {
+        let (at, totals) = self.0.read().value;
+        (at == index).then_some(totals)
+    }
+}
+
 /// Euclidean norms of one step's errors and input, for live viewers.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct StepNorms {
@@ -166,7 +194,9 @@ impl StepGauge {
 
 /// Publishes `stats(snapshot)` every [`LIVE_INTERVAL`] on node `node`'s stats key while the
 /// loop of `handle` runs and, given an agent's `steps`, its latest control step (when a new
-/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. Both are a
+/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. Each new
+/// snapshot of a loop that has ticked is given to `on_snapshot` within a
+/// [`CONTROL_INTERVAL`] (again at the next poll while it returns false: not taken yet). Both are a
 /// courtesy to observers: a publisher that cannot be declared is warned about and a put
 /// that fails is skipped, and neither touches the run. Once `stop` is raised (a signal),
 /// a loop still waiting for a distant start runs its first tick at once
@@ -177,7 +207,10 @@ pub fn publish_until_done(
     (scenario, node): (&keys::Scenario, u32),
     (handle, stop): (LoopHandle, &StopFlag),
     steps: Option<&StepGauge>,
-    mut stats: impl FnMut(&LoopStatsSnapshot) -> LiveStats,
+    (mut stats, mut on_snapshot): (
+        impl FnMut(&LoopStatsSnapshot) -> LiveStats,
+        impl FnMut(&LoopStatsSnapshot) -> bool,
+    ),
 ) -> Result<LoopStats, LoopPanicked> {
     let publisher = |key: String, encoding: zenoh::bytes::Encoding| {
         session
@@ -201,10 +234,15 @@ pub fn publish_until_done(
     // One message and one buffer, reused for every publication.
     let (mut sent, mut msg, mut buf) = (0, ControlStep::default(), Vec::new());
     let mut next = Instant::now() + LIVE_INTERVAL;
+    let mut taken = 0;
     while !handle.is_finished() {
         std::thread::sleep(CONTROL_INTERVAL);
         if stop.raised() {
             handle.start_now();
+        }
+        let snap = handle.snapshot();
+        if snap.taken_ns != taken && snap.ticks_run > 0 && on_snapshot(&snap) {
+            taken = snap.taken_ns;
         }
         if let Some((gauge, out)) = &control_out {
             let (step, version) = gauge.latest();

@@ -121,6 +121,11 @@ impl StealMonitor {
         StealMonitor { shared, thread }
     }
 
+    /// The figures so far (whole intervals only), readable while the monitor runs.
+    pub fn now(&self) -> StealStats {
+        self.shared.stats()
+    }
+
     /// Stops the thread (counting the partial last interval) and returns the final figures.
     pub fn stop(mut self) -> StealStats {
         self.halt();

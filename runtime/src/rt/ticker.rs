@@ -138,6 +138,10 @@ pub struct Tick {
     pub skipped_before: u64,
     /// The nominal period, in ns.
     pub period_ns: u64,
+    /// Whether this tick's statistics become the loop's published snapshot
+    /// ([`LoopHandle::snapshot`], about once per second) right after its body: a body that
+    /// publishes figures of its own for the same instant does it on such ticks.
+    pub snapshot_due: bool,
 }
 
 /// What the body tells the loop after a tick.
@@ -606,6 +610,7 @@ where
             measured_period_ns: previous_woke.map_or(period, |p| woke - p),
             skipped_before,
             period_ns: period,
+            snapshot_due: woke >= next_snapshot,
         };
 
         // Phase 2, body.
@@ -646,7 +651,7 @@ where
             deadline += period;
             skipped_before = 0;
         }
-        if end >= next_snapshot {
+        if tick.snapshot_due {
             count_allocations(&mut stats);
             shared.snapshot.write(stats.snapshot(end));
             next_snapshot = end + SNAPSHOT_INTERVAL_NS;
@@ -786,6 +791,7 @@ mod tests {
                     measured_period_ns: P,
                     skipped_before: 0,
                     period_ns: P,
+                    snapshot_due: k == 0,
                 },
                 "tick {k}"
             );
@@ -962,11 +968,18 @@ mod tests {
     fn the_snapshot_is_published_once_per_second_of_loop_time() {
         let clock = FakeClock::new(START, &[]);
         let shared = shared();
-        let mut taken = Vec::new();
-        let body = |_: &Tick| {
-            let t = shared.snapshot.read().value.taken_ns;
-            if taken.last() != Some(&t) {
-                taken.push(t);
+        let (mut taken, mut due) = (Vec::new(), Vec::new());
+        let body = |tick: &Tick| {
+            let snap = shared.snapshot.read().value;
+            if taken.last() != Some(&snap.taken_ns) {
+                taken.push(snap.taken_ns);
+                // A new snapshot is the statistics of the tick announced as due.
+                if snap.taken_ns != 0 {
+                    assert_eq!(due.last(), Some(&snap.last_index), "tick {}", tick.index);
+                }
+            }
+            if tick.snapshot_due {
+                due.push(tick.index);
             }
             Flow::Continue
         };
@@ -980,6 +993,7 @@ mod tests {
         // None before the first tick, then after the first and every 1000th tick (1 s).
         let second = SNAPSHOT_INTERVAL_NS;
         assert_eq!(taken, [0, START, START + second, START + 2 * second]);
+        assert_eq!(due, [0, 1000, 2000]);
         let last = shared.snapshot.read().value;
         assert_eq!(last, stats.snapshot(START + 2_499 * P));
         assert_eq!(last.ticks_run, 2_500);

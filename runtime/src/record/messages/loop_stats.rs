@@ -18,6 +18,17 @@ pub struct RxTotals {
     pub queue: u64,
 }
 
+impl RxTotals {
+    /// Adds one incoming edge: its inbox's `counts` and the samples the transport refused
+    /// on arrival (before the inbox).
+    pub fn add_edge(&mut self, counts: &common::node::inbox::EdgeCounts, refused_on_arrival: u64) {
+        self.delivered += counts.used;
+        self.netem += counts.dropped.iter().sum::<u64>();
+        self.invalid += counts.rejected.iter().sum::<u64>() + refused_on_arrival;
+        self.stale += counts.stale;
+    }
+}
+
 /// Most incoming edges whose counts a [`LoopStats`] carries (the graphs of the experiments
 /// have a handful per node; a fixed size keeps the record `Copy`).
 pub const MAX_EDGES: usize = 16;
@@ -102,8 +113,10 @@ uint64 unused          # never read: in the slot or on the link at the end
     }
 }
 
-/// Loop statistics since the start of the run, recorded once at its end (`is_final`: a
-/// reader keeps the last report of a node when none is final).
+/// Loop statistics since the start of the run: recorded about once a second while the loop
+/// runs (`is_final` false, the figures of the tick the loop published as its snapshot, no
+/// per-edge counts: `edge_count` 0) and once at its end (`is_final`, with the per-edge
+/// counts). A reader keeps the last report of a node; a killed process has no final one.
 ///
 /// All-`Copy`, so the loop thread can hand it to the recorder without allocating.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -148,6 +161,10 @@ pub struct LoopStats {
     pub steal_ns: u64,
     /// The largest steal time within one second of the run, ns.
     pub steal_max_per_s_ns: u64,
+    /// Heap allocations the loop thread made from its first tick to this report (the
+    /// real-time rule: 0), as its process's counting allocator saw them
+    /// ([`crate::rt::LoopStats::allocations`]); -1 where the process does not count them.
+    pub allocations: i64,
     /// Incoming edges counted in `edges` (at most [`MAX_EDGES`]).
     pub edge_count: u32,
     /// Per incoming edge, what its samples became (first `edge_count` entries).
@@ -155,13 +172,13 @@ pub struct LoopStats {
 }
 
 impl LoopStats {
-    /// The record of a loop's statistics at scenario time `t` (s), with the receive
-    /// counters `(delivered, rejected by validation)` of the process.
+    /// The record of a loop's statistics `stats` at scenario time `t` (s), with the
+    /// process's receive totals `rx` and the host's steal time so far.
     pub fn from_loop(
         node: u32,
         t: f64,
         is_final: bool,
-        stats: &crate::rt::LoopStats,
+        stats: &crate::rt::LoopStatsSnapshot,
         rx: &RxTotals,
         steal: &crate::rt::steal::StealStats,
     ) -> Self {
@@ -179,11 +196,14 @@ impl LoopStats {
             rx_dropped_stale: rx.stale,
             rx_dropped_queue: rx.queue,
             publish_dropped: 0,
-            lateness_ns: stats.lateness.summary(),
-            compute_ns: stats.compute.summary(),
+            lateness_ns: stats.lateness,
+            compute_ns: stats.compute,
             neighbour_age_ns: HistogramSummary::default(),
             steal_ns: steal.total_ns,
             steal_max_per_s_ns: steal.max_per_s_ns,
+            allocations: stats
+                .allocations
+                .map_or(-1, |n| i64::try_from(n).unwrap_or(i64::MAX)),
             edge_count: 0,
             edges: [EdgeRxStats::default(); MAX_EDGES],
         }
@@ -218,7 +238,7 @@ impl LoopStats {
              uint16 version\n\
              uint32 node\n\
              float64 t                # scenario time of the report, s\n\
-             bool is_final            # last report of the run\n\
+             bool is_final            # last report of the run (false: one of the periodic ones, without edges)\n\
              uint64 ticks\n\
              uint64 overruns          # steps that ended after the next tick was due\n\
              uint64 skipped_ticks\n\
@@ -233,6 +253,7 @@ impl LoopStats {
              {h} neighbour_age_ns\n\
              uint64 steal_ns          # host steal time (all CPUs) during the run, ns\n\
              uint64 steal_max_per_s_ns # largest steal within one second, ns\n\
+             int64 allocations        # heap allocations of the loop thread since its first tick (real-time rule: 0; -1: not counted)\n\
              uint32 edge_count        # incoming edges counted in edges\n\
              {e}[{MAX_EDGES}] edges\n\
              {SCHEMA_SEPARATOR}\n\
@@ -291,6 +312,7 @@ mod tests {
             neighbour_age_ns: h,
             steal_ns: 30_000_000,
             steal_max_per_s_ns: 20_000_000,
+            allocations: 7,
             edge_count: 0,
             edges: [EdgeRxStats::default(); MAX_EDGES],
         }
@@ -325,6 +347,26 @@ mod tests {
         let mut buf = Vec::new();
         stats().encode_into(&mut buf).unwrap();
         assert_eq!(schema_check::walk(&schema, &buf), buf.len());
+    }
+
+    /// A loop whose process does not count allocations (this test binary's allocator is
+    /// the system's) records -1, not a 0 that would claim the real-time rule held.
+    #[test]
+    fn uncounted_allocations_record_minus_one() {
+        use crate::rt::{spawn_loop, Flow, LoopConfig, Tick};
+        let cfg = LoopConfig {
+            max_ticks: Some(2),
+            ..LoopConfig::new("uncounted", 1_000_000)
+        };
+        let stats = spawn_loop(cfg, |_: &Tick| Flow::Continue)
+            .unwrap()
+            .join()
+            .unwrap();
+        assert_eq!(stats.allocations, None);
+        let steal = crate::rt::steal::StealStats::default();
+        let snap = stats.snapshot(0);
+        let record = LoopStats::from_loop(1, 0.0, true, &snap, &RxTotals::default(), &steal);
+        assert_eq!(record.allocations, -1);
     }
 
     #[test]

@@ -29,7 +29,7 @@ pub use rx_event::{Fate, RxEvent, RxReport};
 /// Layout version of every message in this module (and of the file layout described in
 /// [`crate::record`]). Bump it on any change of a schema or of the topic/metadata layout;
 /// a new channel with a schema of its own is additive (files without it stay readable).
-pub const RECORD_VERSION: u16 = 3;
+pub const RECORD_VERSION: u16 = 4;
 
 /// The separator line between a `ros2msg` schema's own fields and each nested definition.
 pub(crate) const SCHEMA_SEPARATOR: &str =
