@@ -17,7 +17,7 @@ use anyhow::Context;
 use common::node::inbox::FateEvent;
 use common::node::ticked::{scenario_seconds, TickedFollower};
 use common::scenario::Scenario;
-use runtime::process::live::{EdgeGauges, RxGauge, StepGauge};
+use runtime::process::live::{EdgeGauges, StepGauge, TickFigures, TickGauge};
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::{EdgeReport, Ended, Process, ProcessArgs, ProcessReport};
 use runtime::record::{
@@ -222,8 +222,8 @@ pub fn run(
     let transport_edges = inbox.stats().to_vec();
     let loop_edges = Arc::clone(&edge_gauges);
     let loop_gauge = gauge.clone();
-    let rx_gauge = RxGauge::default();
-    let (loop_rx, loop_stage) = (rx_gauge.clone(), Arc::clone(&stage));
+    let tick_gauge = TickGauge::default();
+    let (loop_tick, loop_stage) = (tick_gauge.clone(), Arc::clone(&stage));
 
     let handle = spawn_loop(
         args.loop_config(&format!("coop-agent-{id}"), scenario, start_ns),
@@ -301,22 +301,20 @@ pub fn run(
             }
             follower.read(now_s, |s| is_alive(&loop_sources, &alive, s), &mut sink);
             let inbox = follower.follower().inbox();
+            // On a tick whose statistics the loop publishes next (the periodic LoopStats
+            // record), the receive totals as the final record counts them.
+            let mut totals = RxTotals::default();
             for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
-                let age = e.age(now_s).filter(|_| e.is_live());
+                let (age, counts) = (e.age(now_s).filter(|_| e.is_live()), e.counts());
                 ages.record(k, age.map(|a| (a.max(0.0) * 1e9) as u64));
-                loop_edges.set(k, age, e.counts().lost() + transport_edges[k].missed());
-            }
-            // The receive totals of the tick whose statistics the loop publishes next (the
-            // periodic LoopStats record), counted as the final record counts them.
-            if tick.snapshot_due {
-                let mut totals = RxTotals {
-                    queue: loop_stage.dropped(),
-                    ..RxTotals::default()
-                };
-                for (k, e) in inbox.edges().iter().chain(inbox.leader()).enumerate() {
-                    totals.add_edge(&e.counts(), transport_edges[k].rejected_total());
+                loop_edges.set(k, age, counts.lost() + transport_edges[k].missed());
+                if tick.snapshot_due {
+                    totals.add_edge(&counts, transport_edges[k].rejected_total());
                 }
-                loop_rx.set(tick.index, totals);
+            }
+            if tick.snapshot_due {
+                totals.queue = loop_stage.dropped();
+                loop_tick.set(tick.index, TickFigures { t_s: t, rx: totals });
             }
             // Phase "step" (over the periods since the last executed tick: skipped ticks
             // lengthen the step).
@@ -343,7 +341,7 @@ pub fn run(
     )?;
     let stats = process.wait_for_loop(
         handle,
-        (dt, Some(&gauge), Some(&edge_gauges), &rx_gauge),
+        (dt, Some(&gauge), Some(&edge_gauges), &tick_gauge),
         (&state_out, &host),
         || arrivals.dropped(),
     )?;

@@ -41,6 +41,12 @@ pub struct LaunchArgs {
     /// A Zenoh JSON5 config for every process instead of the embedded loopback default.
     #[arg(long, value_name = "FILE")]
     zenoh_config: Option<PathBuf>,
+    /// Time from "every follower is alive" to scenario t = 0, ms (at most a day; default
+    /// 500 plus 40 per follower): long enough for the start announcement and the initial
+    /// states to reach every process; longer to attach a viewer before the run starts.
+    #[arg(long, value_name = "MS",
+          value_parser = clap::value_parser!(u64).range(0..=runtime::transport::start::MAX_START_DELAY_MS))]
+    start_delay_ms: Option<u64>,
     /// Extra flags passed to every agent and the leader (e.g. `--rt-priority=0`).
     #[arg(long = "process-arg", value_name = "ARG", allow_hyphen_values = true)]
     process_args: Vec<String>,
@@ -357,7 +363,9 @@ fn launch(args: &LaunchArgs, scenario: &Scenario, set: &[String]) -> anyhow::Res
     // announcement and the initial states to reach all of them even when many processes
     // start at once on few cores (on 2 cores, the five agents of ch5 have their loops set
     // up within 130 ms of the leader seeing them all; each launch of the tests waits this).
-    let delay_ms = 500 + 40 * scenario.spec.graph.nodes;
+    let delay_ms = args
+        .start_delay_ms
+        .unwrap_or(500 + 40 * scenario.spec.graph.nodes as u64);
     let leader_args = vec!["--start-delay-ms".to_string(), delay_ms.to_string()];
     let log = if args.quiet {
         Some("warn".to_owned())

@@ -4,11 +4,11 @@
 
 use clap::Parser;
 use common::scenario::Scenario;
-use runtime::process::live::RxGauge;
+use runtime::process::live::{TickFigures, TickGauge};
 use runtime::process::signals::{wait_unless_stopped, StopFlag};
 use runtime::process::tx_log::start_logger;
 use runtime::process::{Ended, Process, ProcessArgs, ProcessReport};
-use runtime::record::{ProcessRole, RxTotals};
+use runtime::record::ProcessRole;
 use runtime::rt::histogram::HistogramSummary;
 use runtime::rt::{spawn_loop, Flow};
 use runtime::transport::start::{self, StartBeacon};
@@ -141,8 +141,8 @@ fn run(
     let loop_stop = stop.clone();
     let host = common.loop_host();
     let mut slow_step = common.faults.slow_step();
-    let rx_gauge = RxGauge::default();
-    let loop_rx = rx_gauge.clone();
+    let tick_gauge = TickGauge::default();
+    let loop_tick = tick_gauge.clone();
     let handle = spawn_loop(
         common.loop_config("coop-leader", scenario, start_ns),
         move |tick| {
@@ -166,10 +166,17 @@ fn run(
             // reference is stepped period by period, as the simulator and every agent's
             // replica step it ([`common::node::leader::Leader::catch_up`]).
             leader.catch_up(tick.index + 1, dt);
-            // The leader receives nothing: its periodic LoopStats have receive totals 0, of
-            // the ticks they describe.
+            // The figures of the tick whose statistics the loop publishes next (the periodic
+            // LoopStats record): the period it steps (the leader receives nothing).
             if tick.snapshot_due {
-                loop_rx.set(tick.index, RxTotals::default());
+                let t_s = tick.index as f64 * dt;
+                loop_tick.set(
+                    tick.index,
+                    TickFigures {
+                        t_s,
+                        ..TickFigures::default()
+                    },
+                );
             }
             if let Some(slow) = &mut slow_step {
                 slow.step();
@@ -180,7 +187,7 @@ fn run(
     )?;
     let stats = process.wait_for_loop(
         handle,
-        (dt, None, None, &rx_gauge),
+        (dt, None, None, &tick_gauge),
         (&state_out, &host),
         || 0,
     )?;

@@ -453,7 +453,8 @@ pub fn read_report(dir: &Path, role: ProcessRole, node: u32) -> ProcessReport {
 
 /// The real-time rule, as the processes of a run in `dir` counted it (their counting
 /// allocator, `runtime::rt::allocations`): the loop threads of the leader and of agents
-/// `1..=agents` made no heap allocation from their first tick to their end.
+/// `1..=agents` made no heap allocation from their first tick to their end; in their
+/// reports, and in every `LoopStats` of every log of the run ([`check_loop_records`]).
 pub fn assert_loops_never_allocated(dir: &Path, agents: u32) {
     let reports = std::iter::once(read_report(dir, ProcessRole::Leader, 0))
         .chain((1..=agents).map(|i| read_report(dir, ProcessRole::Agent, i)));
@@ -467,24 +468,82 @@ pub fn assert_loops_never_allocated(dir: &Path, agents: u32) {
             r.loop_stats.ticks_run
         );
     }
-    // And on the record: every LoopStats of every log of the run says 0.
     for f in mcap_files(dir) {
-        let rec = Recording::read(&f).unwrap_or_else(|e| panic!("{}: {e:#}", f.display()));
-        let topics = rec.counts_by_topic().into_keys();
-        for topic in topics.filter(|t| t.ends_with("/loop_stats")) {
-            for m in rec.messages_on(&topic) {
-                if let Ok(Decoded::LoopStats(l)) = m.decode() {
-                    assert_eq!(
-                        l.allocations,
-                        0,
-                        "{}: node {}'s LoopStats",
-                        f.display(),
-                        l.node
-                    );
-                }
+        for l in check_loop_records(&f) {
+            assert_eq!(
+                l.allocations,
+                0,
+                "{}: node {}'s LoopStats",
+                f.display(),
+                l.node
+            );
+        }
+    }
+}
+
+/// The `LoopStats` records of the log `path`, checked: they decode, there is at least one,
+/// the last is the final one when the file was closed and the only final one; the periodic
+/// ones count up (`t`, ticks, overruns, receive totals and publisher drops never falling)
+/// to it, and the last periodic one's samples used are short of the final one's by at most
+/// one per edge per tick in between (a step reads each edge once).
+pub fn check_loop_records(path: &Path) -> Vec<LoopStats> {
+    let rec = Recording::read(path).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
+    let topics = rec.counts_by_topic().into_keys();
+    let mut records = Vec::new();
+    for topic in topics.filter(|t| t.ends_with("/loop_stats")) {
+        for m in rec.messages_on(&topic) {
+            match m.decode() {
+                Ok(Decoded::LoopStats(l)) => records.push(*l),
+                other => panic!("{}: {topic}: {other:?}", path.display()),
             }
         }
     }
+    let who = path.display();
+    assert!(!records.is_empty(), "{who}: no LoopStats");
+    let (periodic, last) = match records.split_last() {
+        Some((last, before)) if last.is_final => (before, Some(last)),
+        _ => (&records[..], None),
+    };
+    assert_eq!(
+        last.is_some(),
+        rec.is_complete(),
+        "{who}: a final LoopStats iff closed"
+    );
+    assert!(periodic.iter().all(|l| !l.is_final), "{who}: {records:?}");
+    let counters = |l: &LoopStats| {
+        [
+            l.ticks,
+            l.overruns,
+            l.rx_delivered,
+            l.rx_dropped_netem,
+            l.rx_dropped_invalid,
+        ]
+        .into_iter()
+        .chain([l.rx_dropped_stale, l.rx_dropped_queue, l.publish_dropped])
+    };
+    let ordered = |a: &LoopStats, b: &LoopStats| {
+        a.t <= b.t && counters(a).zip(counters(b)).all(|(x, y)| x <= y)
+    };
+    let chain: Vec<&LoopStats> = periodic.iter().chain(last).collect();
+    for w in chain.windows(2) {
+        assert!(
+            ordered(w[0], w[1]),
+            "{who}: out of order: {:?} then {:?}",
+            w[0],
+            w[1]
+        );
+    }
+    if let (Some(p), Some(f)) = (periodic.last(), last) {
+        let edges = u64::from(f.edge_count);
+        assert!(
+            f.rx_delivered - p.rx_delivered <= edges * (f.ticks - p.ticks + 1),
+            "{who}: {} samples used after the last periodic report, in {} ticks over {edges} \
+             edges",
+            f.rx_delivered - p.rx_delivered,
+            f.ticks - p.ticks
+        );
+    }
+    records
 }
 
 /// Nothing lost silently on one edge of an agent's report (`who` names it in the

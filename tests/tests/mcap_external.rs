@@ -3,8 +3,8 @@
 
 use common::scenario::Scenario;
 use coop_tests::{
-    agent_pid, check_with_external_reader, control_steps, coop_analyze, coop_launch, mcap_files,
-    scenario_path, send_signal, serial, wait_for_scenario_time, RunDir,
+    agent_pid, check_loop_records, check_with_external_reader, control_steps, coop_analyze,
+    coop_launch, mcap_files, scenario_path, send_signal, serial, wait_for_scenario_time, RunDir,
 };
 use runtime::record::{Decoded, Direction, ProcessRole, Recording};
 use std::collections::{BTreeMap, HashMap};
@@ -245,26 +245,15 @@ fn a_sigkilled_agent_keeps_what_it_had_flushed() {
     );
 
     // Its loop's figures up to its last recorded second: the periodic, non-final
-    // LoopStats (no final one), the last at least a second into the run.
-    let topic = runtime::record::topics::loop_stats(NAME, 2);
-    let stats: Vec<_> = rec
-        .messages_on(&topic)
-        .filter_map(|m| match m.decode() {
-            Ok(Decoded::LoopStats(l)) => Some(*l),
-            _ => None,
-        })
-        .collect();
+    // LoopStats (no final one: `check_loop_records`), the last at least a second into the
+    // run.
+    let stats = check_loop_records(&path);
     let last = stats.last().expect("the killed agent's periodic LoopStats");
-    assert!(stats.iter().all(|l| !l.is_final), "{stats:?}");
     assert!(
         last.t >= 1.0 && last.ticks >= 1000 && last.rx_delivered > 0,
         "{last:?}"
     );
     assert_eq!(last.allocations, 0, "{last:?}");
-    assert!(
-        stats.windows(2).all(|w| w[0].ticks <= w[1].ticks),
-        "{stats:?}"
-    );
 
     // The external reader agrees on everything before the cut (the last LoopStats too).
     check_with_external_reader(&mcap_files(dir.path()));

@@ -174,13 +174,19 @@ fn sigterm_before_the_run_ends_every_process_cleanly_with_complete_files() {
     assert_files_complete(&dir, 1);
 
     let dir = RunDir::new("sigterm-before-t0");
-    let launch = coop_launch(SCENARIO, 20.0, &dir, &[]);
+    // t = 0 3 s after everyone is alive, so that the watcher below sees the announcement
+    // well before it on a loaded machine (the default 700 ms left 42 ms once).
+    let launch = coop_launch(SCENARIO, 20.0, &dir, &["--start-delay-ms", "3000"]);
     let start = announced_start(leader_endpoint(&dir), 20.0);
     let before_ns = start.start.as_ns() - runtime::transport::wall_clock_ns();
     send_signal(launch.pid(), libc::SIGTERM);
     let out = launch.wait(Duration::from_secs(60));
     eprintln!("SIGTERM {:.0} ms before t = 0", before_ns as f64 * 1e-6);
-    assert!(before_ns > 100_000_000, "the signal came before t = 0");
+    assert!(
+        before_ns > 1_000_000_000,
+        "the signal came at least a second before t = 0, 3 s after everyone was alive \
+         (--start-delay-ms 3000)"
+    );
     assert!(out.status.success(), "{}", out.text());
     assert_ended_by_a_signal_at_t0(&dir);
 }

@@ -118,7 +118,9 @@ pub struct RunData {
     pub steps: BTreeMap<u32, Vec<Logged<ControlStep>>>,
     /// Reception events by receiving node.
     pub rx_events: BTreeMap<u32, Vec<Logged<RxEvent>>>,
-    /// The final loop statistics of each node (the last report when none is final).
+    /// The latest loop statistics of each node in scenario time (a restarted agent's last
+    /// incarnation's), the final one at a tie: a process that did not finish has only its
+    /// periodic ones.
     pub loop_stats: BTreeMap<u32, LoopStats>,
     /// Last log time of each receiving node's file, ns: messages sent after it cannot have
     /// been recorded as received.

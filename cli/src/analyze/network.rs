@@ -336,8 +336,9 @@ pub struct ProcessFigures {
     pub lateness: Timing,
     /// Step compute time.
     pub compute: Timing,
-    /// Age of neighbour samples read.
-    pub neighbour_age: Timing,
+    /// Age of neighbour samples read; `None` where the report has none (the leader's, which
+    /// reads no neighbour, and the periodic ones).
+    pub neighbour_age: Option<Timing>,
     /// The host's steal time (all CPUs) during the run, ms.
     pub steal_ms: f64,
     /// The largest steal time within one second of the run, ms.
@@ -366,7 +367,7 @@ pub fn processes(run: &RunData) -> Vec<ProcessFigures> {
             publish_dropped: l.publish_dropped,
             lateness: (&l.lateness_ns).into(),
             compute: (&l.compute_ns).into(),
-            neighbour_age: (&l.neighbour_age_ns).into(),
+            neighbour_age: (l.neighbour_age_ns.count > 0).then(|| (&l.neighbour_age_ns).into()),
             steal_ms: l.steal_ns as f64 * 1e-6,
             steal_max_per_s_ms: l.steal_max_per_s_ns as f64 * 1e-6,
             allocations: u64::try_from(l.allocations).ok(),

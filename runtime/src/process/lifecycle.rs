@@ -8,7 +8,7 @@
 //! binaries.
 
 use crate::process::args::LoopHost;
-use crate::process::live::{self, EdgeGauges, LiveStats, RxGauge, StepGauge};
+use crate::process::live::{self, EdgeGauges, LiveStats, StepGauge, TickGauge};
 use crate::process::signals::StopFlag;
 use crate::process::{tx_log, ProcessArgs, ProcessReport};
 use crate::record::{
@@ -98,17 +98,16 @@ impl Process {
     /// every second meanwhile ([`live::publish_until_done`]): the scenario time at `dt` s
     /// per tick, the error and input norms of `gauge` and the incoming edges of `edges`
     /// (agents), the drops of `out`'s queue and `more_dropped` (an agent's receive queue);
-    /// and an agent's control steps from `gauge` at 20 Hz. Each of the loop's snapshots
-    /// (about one a second) also goes on the record as a non-final [`LoopStats`], with the
-    /// receive totals the loop stored in `rx` at the same tick (on the ticks announced
-    /// [`crate::rt::Tick::snapshot_due`]), the publisher's drops and `host`'s steal time so
-    /// far, and without
-    /// the per-edge counts of the final one: a process killed before its end leaves its
-    /// loop's figures up to its last second.
+    /// and an agent's control steps from `gauge` at 20 Hz. The loop's snapshots (about one
+    /// a second) also go on the record as non-final [`LoopStats`]: the loop statistics and
+    /// the [`TickFigures`](live::TickFigures) (scenario time, receive totals) the body
+    /// stored in `figures` at the same tick, with the publisher's drops and `host`'s steal
+    /// time so far, and without the per-edge counts of the final one; so a process killed
+    /// before its end leaves its loop's figures up to its last second.
     pub fn wait_for_loop(
         &self,
         handle: crate::rt::LoopHandle,
-        (dt, gauge, edges, rx): (f64, Option<&StepGauge>, Option<&EdgeGauges>, &RxGauge),
+        (dt, gauge, edges, figures): (f64, Option<&StepGauge>, Option<&EdgeGauges>, &TickGauge),
         (out, host): (&StateOut, &LoopHost),
         more_dropped: impl Fn() -> u64,
     ) -> anyhow::Result<crate::rt::LoopStats> {
@@ -129,13 +128,13 @@ impl Process {
             let Some(rec) = &self.record else {
                 return true;
             };
-            // None: the loop has stored a later tick's totals (its next snapshot is that
+            // None: the loop has stored a later tick's figures (its next snapshot is that
             // tick's), or the snapshot is not of a tick announced due (the loop's last).
-            let Some(totals) = rx.at(snap.last_index) else {
+            let Some(tick) = figures.at(snap.last_index) else {
                 return false;
             };
-            let t = snap.last_index as f64 * dt;
-            let mut ls = LoopStats::from_loop(self.node, t, false, snap, &totals, &host.steal());
+            let mut ls =
+                LoopStats::from_loop(self.node, tick.t_s, false, snap, &tick.rx, &host.steal());
             ls.publish_dropped = out.dropped();
             // A full recorder queue refuses it (counted in the file's dropped records): the
             // next one, and the final one, follow.

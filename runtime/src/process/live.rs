@@ -115,31 +115,41 @@ impl EdgeGauges {
     }
 }
 
-/// The loop thread's end of its receive totals, for the record's periodic `LoopStats`:
-/// written on the ticks whose statistics become the loop's snapshot
-/// ([`crate::rt::Tick::snapshot_due`]), with the tick's index, so that a record's receive
-/// counts and its loop figures are those of one tick. A latest-value [`Slot`] (one copy,
-/// no allocation, its writers' mutex only ever taken by the loop thread).
-#[derive(Clone)]
-pub struct RxGauge(Arc<Slot<(u64, RxTotals)>>);
+/// What a loop body says of a tick announced [`crate::rt::Tick::snapshot_due`], for the
+/// record's periodic `LoopStats`: the scenario time of the period it stepped and the
+/// receive totals so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct TickFigures {
+    /// Scenario time of the period the tick stepped, s.
+    pub t_s: f64,
+    /// Receive totals as of the tick (0 for the leader, which receives nothing).
+    pub rx: RxTotals,
+}
 
-impl Default for RxGauge {
+/// The loop thread's end of [`TickFigures`]: written on the ticks whose statistics become
+/// the loop's snapshot, with the tick's index, so that a periodic record's figures and its
+/// loop statistics are those of one tick. A latest-value [`Slot`] (one copy, no
+/// allocation, its writers' mutex only ever taken by the loop thread).
+#[derive(Clone)]
+pub struct TickGauge(Arc<Slot<(u64, TickFigures)>>);
+
+impl Default for TickGauge {
     fn default() -> Self {
-        RxGauge(Arc::new(Slot::new((u64::MAX, RxTotals::default()))))
+        TickGauge(Arc::new(Slot::new((u64::MAX, TickFigures::default()))))
     }
 }
 
-impl RxGauge {
-    /// Stores the totals as of tick `index`. Allocation-free.
-    pub fn set(&self, index: u64, totals: RxTotals) {
-        self.0.write((index, totals));
+impl TickGauge {
+    /// Stores the figures of tick `index`. Allocation-free.
+    pub fn set(&self, index: u64, figures: TickFigures) {
+        self.0.write((index, figures));
     }
 
-    /// The totals as of tick `index`, if the latest stored are that tick's (`None`: none
-    /// yet, or the loop has stored a later tick's since).
-    pub fn at(&self, index: u64) -> Option<RxTotals> {
-        let (at, totals) = self.0.read().value;
-        (at == index).then_some(totals)
+    /// The figures of tick `index`, if the latest stored are that tick's (`None`: none
+    /// yet, or those of another tick: the loop has stored a later tick's since).
+    pub fn at(&self, index: u64) -> Option<TickFigures> {
+        let (at, figures) = self.0.read().value;
+        (at == index).then_some(figures)
     }
 }
 
@@ -194,9 +204,11 @@ impl StepGauge {
 
 /// Publishes `stats(snapshot)` every [`LIVE_INTERVAL`] on node `node`'s stats key while the
 /// loop of `handle` runs and, given an agent's `steps`, its latest control step (when a new
-/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. Each new
-/// snapshot of a loop that has ticked is given to `on_snapshot` within a
-/// [`CONTROL_INTERVAL`] (again at the next poll while it returns false: not taken yet). Both are a
+/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. The
+/// snapshots of a loop that has ticked are offered to `on_snapshot`, each new tick's at the
+/// next poll (every [`CONTROL_INTERVAL`]) and again at the following ones while it returns
+/// false (not taken); one the loop replaced before a poll saw it is not offered, and the
+/// one the loop leaves at its end is offered only if a poll sees it before the thread ends. Both are a
 /// courtesy to observers: a publisher that cannot be declared is warned about and a put
 /// that fails is skipped, and neither touches the run. Once `stop` is raised (a signal),
 /// a loop still waiting for a distant start runs its first tick at once
@@ -234,15 +246,17 @@ pub fn publish_until_done(
     // One message and one buffer, reused for every publication.
     let (mut sent, mut msg, mut buf) = (0, ControlStep::default(), Vec::new());
     let mut next = Instant::now() + LIVE_INTERVAL;
-    let mut taken = 0;
+    // The tick of the last snapshot taken (a loop leaves its last tick's statistics once
+    // more at its end: not offered twice).
+    let mut taken = None;
     while !handle.is_finished() {
         std::thread::sleep(CONTROL_INTERVAL);
         if stop.raised() {
             handle.start_now();
         }
         let snap = handle.snapshot();
-        if snap.taken_ns != taken && snap.ticks_run > 0 && on_snapshot(&snap) {
-            taken = snap.taken_ns;
+        if snap.ticks_run > 0 && taken != Some(snap.last_index) && on_snapshot(&snap) {
+            taken = Some(snap.last_index);
         }
         if let Some((gauge, out)) = &control_out {
             let (step, version) = gauge.latest();
@@ -310,6 +324,26 @@ impl LiveWatch {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A tick's figures are given for that tick only: not before any was stored, not for
+    /// an earlier tick once a later one's are in, nor for a later one.
+    #[test]
+    fn the_tick_gauge_answers_only_for_the_tick_stored() {
+        let g = TickGauge::default();
+        assert_eq!(g.at(0), None);
+        let figures = |t_s, delivered| TickFigures {
+            t_s,
+            rx: RxTotals {
+                delivered,
+                ..RxTotals::default()
+            },
+        };
+        g.set(1000, figures(1.0, 990));
+        assert_eq!(g.at(1000), Some(figures(1.0, 990)));
+        assert_eq!((g.at(999), g.at(2000)), (None, None));
+        g.clone().set(2000, figures(2.0, 1985));
+        assert_eq!((g.at(1000), g.at(2000)), (None, Some(figures(2.0, 1985))));
+    }
 
     #[test]
     fn the_gauge_holds_the_latest_step_and_stats_round_trip_as_json() {

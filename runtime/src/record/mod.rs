@@ -11,7 +11,7 @@
 //! | `coop/<scenario>/<node>/rx_events` | [`RxEvent`] | received message: its [`Fate`], netem delay, age when used |
 //! | `coop/<scenario>/<node>/refused` (agents) | [`RefusedPayload`] | received message refused on arrival: payload and attachment as received (not on the key's channel, whose schema it does not fit), beside its `dropped_invalid` [`RxEvent`] |
 //! | `coop/<scenario>/<node>/inputs` (agents) | [`LoopInput`] | input of the loop from outside the process: its start period, each sample taken from the arrival queue, each liveliness change (what `coop replay` feeds back) |
-//! | `coop/<scenario>/<node>/loop_stats` | [`LoopStats`] | the loop's figures about once a second (`is_final` false: timing, receive totals, steal and heap allocations of one tick, no per-edge counts) and at the end of the run (`is_final`, with the per-edge counts); a killed process's last is of its last recorded second |
+//! | `coop/<scenario>/<node>/loop_stats` | [`LoopStats`] | the loop's figures about once a second (`is_final` false: timing, heap allocations and receive totals of one tick, steal and publisher drops so far, no per-edge counts) and at the end of the run (`is_final`, with the per-edge counts); a killed process's last is of its last recorded second |
 //! | `coop/<scenario>/<process>/recorder_stats` | [`RecorderStats`] | chunk interval, and one at close |
 //!
 //! plus the scenario TOML as the attachment `scenario.toml`, a `coop.process` metadata

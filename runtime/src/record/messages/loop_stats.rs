@@ -116,7 +116,8 @@ uint64 unused          # never read: in the slot or on the link at the end
 /// Loop statistics since the start of the run: recorded about once a second while the loop
 /// runs (`is_final` false, the figures of the tick the loop published as its snapshot, no
 /// per-edge counts: `edge_count` 0) and once at its end (`is_final`, with the per-edge
-/// counts). A reader keeps the last report of a node; a killed process has no final one.
+/// counts; its `t`, the end of the run, is after every periodic one's, the start of the
+/// period stepped). A reader keeps a node's latest; a killed process has no final one.
 ///
 /// All-`Copy`, so the loop thread can hand it to the recorder without allocating.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
