@@ -818,6 +818,46 @@ fn forged_lengths_are_refused_without_allocating_them() {
     }
 }
 
+/// The fuzz target's seed recording of the current layout
+/// (`fuzz/corpus/mcap/agent-ch5-0.05s.mcap`: agent 1 of a 0.05 s `coop launch` of ch5) is
+/// read whole and every message in it decodes, each kind an agent records among them, so
+/// that the fuzzer starts from messages that pass the version check. A change of
+/// `RECORD_VERSION` fails this until the seed is recorded again (`coop launch
+/// scenarios/ch5_manipulators.toml --duration 0.05 --out DIR`, then `DIR/agent-1.mcap`).
+#[test]
+fn the_fuzz_seed_recording_is_of_the_current_layout() {
+    let seed =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/corpus/mcap/agent-ch5-0.05s.mcap");
+    let rec = Recording::read(&seed).expect("the fuzz seed recording");
+    assert!(rec.is_complete());
+    let mut kinds = std::collections::BTreeSet::new();
+    for m in &rec.messages {
+        let decoded = m
+            .decode()
+            .unwrap_or_else(|e| panic!("{}: {e}", m.channel.topic));
+        kinds.insert(match decoded {
+            Decoded::NodeState(_) => "NodeState",
+            Decoded::StartAnnouncement(_) => "StartAnnouncement",
+            Decoded::ControlStep(_) => "ControlStep",
+            Decoded::RxEvent(_) => "RxEvent",
+            Decoded::RefusedPayload(_) => "RefusedPayload",
+            Decoded::LoopStats(_) => "LoopStats",
+            Decoded::RecorderStats(_) => "RecorderStats",
+            Decoded::LoopInput(_) => "LoopInput",
+        });
+    }
+    let want = [
+        "ControlStep",
+        "LoopInput",
+        "LoopStats",
+        "NodeState",
+        "RecorderStats",
+        "RxEvent",
+        "StartAnnouncement",
+    ];
+    assert_eq!(kinds.into_iter().collect::<Vec<_>>(), want);
+}
+
 /// The agents' receive stage at the end of a run: a sample the full queue refused, one the
 /// loop never drained (found by [`QueueStage::close_and_drain`]) and one pushed after the
 /// queue closed are each counted in [`QueueStage::dropped`] and recorded as
