@@ -204,14 +204,14 @@ impl StepGauge {
 
 /// Publishes `stats(snapshot)` every [`LIVE_INTERVAL`] on node `node`'s stats key while the
 /// loop of `handle` runs and, given an agent's `steps`, its latest control step (when a new
-/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. The
-/// snapshots of a loop that has ticked are offered to `on_snapshot`, each new tick's at the
-/// next poll (every [`CONTROL_INTERVAL`]) and again at the following ones while it returns
-/// false (not taken); one the loop replaced before a poll saw it is not offered, and the
-/// one the loop leaves at its end is offered only if a poll sees it before the thread ends. Both are a
+/// one came) every [`CONTROL_INTERVAL`] on its control key; then joins the loop. Both are a
 /// courtesy to observers: a publisher that cannot be declared is warned about and a put
-/// that fails is skipped, and neither touches the run. Once `stop` is raised (a signal),
-/// a loop still waiting for a distant start runs its first tick at once
+/// that fails is skipped, and neither touches the run. The snapshots of a loop that has
+/// ticked are offered to `on_snapshot`, each new tick's at the next poll (every
+/// [`CONTROL_INTERVAL`]) and again at the following ones while it returns false (not
+/// taken); one the loop replaced before a poll saw it is not offered, and the one the loop
+/// leaves at its end only if a poll sees it before the thread ends. Once `stop` is raised
+/// (a signal), a loop still waiting for a distant start runs its first tick at once
 /// ([`LoopHandle::start_now`]), where its body sees the signal and ends the run, instead
 /// of at t = 0; one under way ends by its body as always.
 pub fn publish_until_done(
